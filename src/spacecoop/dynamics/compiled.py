@@ -1,0 +1,245 @@
+"""Packing a :class:`~spacecoop.model.system.System` into the arrays the kernels read.
+
+The target, when the system has one, is merged into arm 1's last body: a rigid grasp makes
+the target part of that body, and every other grasp closes a 6-D loop (see
+:mod:`spacecoop.dynamics.closed_chain`). The grasp is the fixed transform from arm 1's end
+effector to the target frame at the system's initial configuration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.system import System
+from . import layout as L
+
+
+def rot_x(a: float) -> np.ndarray:
+    """Rotation about x by ``a`` rad."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    """Rotation about z by ``a`` rad."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def dh_split(convention: str, alpha: float, a: float, d: float, theta: float):
+    """Split a DH row into ``pre`` and ``post`` with ``T(q) = pre Rz(q) post``.
+
+    Modified (Craig): ``T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d)``; ``Tz`` commutes with
+    ``Rz`` so ``pre = Rx(alpha) Tx(a) Tz(d) Rz(theta)`` and ``post = E``: the joint
+    frame is the link frame. Standard: ``T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha)``, so
+    ``pre = Rz(theta)`` and ``post = Tz(d) Tx(a) Rx(alpha)``.
+    """
+    if convention == "modified":
+        pre = _hom(rot_x(alpha), np.zeros(3)) @ _hom(np.eye(3), [a, 0.0, d])
+        return pre @ _hom(rot_z(theta), np.zeros(3)), np.eye(4)
+    if convention == "standard":
+        post = _hom(np.eye(3), [a, 0.0, d]) @ _hom(rot_x(alpha), np.zeros(3))
+        return _hom(rot_z(theta), np.zeros(3)), post
+    raise ValueError(f"convention must be 'modified' or 'standard'; got {convention!r}")
+
+
+def _merge_inertia(m1, c1, I1, m2, c2, I2):
+    """Mass, CoM and inertia about the CoM of two rigidly joined bodies (same frame)."""
+    m = m1 + m2
+    c = (m1 * c1 + m2 * c2) / m
+
+    def shift(mass, ci):
+        d = ci - c
+        return mass * (d @ d * np.eye(3) - np.outer(d, d))
+
+    return m, c, I1 + shift(m1, c1) + I2 + shift(m2, c2)
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    """A system packed for the kernels (see :mod:`.layout`).
+
+    Attributes
+    ----------
+    system : System
+        The description it was built from.
+    with_target : bool
+        True if the target is merged into arm 1's last body (momentum, dynamics and GJM
+        then include it).
+    mf, mi : ndarray
+        Packed float and int data.
+    grasps : ndarray, shape (m, 4, 4)
+        Target frame in each end-effector frame (constant; identity rows when no target).
+    target_pose0 : ndarray, shape (4, 4)
+        Target frame in the inertial frame at the initial configuration.
+    """
+
+    system: System
+    with_target: bool
+    mf: np.ndarray
+    mi: np.ndarray
+    grasps: np.ndarray
+    target_pose0: np.ndarray
+    ws: np.ndarray = field(repr=False, compare=False)
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.mi[0])
+
+    @property
+    def n_arms(self) -> int:
+        return int(self.mi[1])
+
+    @property
+    def nq(self) -> int:
+        """Configuration size: base position (3), quaternion w x y z (4), joints."""
+        return 7 + self.n_joints
+
+    @property
+    def nv(self) -> int:
+        """Velocity size: base [v_b; w] (6), joint rates."""
+        return 6 + self.n_joints
+
+    def arm_joints(self, a: int) -> slice:
+        """Joint indices (0-based, joints only) of arm ``a``."""
+        nb = self.n_joints
+        return slice(int(self.mi[4 + nb + a]), int(self.mi[5 + nb + a]))
+
+    def new_workspace(self) -> np.ndarray:
+        """A fresh scratch array (one per thread)."""
+        return np.zeros(L.ws_size(self.n_joints, self.n_arms))
+
+    def initial_configuration(self) -> np.ndarray:
+        """Base at the inertial origin, identity attitude, joints at ``system.q0``."""
+        q = np.zeros(self.nq)
+        q[3] = 1.0
+        q[7:] = self.system.q0
+        return q
+
+
+def _kernel_frames(system: System):
+    """Per link: (R_tree, p_tree, R_link, p_link, com_k, Icom_k); per arm: EE in kernel."""
+    links = []
+    ees = []
+    for arm in system.arms:
+        post_prev = np.asarray(arm.mount, dtype=float)
+        for link in arm.links:
+            pre, post = dh_split(arm.convention, link.dh.alpha, link.dh.a, link.dh.d, link.dh.theta)
+            A = post_prev @ pre
+            Rb, pb = post[:3, :3], post[:3, 3]
+            com_k = Rb @ np.asarray(link.com) + pb
+            I_k = Rb @ np.asarray(link.inertia) @ Rb.T
+            links.append([A[:3, :3], A[:3, 3], Rb, pb, float(link.mass), com_k, I_k])
+            post_prev = post
+        ees.append(post_prev @ np.asarray(arm.ee, dtype=float))
+    return links, ees
+
+
+def _kernel_poses(links, system: System, q: np.ndarray) -> list[np.ndarray]:
+    """Kernel-frame poses (base at identity) at joint angles ``q`` (numpy, compile time)."""
+    poses = []
+    k = 0
+    for arm in system.arms:
+        T = np.eye(4)
+        for _ in arm.links:
+            R_t, p_t = links[k][0], links[k][1]
+            T = T @ _hom(R_t, p_t) @ _hom(rot_z(q[k]), np.zeros(3))
+            poses.append(T)
+            k += 1
+    return poses
+
+
+def compile_system(
+    system: System, *, target: bool = True, target_pose: np.ndarray | None = None
+) -> CompiledModel:
+    """Pack ``system`` for the kernels.
+
+    Parameters
+    ----------
+    system : System
+        The description.
+    target : bool
+        Merge the system's target (if any) into arm 1's last body. With ``False`` the model
+        is the open tree of base and arms only.
+    target_pose : ndarray, shape (4, 4), optional
+        Target frame in the base frame at the initial configuration. Default: at the mean
+        of the end-effector origins with the base frame's attitude (paper Section 4: the
+        target starts between the two grippers, aligned with the inertial frame).
+    """
+    links, ees = _kernel_frames(system)
+    nb = len(links)
+    na = system.n_arms
+    mf = np.zeros(L.mf_size(nb, na))
+    mi = np.zeros(L.mi_size(nb, na), dtype=np.int64)
+    mi[0], mi[1] = nb, na
+    base = system.base
+    mf[0] = base.mass
+    mf[1:4] = base.com
+    mf[4:13] = np.asarray(base.inertia).ravel()
+    starts = [0]
+    for arm in system.arms:
+        starts.append(starts[-1] + len(arm.links))
+    for a in range(na):
+        for k in range(starts[a], starts[a + 1]):
+            mi[4 + k] = 0 if k == starts[a] else k  # parent body (1-based link k-1 -> k)
+    mi[4 + nb : 4 + nb + na + 1] = starts
+
+    poses = _kernel_poses(links, system, np.asarray(system.q0, dtype=float))
+    ee_poses = [poses[starts[a + 1] - 1] @ ees[a] for a in range(na)]
+    has_target = target and system.target is not None
+    if target_pose is None:
+        target_pose = np.eye(4)
+        target_pose[:3, 3] = np.mean([T[:3, 3] for T in ee_poses], axis=0)
+    grasps = np.array([np.linalg.inv(T) @ target_pose for T in ee_poses])
+
+    if has_target:
+        assert system.target is not None
+        tgt = system.target
+        last = starts[1] - 1
+        T_g = np.linalg.inv(poses[last]) @ target_pose  # target frame in arm 1's kernel frame
+        R_g, p_g = T_g[:3, :3], T_g[:3, 3]
+        c_t = R_g @ np.asarray(tgt.com) + p_g
+        I_t = R_g @ np.asarray(tgt.inertia) @ R_g.T
+        m, c, Ic = _merge_inertia(links[last][4], links[last][5], links[last][6], tgt.mass, c_t, I_t)
+        links[last][4:7] = [m, c, Ic]
+        o = L.target_offset(nb, na)
+        mf[o] = tgt.mass
+        mf[o + 1 : o + 4] = tgt.com
+        mf[o + 4 : o + 13] = np.asarray(tgt.inertia).ravel()
+        mf[o + 13 : o + 22] = R_g.ravel()
+        mf[o + 22 : o + 25] = p_g
+        mi[2] = 1
+
+    for k, (R_t, p_t, R_b, p_b, m, c, Ic) in enumerate(links):
+        o = L.link_offset(k)
+        mf[o + L.L_RTREE : o + L.L_RTREE + 9] = R_t.ravel()
+        mf[o + L.L_PTREE : o + L.L_PTREE + 3] = p_t
+        mf[o + L.L_MASS] = m
+        mf[o + L.L_COM : o + L.L_COM + 3] = c
+        mf[o + L.L_ICOM : o + L.L_ICOM + 9] = Ic.ravel()
+        mf[o + L.L_RLINK : o + L.L_RLINK + 9] = R_b.ravel()
+        mf[o + L.L_PLINK : o + L.L_PLINK + 3] = p_b
+    for a, T in enumerate(ees):
+        o = L.arm_offset(nb, a)
+        mf[o : o + 9] = T[:3, :3].ravel()
+        mf[o + 9 : o + 12] = T[:3, 3]
+    mf.setflags(write=False)
+    mi.setflags(write=False)
+    return CompiledModel(
+        system=system,
+        with_target=has_target,
+        mf=mf,
+        mi=mi,
+        grasps=grasps,
+        target_pose0=target_pose,
+        ws=np.zeros(L.ws_size(nb, na)),
+    )

@@ -1,0 +1,255 @@
+"""Compiled entry points: one call from Python per quantity, everything else inside numba.
+
+Each entry takes the packed model ``(mf, mi)``, the state, preallocated outputs and the
+scratch array ``ws``; it returns nothing or a success flag. The typed wrappers live in
+:mod:`.tree` and :mod:`.kinematics`.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .kernels import (
+    accelerations,
+    axes_and_inertias,
+    base_columns,
+    body_forces,
+    composite_inertias,
+    crba,
+    fk,
+    inertia_times,
+    ltl,
+    ltl_solve,
+    project_forces,
+    velocities,
+    views,
+)
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@njit(**_JIT)
+def prepare(mf, mi, q, ws):
+    """Forward kinematics, joint axes and world inertias; returns the views."""
+    vw = views(mi[0], mi[1], ws)
+    Rw, pw, S, Im, Ih, Ib = vw[0], vw[1], vw[2], vw[7], vw[8], vw[9]
+    fk(mf, mi, q, Rw, pw)
+    axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib)
+    return vw
+
+
+@njit(**_JIT)
+def mass_matrix_entry(mf, mi, q, out, ws):
+    """Mass matrix of the open tree into ``out`` (nv x nv)."""
+    vw = prepare(mf, mi, q, ws)
+    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
+    composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
+    crba(mi, q, S, Cm, Ch, Cb, out, sc)
+
+
+@njit(**_JIT)
+def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
+    """Generalized forces ``M a + C`` into ``out`` (RNEA)."""
+    vw = prepare(mf, mi, q, ws)
+    S, V, A, F, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[4], vw[5], vw[6], vw[7], vw[8], vw[9], vw[24]
+    velocities(mi, q, v, S, V, Ab)
+    accelerations(mi, q, a, S, Ab, A)
+    body_forces(mi, V, A, Im, Ih, Ib, F, sc)
+    project_forces(mi, q, S, F, out)
+
+
+@njit(**_JIT)
+def bias_entry(mf, mi, q, v, out, ws):
+    """Coriolis and centrifugal forces ``C(q, v)`` (RNEA with zero acceleration)."""
+    vw = prepare(mf, mi, q, ws)
+    S, V, F, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[5], vw[6], vw[7], vw[8], vw[9], vw[24]
+    velocities(mi, q, v, S, V, Ab)
+    body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
+    project_forces(mi, q, S, F, out)
+
+
+@njit(**_JIT)
+def tree_terms(mf, mi, q, v, vw):
+    """Mass matrix (in vw's M, factorised in place as L^T L) and bias (in vw's t1).
+
+    Returns False if the mass matrix is not positive definite.
+    """
+    S, V, F, Ab, Im, Ih, Ib = vw[2], vw[3], vw[5], vw[6], vw[7], vw[8], vw[9]
+    Cm, Ch, Cb, M, t1, sc = vw[10], vw[11], vw[12], vw[13], vw[14], vw[24]
+    velocities(mi, q, v, S, V, Ab)
+    body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
+    project_forces(mi, q, S, F, t1)
+    composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
+    crba(mi, q, S, Cm, Ch, Cb, M, sc)
+    return ltl(mi, M)
+
+
+@njit(**_JIT)
+def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
+    """Accelerations of the open tree under generalized forces ``tau`` (CRBA + LTL)."""
+    vw = prepare(mf, mi, q, ws)
+    if not tree_terms(mf, mi, q, v, vw):
+        return False
+    M, t1 = vw[13], vw[14]
+    for i in range(out.shape[0]):
+        out[i] = tau[i] - t1[i]
+    ltl_solve(mi, M, out)
+    return True
+
+
+@njit(**_JIT)
+def momentum_entry(mf, mi, q, v, out, ws):
+    """Total linear and angular momentum about the inertial origin, ``sum_k I_k V_k``."""
+    vw = prepare(mf, mi, q, ws)
+    S, V, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[6], vw[7], vw[8], vw[9], vw[24]
+    velocities(mi, q, v, S, V, Ab)
+    tmp = sc[0:6]
+    for i in range(6):
+        out[i] = 0.0
+    for b in range(mi[0] + 1):
+        inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
+        for i in range(6):
+            out[i] += tmp[i]
+
+
+@njit(**_JIT)
+def _chol6_solve(A, B, ncol):
+    """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
+    for j in range(6):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if d <= 0.0:
+            return False
+        d = d**0.5
+        A[j, j] = d
+        for i in range(j + 1, 6):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for c in range(ncol):
+        for i in range(6):
+            s = B[i, c]
+            for k in range(i):
+                s -= A[i, k] * B[k, c]
+            B[i, c] = s / A[i, i]
+        for i in range(5, -1, -1):
+            s = B[i, c]
+            for k in range(i + 1, 6):
+                s -= A[k, i] * B[k, c]
+            B[i, c] = s / A[i, i]
+    return True
+
+
+@njit(**_JIT)
+def momentum_matrices_into(mi, q, vw, H1, H2):
+    """``H1`` (6x6) and ``H2`` (6xn) of Eq. 1-7: momentum about O = H1 nu_b + H2 qd."""
+    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
+    composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
+    base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)
+    col = sc[12:18]
+    for k in range(mi[0]):
+        inertia_times(Cm[k + 1], Ch[k + 1], Cb[k + 1], S[k + 1], col)
+        for i in range(6):
+            H2[i, k] = col[i]
+
+
+@njit(**_JIT)
+def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
+    """Base Jacobian ``J_bm = -H1^-1 H2`` and GJM ``J_g = J_m + J_o J_bm`` (Eq. 8-9).
+
+    ``H1`` is destroyed. ``Jg`` stacks one 6-row block per arm: the end-effector twist
+    ``[v_e; w_e]`` (velocity of the end-effector origin, inertial frame).
+    Returns False if H1 is singular.
+    """
+    nb = mi[0]
+    na = mi[1]
+    Rw, pw, S, Cm, Ch, Cb = vw[0], vw[1], vw[2], vw[10], vw[11], vw[12]
+    momentum_matrices_into(mi, q, vw, H1, H2)
+    # H1 = C0 S0, so H1^-1 = S0^-1 C0^-1 with S0^-1 = [[E, -[p_b]x], [0, E]]
+    for i in range(6):
+        for k in range(nb):
+            Jbm[i, k] = -H2[i, k]
+    A = vw[24][18:54].reshape((6, 6))
+    for i in range(6):
+        for j in range(6):
+            A[i, j] = 0.0
+    # rebuild C0 as a 6x6 (linear-first) to factorise it
+    m, h, Ib0 = Cm[0], Ch[0], Cb[0]
+    A[0, 0] = m
+    A[1, 1] = m
+    A[2, 2] = m
+    # top-right: -[h]x ; bottom-left: [h]x
+    A[0, 4] = h[2]
+    A[0, 5] = -h[1]
+    A[1, 3] = -h[2]
+    A[1, 5] = h[0]
+    A[2, 3] = h[1]
+    A[2, 4] = -h[0]
+    for i in range(3):
+        for j in range(3):
+            A[i + 3, j] = A[j, i + 3]
+            A[i + 3, j + 3] = Ib0[i, j]
+    if not _chol6_solve(A, Jbm, nb):
+        return False
+    px, py, pz = q[0], q[1], q[2]
+    for k in range(nb):
+        wx, wy, wz = Jbm[3, k], Jbm[4, k], Jbm[5, k]
+        Jbm[0, k] -= py * wz - pz * wy
+        Jbm[1, k] -= pz * wx - px * wz
+        Jbm[2, k] -= px * wy - py * wx
+    for a in range(na):
+        last = mi[5 + nb + a]  # first link of the next arm = last link (0-based) + 1
+        o = 13 + 37 * nb + 12 * a
+        ex = pw[last, 0]
+        ey = pw[last, 1]
+        ez = pw[last, 2]
+        for j in range(3):
+            ex += Rw[last, 0, j] * mf[o + 9 + j]
+        for j in range(3):
+            ey += Rw[last, 1, j] * mf[o + 9 + j]
+        for j in range(3):
+            ez += Rw[last, 2, j] * mf[o + 9 + j]
+        rx, ry, rz = ex - px, ey - py, ez - pz
+        first = mi[4 + nb + a]
+        r0 = 6 * a
+        for k in range(nb):
+            wx, wy, wz = Jbm[3, k], Jbm[4, k], Jbm[5, k]
+            # J_o J_bm: [v_b + w x (p_e - p_b); w]
+            jx = Jbm[0, k] + wy * rz - wz * ry
+            jy = Jbm[1, k] + wz * rx - wx * rz
+            jz = Jbm[2, k] + wx * ry - wy * rx
+            if first <= k < last:
+                s = S[k + 1]
+                # J_m column: velocity at p_e of the joint twist: [s_v + s_w x p_e; s_w]
+                jx += s[0] + s[4] * ez - s[5] * ey
+                jy += s[1] + s[5] * ex - s[3] * ez
+                jz += s[2] + s[3] * ey - s[4] * ex
+                wx += s[3]
+                wy += s[4]
+                wz += s[5]
+            Jg[r0, k] = jx
+            Jg[r0 + 1, k] = jy
+            Jg[r0 + 2, k] = jz
+            Jg[r0 + 3, k] = wx
+            Jg[r0 + 4, k] = wy
+            Jg[r0 + 5, k] = wz
+    return True
+
+
+@njit(**_JIT)
+def gjm_entry(mf, mi, q, H1, H2, Jbm, Jg, ws):
+    """GJM from Python: see :func:`gjm_into`."""
+    vw = prepare(mf, mi, q, ws)
+    return gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg)
+
+
+@njit(**_JIT)
+def kinematics_entry(mf, mi, q, Rw_out, pw_out, S_out, ws):
+    """Kernel-frame poses and joint axes (world, at O) for the typed kinematics layer."""
+    vw = prepare(mf, mi, q, ws)
+    Rw, pw, S = vw[0], vw[1], vw[2]
+    Rw_out[:] = Rw
+    pw_out[:] = pw
+    S_out[:] = S

@@ -1,0 +1,455 @@
+"""Compiled kernels of the free-floating tree: kinematics, momentum, GJM, RNEA, CRBA, LTL.
+
+Everything here is numba ``nopython`` code on flat arrays (see :mod:`.layout`); nothing
+allocates: callers pass a scratch array ``ws`` from which :func:`views` carves the per-body
+buffers.
+
+Conventions
+-----------
+All spatial quantities are expressed in the inertial frame and referred to the inertial
+origin O (Featherstone's "ground coordinates"), linear part first:
+
+* motion  ``V = [v_O; w]`` -- ``v_O`` is the velocity of the body point at O, so the
+  velocity of a point p is ``v_O + w x p``;
+* force   ``F = [f; n_O]`` -- ``n_O`` is the moment about O;
+* a revolute joint of axis ``z`` through ``p`` has ``s = [p x z; z]``.
+
+In these coordinates velocities and accelerations propagate without transforms
+(``V_k = V_parent + s_k qd_k``), which is what makes the kernels short. The base's
+generalized velocity is ``nu_b = [v_b; w]``: the velocity of the base frame origin and the
+angular velocity, both in the inertial frame (paper Section 2, NOTES.md). Its acceleration
+``[dv_b/dt; dw/dt]`` is the classical one, so the base position integrates as ``p' = v_b``.
+
+A spatial inertia is kept as ``(m, h, Ib)`` with ``h = m c`` (c the CoM) and
+``Ib = I_c + m (|c|^2 E - c c^T)`` the rotational inertia about O:
+``I V = [m v - h x w; h x v + Ib w]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@njit(**_JIT)
+def views(nb, na, ws):
+    """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`)."""
+    n1 = nb + 1
+    nv = 6 + nb
+    nc = 6 * max(na - 1, 0)
+    o = 0
+    Rw = ws[o : o + 9 * n1].reshape((n1, 3, 3))
+    o += 9 * n1
+    pw = ws[o : o + 3 * n1].reshape((n1, 3))
+    o += 3 * n1
+    S = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    V = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    A = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    F = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    Ab = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    Im = ws[o : o + n1]
+    o += n1
+    Ih = ws[o : o + 3 * n1].reshape((n1, 3))
+    o += 3 * n1
+    Ib = ws[o : o + 9 * n1].reshape((n1, 3, 3))
+    o += 9 * n1
+    Cm = ws[o : o + n1]
+    o += n1
+    Ch = ws[o : o + 3 * n1].reshape((n1, 3))
+    o += 3 * n1
+    Cb = ws[o : o + 9 * n1].reshape((n1, 3, 3))
+    o += 9 * n1
+    M = ws[o : o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    t1 = ws[o : o + nv]
+    o += nv
+    t2 = ws[o : o + nv]
+    o += nv
+    t3 = ws[o : o + nv]
+    o += nv
+    t4 = ws[o : o + nv]
+    o += nv
+    Jc = ws[o : o + nc * nv].reshape((nc, nv))
+    o += nc * nv
+    Y = ws[o : o + nc * nv].reshape((nc, nv))
+    o += nc * nv
+    Sc = ws[o : o + nc * nc].reshape((nc, nc))
+    o += nc * nc
+    l1 = ws[o : o + nc]
+    o += nc
+    l2 = ws[o : o + nc]
+    o += nc
+    l3 = ws[o : o + nc]
+    o += nc
+    sc = ws[o : o + 64]
+    return Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M, t1, t2, t3, t4, Jc, Y, Sc, l1, l2, l3, sc
+
+
+@njit(**_JIT)
+def quat_to_rot(qw, qx, qy, qz, R):
+    """Rotation matrix of the quaternion (w, x, y, z), normalised on the fly, into ``R``."""
+    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+    R[0, 0] = 1.0 - s * (qy * qy + qz * qz)
+    R[0, 1] = s * (qx * qy - qw * qz)
+    R[0, 2] = s * (qx * qz + qw * qy)
+    R[1, 0] = s * (qx * qy + qw * qz)
+    R[1, 1] = 1.0 - s * (qx * qx + qz * qz)
+    R[1, 2] = s * (qy * qz - qw * qx)
+    R[2, 0] = s * (qx * qz - qw * qy)
+    R[2, 1] = s * (qy * qz + qw * qx)
+    R[2, 2] = 1.0 - s * (qx * qx + qy * qy)
+
+
+@njit(**_JIT)
+def fk(mf, mi, q, Rw, pw):
+    """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
+    nb = mi[0]
+    quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
+    pw[0, 0] = q[0]
+    pw[0, 1] = q[1]
+    pw[0, 2] = q[2]
+    for k in range(nb):
+        par = mi[4 + k]
+        o = 13 + 37 * k
+        c = math.cos(q[7 + k])
+        s = math.sin(q[7 + k])
+        for i in range(3):
+            r0 = Rw[par, i, 0]
+            r1 = Rw[par, i, 1]
+            r2 = Rw[par, i, 2]
+            j0 = r0 * mf[o] + r1 * mf[o + 3] + r2 * mf[o + 6]
+            j1 = r0 * mf[o + 1] + r1 * mf[o + 4] + r2 * mf[o + 7]
+            j2 = r0 * mf[o + 2] + r1 * mf[o + 5] + r2 * mf[o + 8]
+            Rw[k + 1, i, 0] = c * j0 + s * j1
+            Rw[k + 1, i, 1] = c * j1 - s * j0
+            Rw[k + 1, i, 2] = j2
+            pw[k + 1, i] = pw[par, i] + r0 * mf[o + 9] + r1 * mf[o + 10] + r2 * mf[o + 11]
+
+
+@njit(**_JIT)
+def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
+    """Joint motion subspaces ``S[k]`` (row 0 unused) and world spatial inertias."""
+    nb = mi[0]
+    for b in range(nb + 1):
+        o = 0 if b == 0 else 13 + 37 * (b - 1) + 12
+        m = mf[o]
+        R = Rw[b]
+        cx = pw[b, 0] + R[0, 0] * mf[o + 1] + R[0, 1] * mf[o + 2] + R[0, 2] * mf[o + 3]
+        cy = pw[b, 1] + R[1, 0] * mf[o + 1] + R[1, 1] * mf[o + 2] + R[1, 2] * mf[o + 3]
+        cz = pw[b, 2] + R[2, 0] * mf[o + 1] + R[2, 1] * mf[o + 2] + R[2, 2] * mf[o + 3]
+        Im[b] = m
+        Ih[b, 0] = m * cx
+        Ih[b, 1] = m * cy
+        Ih[b, 2] = m * cz
+        cc = cx * cx + cy * cy + cz * cz
+        c3 = (cx, cy, cz)
+        for i in range(3):
+            # T = Icom R^T, column-wise through R's rows
+            for j in range(i, 3):
+                acc = 0.0
+                for a in range(3):
+                    ra = R[i, 0] * mf[o + 4 + a] + R[i, 1] * mf[o + 7 + a] + R[i, 2] * mf[o + 10 + a]
+                    acc += ra * R[j, a]
+                acc -= m * c3[i] * c3[j]
+                if i == j:
+                    acc += m * cc
+                Ib[b, i, j] = acc
+                Ib[b, j, i] = acc
+        if b > 0:
+            zx = R[0, 2]
+            zy = R[1, 2]
+            zz = R[2, 2]
+            px = pw[b, 0]
+            py = pw[b, 1]
+            pz = pw[b, 2]
+            S[b, 0] = py * zz - pz * zy
+            S[b, 1] = pz * zx - px * zz
+            S[b, 2] = px * zy - py * zx
+            S[b, 3] = zx
+            S[b, 4] = zy
+            S[b, 5] = zz
+
+
+@njit(**_JIT)
+def inertia_times(m, h, Ib, X, out):
+    """``out = I X`` for the spatial inertia ``(m, h, Ib)`` and a motion vector ``X``."""
+    vx, vy, vz, wx, wy, wz = X[0], X[1], X[2], X[3], X[4], X[5]
+    hx, hy, hz = h[0], h[1], h[2]
+    out[0] = m * vx - (hy * wz - hz * wy)
+    out[1] = m * vy - (hz * wx - hx * wz)
+    out[2] = m * vz - (hx * wy - hy * wx)
+    out[3] = hy * vz - hz * vy + Ib[0, 0] * wx + Ib[0, 1] * wy + Ib[0, 2] * wz
+    out[4] = hz * vx - hx * vz + Ib[1, 0] * wx + Ib[1, 1] * wy + Ib[1, 2] * wz
+    out[5] = hx * vy - hy * vx + Ib[2, 0] * wx + Ib[2, 1] * wy + Ib[2, 2] * wz
+
+
+@njit(**_JIT)
+def base_motion(q, v, V0):
+    """Spatial velocity at O of the base from ``nu_b = [v_b; w]``: ``[v_b + p_b x w; w]``."""
+    px, py, pz = q[0], q[1], q[2]
+    wx, wy, wz = v[3], v[4], v[5]
+    V0[0] = v[0] + py * wz - pz * wy
+    V0[1] = v[1] + pz * wx - px * wz
+    V0[2] = v[2] + px * wy - py * wx
+    V0[3] = wx
+    V0[4] = wy
+    V0[5] = wz
+
+
+@njit(**_JIT)
+def velocities(mi, q, v, S, V, Ab):
+    """Body spatial velocities ``V`` and velocity-product accelerations ``Ab``.
+
+    ``Ab[k]`` is the spatial acceleration of body k when every generalized acceleration is
+    zero: ``Ab_0 = [v_b x w; 0]`` (the derivative of the base map) and
+    ``Ab_k = Ab_parent + (V_parent x s_k) qd_k``.
+    """
+    nb = mi[0]
+    base_motion(q, v, V[0])
+    vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
+    Ab[0, 0] = vy * wz - vz * wy
+    Ab[0, 1] = vz * wx - vx * wz
+    Ab[0, 2] = vx * wy - vy * wx
+    Ab[0, 3] = 0.0
+    Ab[0, 4] = 0.0
+    Ab[0, 5] = 0.0
+    for k in range(nb):
+        par = mi[4 + k]
+        b = k + 1
+        qd = v[6 + k]
+        Vp = V[par]
+        s = S[b]
+        for i in range(6):
+            V[b, i] = Vp[i] + s[i] * qd
+        # crm(Vp) s: [w x s_v + v x s_w; w x s_w]
+        pvx, pvy, pvz, pwx, pwy, pwz = Vp[0], Vp[1], Vp[2], Vp[3], Vp[4], Vp[5]
+        a0 = pwy * s[2] - pwz * s[1] + pvy * s[5] - pvz * s[4]
+        a1 = pwz * s[0] - pwx * s[2] + pvz * s[3] - pvx * s[5]
+        a2 = pwx * s[1] - pwy * s[0] + pvx * s[4] - pvy * s[3]
+        a3 = pwy * s[5] - pwz * s[4]
+        a4 = pwz * s[3] - pwx * s[5]
+        a5 = pwx * s[4] - pwy * s[3]
+        Ab[b, 0] = Ab[par, 0] + a0 * qd
+        Ab[b, 1] = Ab[par, 1] + a1 * qd
+        Ab[b, 2] = Ab[par, 2] + a2 * qd
+        Ab[b, 3] = Ab[par, 3] + a3 * qd
+        Ab[b, 4] = Ab[par, 4] + a4 * qd
+        Ab[b, 5] = Ab[par, 5] + a5 * qd
+
+
+@njit(**_JIT)
+def accelerations(mi, q, a, S, Ab, A):
+    """Body spatial accelerations for generalized accelerations ``a`` (velocity terms in Ab)."""
+    nb = mi[0]
+    base_motion(q, a, A[0])
+    for i in range(6):
+        A[0, i] += Ab[0, i]
+    for k in range(nb):
+        par = mi[4 + k]
+        b = k + 1
+        for i in range(6):
+            A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
+
+
+@njit(**_JIT)
+def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
+    """Newton-Euler force on each body: ``F = I A + V x* (I V)`` (world coordinates)."""
+    nb = mi[0]
+    tmp = sc[0:6]
+    for b in range(nb + 1):
+        inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
+        inertia_times(Im[b], Ih[b], Ib[b], A[b], F[b])
+        vx, vy, vz, wx, wy, wz = V[b, 0], V[b, 1], V[b, 2], V[b, 3], V[b, 4], V[b, 5]
+        fx, fy, fz, nx, ny, nz = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
+        # crf(V) h: [w x f; w x n + v x f]
+        F[b, 0] += wy * fz - wz * fy
+        F[b, 1] += wz * fx - wx * fz
+        F[b, 2] += wx * fy - wy * fx
+        F[b, 3] += wy * nz - wz * ny + vy * fz - vz * fy
+        F[b, 4] += wz * nx - wx * nz + vz * fx - vx * fz
+        F[b, 5] += wx * ny - wy * nx + vx * fy - vy * fx
+
+
+@njit(**_JIT)
+def project_forces(mi, q, S, F, tau):
+    """Accumulate body forces towards the root and project them on the joints.
+
+    ``tau_k = s_k . F_k`` (subtree force); the base gets the force and the moment about the
+    base origin, ``S0^T F_0 = [f; n_O - p_b x f]``. ``F`` is overwritten by subtree sums.
+    """
+    nb = mi[0]
+    for k in range(nb - 1, -1, -1):
+        b = k + 1
+        par = mi[4 + k]
+        acc = 0.0
+        for i in range(6):
+            acc += S[b, i] * F[b, i]
+            F[par, i] += F[b, i]
+        tau[6 + k] = acc
+    px, py, pz = q[0], q[1], q[2]
+    fx, fy, fz = F[0, 0], F[0, 1], F[0, 2]
+    tau[0] = fx
+    tau[1] = fy
+    tau[2] = fz
+    tau[3] = F[0, 3] - (py * fz - pz * fy)
+    tau[4] = F[0, 4] - (pz * fx - px * fz)
+    tau[5] = F[0, 5] - (px * fy - py * fx)
+
+
+@njit(**_JIT)
+def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
+    """Composite (subtree) inertias; ``C[0]`` is the whole system's."""
+    nb = mi[0]
+    for b in range(nb + 1):
+        Cm[b] = Im[b]
+        for i in range(3):
+            Ch[b, i] = Ih[b, i]
+            for j in range(3):
+                Cb[b, i, j] = Ib[b, i, j]
+    for k in range(nb - 1, -1, -1):
+        b = k + 1
+        par = mi[4 + k]
+        Cm[par] += Cm[b]
+        for i in range(3):
+            Ch[par, i] += Ch[b, i]
+            for j in range(3):
+                Cb[par, i, j] += Cb[b, i, j]
+
+
+@njit(**_JIT)
+def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
+    """``H1 = C_0 S0``: momentum about O per unit base velocity (6x6, column j = C_0 S0 e_j)."""
+    px, py, pz = q[0], q[1], q[2]
+    col = sc[0:6]
+    out = sc[6:12]
+    for j in range(6):
+        for i in range(6):
+            col[i] = 0.0
+        if j < 3:
+            col[j] = 1.0
+        else:
+            # S0 e_j = [p_b x e_j; e_j]
+            ex = 1.0 if j == 3 else 0.0
+            ey = 1.0 if j == 4 else 0.0
+            ez = 1.0 if j == 5 else 0.0
+            col[0] = py * ez - pz * ey
+            col[1] = pz * ex - px * ez
+            col[2] = px * ey - py * ex
+            col[3] = ex
+            col[4] = ey
+            col[5] = ez
+        inertia_times(Cm0, Ch0, Cb0, col, out)
+        for i in range(6):
+            H1[i, j] = out[i]
+
+
+@njit(**_JIT)
+def crba(mi, q, S, Cm, Ch, Cb, M, sc):
+    """Joint-space mass matrix of the free-floating tree by CRBA (composites given)."""
+    nb = mi[0]
+    px, py, pz = q[0], q[1], q[2]
+    nv = M.shape[0]
+    for i in range(nv):
+        for j in range(nv):
+            M[i, j] = 0.0
+    Fi = sc[12:18]
+    for k in range(nb):
+        b = k + 1
+        inertia_times(Cm[b], Ch[b], Cb[b], S[b], Fi)
+        acc = 0.0
+        for i in range(6):
+            acc += S[b, i] * Fi[i]
+        M[6 + k, 6 + k] = acc
+        j = mi[4 + k]
+        while j > 0:
+            acc = 0.0
+            for i in range(6):
+                acc += S[j, i] * Fi[i]
+            M[6 + k, 5 + j] = acc
+            M[5 + j, 6 + k] = acc
+            j = mi[4 + j - 1]
+        fx, fy, fz = Fi[0], Fi[1], Fi[2]
+        bcol = (
+            fx,
+            fy,
+            fz,
+            Fi[3] - (py * fz - pz * fy),
+            Fi[4] - (pz * fx - px * fz),
+            Fi[5] - (px * fy - py * fx),
+        )
+        for i in range(6):
+            M[i, 6 + k] = bcol[i]
+            M[6 + k, i] = bcol[i]
+    # base block: S0^T C0 S0, column by column
+    H1 = sc[18:54].reshape((6, 6))
+    base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)
+    for j in range(6):
+        fx, fy, fz = H1[0, j], H1[1, j], H1[2, j]
+        M[0, j] = fx
+        M[1, j] = fy
+        M[2, j] = fz
+        M[3, j] = H1[3, j] - (py * fz - pz * fy)
+        M[4, j] = H1[4, j] - (pz * fx - px * fz)
+        M[5, j] = H1[5, j] - (px * fy - py * fx)
+
+
+@njit(**_JIT)
+def dof_parent(mi, d):
+    """Parent of generalized coordinate ``d`` in the tree (-1 for the first base DOF)."""
+    if d < 6:
+        return d - 1
+    par = mi[4 + d - 6]
+    return 5 if par == 0 else 5 + par
+
+
+@njit(**_JIT)
+def ltl(mi, M):
+    """In-place sparse factorisation ``M = L^T L`` exploiting the tree (Featherstone 2005).
+
+    Returns False if the matrix is not positive definite.
+    """
+    n = M.shape[0]
+    for k in range(n - 1, -1, -1):
+        if M[k, k] <= 0.0:
+            return False
+        a = math.sqrt(M[k, k])
+        M[k, k] = a
+        i = dof_parent(mi, k)
+        while i >= 0:
+            M[k, i] /= a
+            i = dof_parent(mi, i)
+        i = dof_parent(mi, k)
+        while i >= 0:
+            j = i
+            lki = M[k, i]
+            while j >= 0:
+                M[i, j] -= lki * M[k, j]
+                j = dof_parent(mi, j)
+            i = dof_parent(mi, i)
+    return True
+
+
+@njit(**_JIT)
+def ltl_solve(mi, L, x):
+    """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        x[i] /= L[i, i]
+        j = dof_parent(mi, i)
+        while j >= 0:
+            x[j] -= L[i, j] * x[i]
+            j = dof_parent(mi, j)
+    for i in range(n):
+        j = dof_parent(mi, i)
+        while j >= 0:
+            x[i] -= L[i, j] * x[j]
+            j = dof_parent(mi, j)
+        x[i] /= L[i, i]

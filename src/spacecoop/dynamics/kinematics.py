@@ -1,0 +1,139 @@
+"""Kinematics of the free-floating system: poses, Jacobians, momentum and the GJM.
+
+Twists are ``[v; w]`` in the inertial frame, ``v`` the velocity of the frame's origin
+(paper Section 2, NOTES.md). See :mod:`.tree` for the state layout.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import entry
+from . import layout as L
+from .compiled import CompiledModel
+from .tree import _vec
+
+
+def skew(p: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``[p]x`` (``[p]x u = p x u``)."""
+    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
+def _kernel_state(model: CompiledModel, q: np.ndarray):
+    n1 = model.n_joints + 1
+    Rw = np.empty((n1, 3, 3))
+    pw = np.empty((n1, 3))
+    S = np.empty((n1, 6))
+    entry.kinematics_entry(model.mf, model.mi, _vec(q, model.nq, "q"), Rw, pw, S, model.ws)
+    return Rw, pw, S
+
+
+def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def _block(mf: np.ndarray, o: int) -> np.ndarray:
+    return _hom(mf[o : o + 9].reshape(3, 3), mf[o + 9 : o + 12])
+
+
+def base_pose(q: np.ndarray) -> np.ndarray:
+    """Base frame in the inertial frame (4x4)."""
+    Rw = np.empty((1, 3, 3))
+    entry.quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
+    return _hom(Rw[0], np.asarray(q[:3]))
+
+
+def link_poses(model: CompiledModel, q: np.ndarray) -> np.ndarray:
+    """DH frame of every link in the inertial frame, shape (n, 4, 4), arm 1 first."""
+    Rw, pw, _ = _kernel_state(model, q)
+    out = np.empty((model.n_joints, 4, 4))
+    for k in range(model.n_joints):
+        o = L.link_offset(k) + L.L_RLINK
+        out[k] = _hom(Rw[k + 1], pw[k + 1]) @ _block(model.mf, o)
+    return out
+
+
+def _ee_from(model: CompiledModel, Rw: np.ndarray, pw: np.ndarray) -> np.ndarray:
+    out = np.empty((model.n_arms, 4, 4))
+    for a in range(model.n_arms):
+        last = model.arm_joints(a).stop
+        out[a] = _hom(Rw[last], pw[last]) @ _block(model.mf, L.arm_offset(model.n_joints, a))
+    return out
+
+
+def end_effector_poses(model: CompiledModel, q: np.ndarray) -> np.ndarray:
+    """End-effector frames in the inertial frame, shape (m, 4, 4)."""
+    Rw, pw, _ = _kernel_state(model, q)
+    return _ee_from(model, Rw, pw)
+
+
+def target_pose(model: CompiledModel, q: np.ndarray) -> np.ndarray:
+    """Target frame in the inertial frame from arm 1's grasp (4x4)."""
+    return end_effector_poses(model, q)[0] @ model.grasps[0]
+
+
+def jacobians(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-arm end-effector Jacobians ``J_o`` (m, 6, 6) and ``J_m`` (m, 6, n).
+
+    The end-effector twist of arm a is ``V_e = J_o[a] nu_b + J_m[a] theta_dot`` (Eq. 8).
+    """
+    Rw, pw, S = _kernel_state(model, q)
+    ee = _ee_from(model, Rw, pw)
+    n = model.n_joints
+    Jo = np.zeros((model.n_arms, 6, 6))
+    Jm = np.zeros((model.n_arms, 6, n))
+    for a in range(model.n_arms):
+        pe = ee[a, :3, 3]
+        Jo[a] = np.eye(6)
+        Jo[a, :3, 3:] = -skew(pe - q[:3])
+        for k in range(model.arm_joints(a).start, model.arm_joints(a).stop):
+            s = S[k + 1]
+            Jm[a, :3, k] = s[:3] + np.cross(s[3:], pe)
+            Jm[a, 3:, k] = s[3:]
+    return Jo, Jm
+
+
+def momentum(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Total momentum ``[P; L_O]``: linear, then angular about the inertial origin."""
+    out = np.empty(6)
+    entry.momentum_entry(
+        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, model.ws
+    )
+    return out
+
+
+def gjm(model: CompiledModel, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Momentum matrices and generalized Jacobian, Eq. 1-9, in one compiled call.
+
+    Returns
+    -------
+    dict
+        ``H1`` (6, 6) and ``H2`` (6, n): momentum about the inertial origin is
+        ``H1 nu_b + H2 theta_dot`` (Eq. 7); ``Jbm`` (6, n) ``= -H1^-1 H2``, the base twist
+        under zero momentum; ``Jg`` (6m, n) ``= J_m - J_o H1^-1 H2``, stacked per arm
+        (Eq. 9). J_bm does not depend on the reference point of the angular momentum, so
+        taking it about the inertial origin (rather than the system CoM) changes nothing.
+    """
+    n = model.n_joints
+    H1 = np.empty((6, 6))
+    H2 = np.empty((6, n))
+    Jbm = np.empty((6, n))
+    Jg = np.empty((6 * model.n_arms, n))
+    ok = entry.gjm_entry(model.mf, model.mi, _vec(q, model.nq, "q"), H1, H2, Jbm, Jg, model.ws)
+    if not ok:
+        raise np.linalg.LinAlgError("the system's composite inertia is singular")
+    return {"H1": H1, "H2": H2, "Jbm": Jbm, "Jg": Jg}
+
+
+def momentum_matrices(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``H1`` (6x6) and ``H2`` (6xn) with momentum ``= H1 nu_b + H2 theta_dot`` (Eq. 7)."""
+    out = gjm(model, q)
+    return out["H1"], out["H2"]
+
+
+def generalized_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
+    """GJM ``J_g`` (6m x n), Eq. 9: end-effector twists ``= J_g theta_dot`` at zero momentum."""
+    return gjm(model, q)["Jg"]
