@@ -1,0 +1,460 @@
+"""Immutable, validated description of a free-floating multi-arm space robot.
+
+All quantities are SI (m, rad, kg, kg m^2). Every class is a frozen dataclass whose array
+fields are float64, read-only copies of what was passed in; construction validates the data
+and raises :class:`ValidationError` (a :class:`ValueError`) naming the field, the expected
+form and the value given.
+
+Equality is exact: two records are equal when all their numbers are bit-identical (negative
+zeros are normalised to ``+0.0`` on construction, so ``-0.0`` and ``0.0`` compare equal).
+Records are hashable and can be used as cache keys.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Self, cast
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["CONVENTIONS", "Arm", "Base", "DHRow", "Link", "System", "Target"]
+__all__ += ["ValidationError", "rigid_transform"]
+
+#: DH conventions understood by :class:`Arm`.
+CONVENTIONS: tuple[str, ...] = ("modified", "standard")
+
+_SYM_RTOL = 1e-9  # asymmetry allowed in an inertia tensor, relative to its Frobenius norm
+_TRIANGLE_RTOL = 1e-9  # slack in the triangle inequality, relative to the trace
+_ROT_TOL = 1e-9  # orthonormality and determinant tolerance of rotation blocks
+
+
+class ValidationError(ValueError):
+    """Invalid model data.
+
+    Parameters
+    ----------
+    owner : str
+        What was being built, e.g. ``"Link"`` or ``"Arm 'left'"``.
+    detail : str
+        What is wrong, naming the field, the expected form and the value given.
+    """
+
+    def __init__(self, owner: str, detail: str) -> None:
+        super().__init__(f"{owner}: {detail}")
+        self.owner = owner
+        self.detail = detail
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _fmt(value: Any) -> str:
+    """Short text form of a value for error messages."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return repr(value)
+    if arr.ndim == 0:
+        return repr(float(arr))
+    return np.array2string(arr, precision=6, separator=", ", threshold=32)
+
+
+def _fmt_tuple(values: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in values) + ")"
+
+
+def _scalar(owner: str, name: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise ValidationError(owner, f"{name} must be a real number; got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(owner, f"{name} must be a real number; got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValidationError(owner, f"{name} must be finite; got {x!r}")
+    return x + 0.0  # -0.0 -> 0.0
+
+
+def _array(owner: str, name: str, value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """Validated float64 read-only copy of ``value`` with the given shape."""
+    try:
+        arr = np.array(value, dtype=np.float64)  # always a copy
+    except (TypeError, ValueError):
+        raise ValidationError(owner, f"{name} must be {what}; got {value!r}") from None
+    if arr.shape != shape:
+        raise ValidationError(owner, f"{name} must be {what}; got shape {arr.shape}: {_fmt(arr)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(owner, f"{name} must be finite; got {_fmt(arr)}")
+    arr = arr + 0.0  # -0.0 -> 0.0; a fresh array
+    arr.setflags(write=False)
+    return arr
+
+
+def _positive(owner: str, name: str, value: Any) -> float:
+    x = _scalar(owner, name, value)
+    if x <= 0.0:
+        raise ValidationError(owner, f"{name} must be > 0 kg; got {x!r}")
+    return x
+
+
+def _inertia(owner: str, name: str, value: Any) -> np.ndarray:
+    """Validated inertia tensor: symmetric, positive definite, physically realisable."""
+    inertia = _array(owner, name, value, (3, 3), "a (3, 3) array in kg m^2")
+    scale = float(np.linalg.norm(inertia))
+    asym = float(np.linalg.norm(inertia - inertia.T))
+    if asym > _SYM_RTOL * scale:
+        raise ValidationError(
+            owner,
+            f"{name} must be symmetric (|I - I^T| <= {_SYM_RTOL:g} |I|); "
+            f"got |I - I^T| / |I| = {asym / scale:.3g}: {_fmt(inertia)}",
+        )
+    eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    if eig[0] <= 0.0:
+        raise ValidationError(
+            owner, f"{name} must be positive definite; eigenvalues {_fmt_tuple(eig)}"
+        )
+    if eig[2] > eig[0] + eig[1] + _TRIANGLE_RTOL * float(eig.sum()):
+        raise ValidationError(
+            owner,
+            f"{name} must satisfy the triangle inequality of principal moments "
+            f"(each <= sum of the other two); eigenvalues {_fmt_tuple(eig)}",
+        )
+    return inertia
+
+
+def _transform(owner: str, name: str, value: Any) -> np.ndarray:
+    """Validated (4, 4) rigid homogeneous transform."""
+    what = "a (4, 4) rigid transform"
+    mat = _array(owner, name, value, (4, 4), what)
+    if not np.array_equal(mat[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValidationError(
+            owner, f"{name} must be {what} with last row [0, 0, 0, 1]; got {_fmt(mat[3])}"
+        )
+    _check_rotation(owner, f"{name} rotation block", mat[:3, :3])
+    return mat
+
+
+def _check_rotation(owner: str, name: str, rot: np.ndarray) -> None:
+    err = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
+    if err > _ROT_TOL:
+        raise ValidationError(
+            owner,
+            f"{name} must be orthonormal (max |R^T R - I| <= {_ROT_TOL:g}); "
+            f"got max error {err:.3g}: {_fmt(rot)}",
+        )
+    det = float(np.linalg.det(rot))
+    if abs(det - 1.0) > _ROT_TOL:
+        raise ValidationError(owner, f"{name} must have det +1 (proper rotation); got {det:.6g}")
+
+
+def _require(owner: str, name: str, value: Any, cls: type) -> None:
+    if not isinstance(value, cls):
+        raise TypeError(f"{owner}: {name} must be a {cls.__name__}; got {type(value).__name__}")
+
+
+def _name(owner: str, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise ValidationError(owner, f"name must be a non-empty string; got {value!r}")
+    return value
+
+
+def rigid_transform(
+    rotation: npt.ArrayLike | None = None, translation: npt.ArrayLike | None = None
+) -> np.ndarray:
+    """Build a (4, 4) homogeneous transform.
+
+    Parameters
+    ----------
+    rotation : array_like, shape (3, 3), optional
+        Proper rotation matrix (orthonormal within 1e-9, det +1). Identity if omitted.
+    translation : array_like, shape (3,), optional
+        Translation in m. Zero if omitted.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        A new, writable array ``[[R, t], [0, 0, 0, 1]]``.
+
+    Raises
+    ------
+    ValueError
+        If the rotation is not a proper rotation or a shape is wrong.
+    """
+    owner = "rigid_transform"
+    mat = np.eye(4)
+    if rotation is not None:
+        rot = _array(owner, "rotation", rotation, (3, 3), "a (3, 3) rotation matrix")
+        _check_rotation(owner, "rotation", rot)
+        mat[:3, :3] = rot
+    if translation is not None:
+        mat[:3, 3] = _array(owner, "translation", translation, (3,), "a (3,) vector in m")
+    return mat
+
+
+# --------------------------------------------------------------------------- records
+
+
+class _Record:
+    """Exact, hashable equality over dataclass fields (arrays compared bit for bit)."""
+
+    def _key(self) -> tuple[Any, ...]:
+        out: list[Any] = []
+        for f in dataclasses.fields(cast(Any, self)):
+            v = getattr(self, f.name)
+            out.append((v.shape, v.tobytes()) if isinstance(v, np.ndarray) else v)
+        return tuple(out)
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._key() == cast(_Record, other)._key()
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, self._key()))
+
+    def replace(self, **changes: Any) -> Self:
+        """Return a validated copy with the given fields replaced (``dataclasses.replace``)."""
+        return cast(Self, dataclasses.replace(cast(Any, self), **changes))
+
+
+@dataclass(frozen=True, eq=False)
+class DHRow(_Record):
+    """One row of a Denavit-Hartenberg table.
+
+    Parameters
+    ----------
+    alpha : float
+        Link twist in rad (modified DH: alpha_{k-1}; standard DH: alpha_k).
+    a : float
+        Link length in m (modified DH: a_{k-1}; standard DH: a_k).
+    d : float
+        Link offset in m.
+    theta : float, default 0.0
+        Joint angle offset in rad, added to the joint coordinate q.
+    """
+
+    alpha: float
+    a: float
+    d: float
+    theta: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "a", "d", "theta"):
+            object.__setattr__(self, name, _scalar("DHRow", name, getattr(self, name)))
+
+
+@dataclass(frozen=True, eq=False)
+class Link(_Record):
+    """A rigid link and the DH row that places its frame.
+
+    Parameters
+    ----------
+    dh : DHRow
+        Kinematic parameters of the joint driving this link.
+    mass : float
+        Mass in kg, > 0.
+    com : array_like, shape (3,)
+        Centre of mass in the link (DH) frame, m.
+    inertia : array_like, shape (3, 3)
+        Inertia tensor about the centre of mass, link-frame axes, kg m^2.
+    """
+
+    dh: DHRow
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+    def __post_init__(self) -> None:
+        _require("Link", "dh", self.dh, DHRow)
+        object.__setattr__(self, "mass", _positive("Link", "mass", self.mass))
+        object.__setattr__(self, "com", _array("Link", "com", self.com, (3,), "a (3,) vector in m"))
+        object.__setattr__(self, "inertia", _inertia("Link", "inertia", self.inertia))
+
+
+@dataclass(frozen=True, eq=False)
+class Arm(_Record):
+    """A serial manipulator mounted on the base.
+
+    Parameters
+    ----------
+    name : str
+        Unique, non-empty arm name.
+    links : sequence of Link
+        Links from the base to the tip; at least one. Stored as a tuple.
+    convention : {"modified", "standard"}, default "modified"
+        DH convention. Modified (Craig): ``T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d)``;
+        standard: ``T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha)``.
+    mount : array_like, shape (4, 4), default identity
+        Base frame -> arm root frame (the frame the first DH row is applied from).
+    ee : array_like, shape (4, 4), default identity
+        Last link frame -> end-effector frame.
+    q0 : array_like, shape (n_joints,), optional
+        Initial joint angles in rad; zeros if omitted.
+    """
+
+    name: str
+    links: tuple[Link, ...]
+    convention: str = "modified"
+    mount: np.ndarray = field(default_factory=lambda: np.eye(4))
+    ee: np.ndarray = field(default_factory=lambda: np.eye(4))
+    q0: np.ndarray = None  # type: ignore[assignment]  # None -> zeros(n_joints)
+
+    def __post_init__(self) -> None:
+        name = _name("Arm", self.name)
+        owner = f"Arm {name!r}"
+        links = tuple(self.links)
+        if not links:
+            raise ValidationError(owner, f"links must contain at least one Link; got {links!r}")
+        for k, link in enumerate(links):
+            _require(owner, f"links[{k}]", link, Link)
+        object.__setattr__(self, "links", links)
+        if self.convention not in CONVENTIONS:
+            allowed = ", ".join(repr(c) for c in CONVENTIONS)
+            raise ValidationError(
+                owner, f"convention must be one of {allowed}; got {self.convention!r}"
+            )
+        object.__setattr__(self, "mount", _transform(owner, "mount", self.mount))
+        object.__setattr__(self, "ee", _transform(owner, "ee", self.ee))
+        n = len(links)
+        q0 = np.zeros(n) if self.q0 is None else self.q0
+        what = f"a ({n},) array in rad (one angle per link)"
+        object.__setattr__(self, "q0", _array(owner, "q0", q0, (n,), what))
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints (= number of links)."""
+        return len(self.links)
+
+    @property
+    def mass(self) -> float:
+        """Total link mass in kg."""
+        return float(sum(link.mass for link in self.links))
+
+
+_BODY_DOC = """{title}
+
+    Parameters
+    ----------
+    mass : float
+        Mass in kg, > 0.
+    inertia : array_like, shape (3, 3)
+        Inertia tensor about the centre of mass, {frame}-frame axes, kg m^2.
+    com : array_like, shape (3,), default zeros
+        Centre of mass in the {frame} frame, m.
+    """
+
+
+@dataclass(frozen=True, eq=False)
+class _Body(_Record):
+    mass: float
+    inertia: np.ndarray
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        object.__setattr__(self, "mass", _positive(owner, "mass", self.mass))
+        object.__setattr__(self, "inertia", _inertia(owner, "inertia", self.inertia))
+        object.__setattr__(self, "com", _array(owner, "com", self.com, (3,), "a (3,) vector in m"))
+
+
+@dataclass(frozen=True, eq=False)
+class Base(_Body):
+    __doc__ = _BODY_DOC.format(title="The free-floating base (spacecraft body).", frame="base")
+
+
+@dataclass(frozen=True, eq=False)
+class Target(_Body):
+    __doc__ = _BODY_DOC.format(title="The grasped target (payload).", frame="target")
+
+
+@dataclass(frozen=True, eq=False)
+class System(_Record):
+    """A base carrying one or more arms, optionally grasping a common target.
+
+    Parameters
+    ----------
+    name : str
+        Non-empty system name.
+    base : Base
+        The free-floating base.
+    arms : sequence of Arm
+        At least one arm, names unique. Stored as a tuple; arm 1 first.
+    target : Target or None, default None
+        The grasped object, if any.
+    """
+
+    name: str
+    base: Base
+    arms: tuple[Arm, ...]
+    target: Target | None = None
+
+    def __post_init__(self) -> None:
+        owner = f"System {_name('System', self.name)!r}"
+        _require(owner, "base", self.base, Base)
+        arms = tuple(self.arms)
+        if not arms:
+            raise ValidationError(owner, f"arms must contain at least one Arm; got {arms!r}")
+        for k, arm in enumerate(arms):
+            _require(owner, f"arms[{k}]", arm, Arm)
+        names = [arm.name for arm in arms]
+        dups = sorted({n for n in names if names.count(n) > 1})
+        if dups:
+            raise ValidationError(owner, f"arm names must be unique; got duplicates {dups}")
+        object.__setattr__(self, "arms", arms)
+        if self.target is not None:
+            _require(owner, "target", self.target, Target)
+
+    @property
+    def n_arms(self) -> int:
+        """Number of arms."""
+        return len(self.arms)
+
+    @property
+    def n_joints(self) -> int:
+        """Total number of joints over all arms."""
+        return sum(arm.n_joints for arm in self.arms)
+
+    @property
+    def q0(self) -> np.ndarray:
+        """Initial joint angles of all arms, concatenated (arm 1 first); a new array."""
+        return np.concatenate([arm.q0 for arm in self.arms])
+
+    @property
+    def joint_slices(self) -> tuple[slice, ...]:
+        """Slice of each arm's joints in the concatenated joint vector."""
+        out: list[slice] = []
+        start = 0
+        for arm in self.arms:
+            out.append(slice(start, start + arm.n_joints))
+            start += arm.n_joints
+        return tuple(out)
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of base, all links and the target, kg."""
+        target = 0.0 if self.target is None else self.target.mass
+        return self.base.mass + sum(arm.mass for arm in self.arms) + target
+
+    def summary(self) -> str:
+        """Short human-readable multi-line description."""
+        lines = [
+            f"System {self.name!r}: {self.n_arms} arm(s), {self.n_joints} joints, "
+            f"total mass {self.total_mass:.6g} kg",
+            f"  base: {_body_text(self.base)}",
+        ]
+        for arm, sl in zip(self.arms, self.joint_slices, strict=True):
+            masses = ", ".join(f"{link.mass:.6g}" for link in arm.links)
+            lines.append(
+                f"  arm {arm.name!r}: {arm.n_joints} joints (q[{sl.start}:{sl.stop}], "
+                f"{arm.convention} DH), link masses ({masses}) kg, total {arm.mass:.6g} kg"
+            )
+        lines.append(f"  target: {'none' if self.target is None else _body_text(self.target)}")
+        return "\n".join(lines)
+
+
+def _body_text(b: _Body) -> str:
+    diag = _fmt_tuple(np.diag(b.inertia))
+    return f"mass {b.mass:.6g} kg, inertia diag {diag} kg m^2, CoM {_fmt_tuple(b.com)} m"
