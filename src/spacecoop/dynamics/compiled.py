@@ -81,6 +81,9 @@ class CompiledModel:
         Target frame in each end-effector frame (constant; identity rows when no target).
     target_pose0 : ndarray, shape (4, 4)
         Target frame in the inertial frame at the initial configuration.
+    clf : ndarray, shape (12 m,)
+        Loop closures: arm a's last kernel frame in arm 1's last kernel frame at the grasp
+        (rotation row-major, translation), read by the closed-chain kernels.
     """
 
     system: System
@@ -89,6 +92,7 @@ class CompiledModel:
     mi: np.ndarray
     grasps: np.ndarray
     target_pose0: np.ndarray
+    clf: np.ndarray
     ws: np.ndarray = field(repr=False, compare=False)
 
     @property
@@ -232,6 +236,13 @@ def compile_system(
         o = L.arm_offset(nb, a)
         mf[o : o + 9] = T[:3, :3].ravel()
         mf[o + 9 : o + 12] = T[:3, 3]
+    clf = np.zeros(12 * na)
+    T0inv = np.linalg.inv(poses[starts[1] - 1])
+    for a in range(na):
+        C = T0inv @ poses[starts[a + 1] - 1]
+        clf[12 * a : 12 * a + 9] = C[:3, :3].ravel()
+        clf[12 * a + 9 : 12 * a + 12] = C[:3, 3]
+    clf.setflags(write=False)
     mf.setflags(write=False)
     mi.setflags(write=False)
     return CompiledModel(
@@ -241,5 +252,6 @@ def compile_system(
         mi=mi,
         grasps=grasps,
         target_pose0=target_pose,
+        clf=clf,
         ws=np.zeros(L.ws_size(nb, na)),
     )

@@ -36,61 +36,42 @@ _JIT = {"cache": True, "nogil": True}
 
 @njit(**_JIT)
 def views(nb, na, ws):
-    """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`)."""
+    """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`).
+
+    Buffers of one shape are carved with a single reshape (each reshape costs ~20 ns in
+    numba, and this runs once per kernel call).
+    """
     n1 = nb + 1
     nv = 6 + nb
     nc = 6 * max(na - 1, 0)
     o = 0
-    Rw = ws[o : o + 9 * n1].reshape((n1, 3, 3))
+    B33 = ws[o : o + 27 * n1].reshape((3, n1, 3, 3))
+    o += 27 * n1
+    B6 = ws[o : o + 30 * n1].reshape((5, n1, 6))
+    o += 30 * n1
+    B3 = ws[o : o + 9 * n1].reshape((3, n1, 3))
     o += 9 * n1
-    pw = ws[o : o + 3 * n1].reshape((n1, 3))
-    o += 3 * n1
-    S = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    V = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    A = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    F = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    Ab = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    Im = ws[o : o + n1]
-    o += n1
-    Ih = ws[o : o + 3 * n1].reshape((n1, 3))
-    o += 3 * n1
-    Ib = ws[o : o + 9 * n1].reshape((n1, 3, 3))
-    o += 9 * n1
-    Cm = ws[o : o + n1]
-    o += n1
-    Ch = ws[o : o + 3 * n1].reshape((n1, 3))
-    o += 3 * n1
-    Cb = ws[o : o + 9 * n1].reshape((n1, 3, 3))
-    o += 9 * n1
+    B1 = ws[o : o + 2 * n1].reshape((2, n1))
+    o += 2 * n1
     M = ws[o : o + nv * nv].reshape((nv, nv))
     o += nv * nv
-    t1 = ws[o : o + nv]
-    o += nv
-    t2 = ws[o : o + nv]
-    o += nv
-    t3 = ws[o : o + nv]
-    o += nv
-    t4 = ws[o : o + nv]
-    o += nv
-    Jc = ws[o : o + nc * nv].reshape((nc, nv))
-    o += nc * nv
-    Y = ws[o : o + nc * nv].reshape((nc, nv))
-    o += nc * nv
+    T = ws[o : o + 4 * nv].reshape((4, nv))
+    o += 4 * nv
+    JY = ws[o : o + 2 * nc * nv].reshape((2, nc, nv))
+    o += 2 * nc * nv
     Sc = ws[o : o + nc * nc].reshape((nc, nc))
     o += nc * nc
-    l1 = ws[o : o + nc]
-    o += nc
-    l2 = ws[o : o + nc]
-    o += nc
-    l3 = ws[o : o + nc]
-    o += nc
+    Lc = ws[o : o + 3 * nc].reshape((3, nc))
+    o += 3 * nc
     sc = ws[o : o + 64]
-    return Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M, t1, t2, t3, t4, Jc, Y, Sc, l1, l2, l3, sc
+    Rw, Ib, Cb = B33[0], B33[1], B33[2]
+    S, V, A, F, Ab = B6[0], B6[1], B6[2], B6[3], B6[4]
+    pw, Ih, Ch = B3[0], B3[1], B3[2]
+    Im, Cm = B1[0], B1[1]
+    return (
+        Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M,
+        T[0], T[1], T[2], T[3], JY[0], JY[1], Sc, Lc[0], Lc[1], Lc[2], sc,
+    )  # fmt: skip
 
 
 @njit(**_JIT)
@@ -141,7 +122,7 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
     for b in range(nb + 1):
         o = 0 if b == 0 else 13 + 37 * (b - 1) + 12
         m = mf[o]
-        R = Rw[b]
+        R = Rw[b]  # noqa: N806
         cx = pw[b, 0] + R[0, 0] * mf[o + 1] + R[0, 1] * mf[o + 2] + R[0, 2] * mf[o + 3]
         cy = pw[b, 1] + R[1, 0] * mf[o + 1] + R[1, 1] * mf[o + 2] + R[1, 2] * mf[o + 3]
         cz = pw[b, 2] + R[2, 0] * mf[o + 1] + R[2, 1] * mf[o + 2] + R[2, 2] * mf[o + 3]
@@ -150,19 +131,31 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
         Ih[b, 1] = m * cy
         Ih[b, 2] = m * cz
         cc = cx * cx + cy * cy + cz * cz
-        c3 = (cx, cy, cz)
-        for i in range(3):
-            # T = Icom R^T, column-wise through R's rows
-            for j in range(i, 3):
-                acc = 0.0
-                for a in range(3):
-                    ra = R[i, 0] * mf[o + 4 + a] + R[i, 1] * mf[o + 7 + a] + R[i, 2] * mf[o + 10 + a]
-                    acc += ra * R[j, a]
-                acc -= m * c3[i] * c3[j]
-                if i == j:
-                    acc += m * cc
-                Ib[b, i, j] = acc
-                Ib[b, j, i] = acc
+        # Ib = R Icom R^T + m (|c|^2 E - c c^T); T = R Icom first (27 products), then T R^T
+        t00 = R[0, 0] * mf[o + 4] + R[0, 1] * mf[o + 7] + R[0, 2] * mf[o + 10]
+        t01 = R[0, 0] * mf[o + 5] + R[0, 1] * mf[o + 8] + R[0, 2] * mf[o + 11]
+        t02 = R[0, 0] * mf[o + 6] + R[0, 1] * mf[o + 9] + R[0, 2] * mf[o + 12]
+        t10 = R[1, 0] * mf[o + 4] + R[1, 1] * mf[o + 7] + R[1, 2] * mf[o + 10]
+        t11 = R[1, 0] * mf[o + 5] + R[1, 1] * mf[o + 8] + R[1, 2] * mf[o + 11]
+        t12 = R[1, 0] * mf[o + 6] + R[1, 1] * mf[o + 9] + R[1, 2] * mf[o + 12]
+        t20 = R[2, 0] * mf[o + 4] + R[2, 1] * mf[o + 7] + R[2, 2] * mf[o + 10]
+        t21 = R[2, 0] * mf[o + 5] + R[2, 1] * mf[o + 8] + R[2, 2] * mf[o + 11]
+        t22 = R[2, 0] * mf[o + 6] + R[2, 1] * mf[o + 9] + R[2, 2] * mf[o + 12]
+        i00 = t00 * R[0, 0] + t01 * R[0, 1] + t02 * R[0, 2] + m * (cc - cx * cx)
+        i11 = t10 * R[1, 0] + t11 * R[1, 1] + t12 * R[1, 2] + m * (cc - cy * cy)
+        i22 = t20 * R[2, 0] + t21 * R[2, 1] + t22 * R[2, 2] + m * (cc - cz * cz)
+        i01 = t00 * R[1, 0] + t01 * R[1, 1] + t02 * R[1, 2] - m * cx * cy
+        i02 = t00 * R[2, 0] + t01 * R[2, 1] + t02 * R[2, 2] - m * cx * cz
+        i12 = t10 * R[2, 0] + t11 * R[2, 1] + t12 * R[2, 2] - m * cy * cz
+        Ib[b, 0, 0] = i00
+        Ib[b, 1, 1] = i11
+        Ib[b, 2, 2] = i22
+        Ib[b, 0, 1] = i01
+        Ib[b, 1, 0] = i01
+        Ib[b, 0, 2] = i02
+        Ib[b, 2, 0] = i02
+        Ib[b, 1, 2] = i12
+        Ib[b, 2, 1] = i12
         if b > 0:
             zx = R[0, 2]
             zy = R[1, 2]

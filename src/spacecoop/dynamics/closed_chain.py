@@ -1,0 +1,118 @@
+"""Closed-chain dynamics of the target held by all arms: typed layer.
+
+See :mod:`.closed_chain_kernels` for the formulation (target merged into arm 1's last body,
+one 6-D loop per other grasp, Schur-complement KKT solve, Baumgarte stabilisation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .closed_chain_kernels import constrained_dynamics, grasp_wrenches, internal_force
+from .compiled import CompiledModel
+from .entry import prepare
+from .tree import _vec
+
+#: Default Baumgarte gains (alpha [1/s], beta [1/s]): critically damped constraint-error
+#: dynamics e'' + 2 alpha e' + beta^2 e = 0 with a 20 ms time constant, slow against the
+#: 1 ms step (RK4 stays far inside its stability region) and fast against the motion.
+BAUMGARTE = (50.0, 50.0)
+
+
+class ConstraintSingular(np.linalg.LinAlgError):
+    """The grasp constraints are dependent at this configuration (J_c M^-1 J_c^T singular)."""
+
+
+@dataclass(frozen=True)
+class ClosedChainState:
+    """Result of one closed-chain dynamics evaluation (SI, inertial frame).
+
+    Attributes
+    ----------
+    nu_dot : ndarray, shape (nv,)
+        Generalized accelerations ``[dv_b/dt; dw/dt; theta_ddot]``.
+    wrenches : ndarray, shape (m, 6)
+        Wrench each end effector applies to the target: force [N], moment about the
+        end-effector origin [N m].
+    internal : ndarray, shape (m, 6)
+        Internal part of ``wrenches`` (Eq. 17-19).
+    ee_positions : ndarray, shape (m, 3)
+        End-effector origins [m].
+    target_position : ndarray, shape (3,)
+        Target frame origin [m].
+    target_twist : ndarray, shape (6,)
+        ``[v of the target origin; w]``.
+    loop_forces : ndarray, shape (6 (m-1),)
+        Lagrange multipliers of the loops (force at the inertial origin on arm a's last body).
+    """
+
+    nu_dot: np.ndarray
+    wrenches: np.ndarray
+    internal: np.ndarray
+    ee_positions: np.ndarray
+    target_position: np.ndarray
+    target_twist: np.ndarray
+    loop_forces: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _closed_chain_entry(mf, mi, clf, q, v, tau, alpha, beta, ws, a, lam, W, WI, pe, pt, Vt):
+    vw = prepare(mf, mi, q, ws)
+    status = constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, a, lam)
+    if status != 0:
+        return status
+    grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt)
+    internal_force(W, pe, pt, WI)
+    return 0
+
+
+def closed_chain_dynamics(
+    model: CompiledModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    *,
+    baumgarte: tuple[float, float] = BAUMGARTE,
+) -> ClosedChainState:
+    """Accelerations and grasp wrenches of the closed chain under generalized forces ``tau``.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        Compiled with the target (``compile_system(system, target=True)``).
+    q, v : ndarray
+        State (see :mod:`.tree`); ``v`` should satisfy the loop constraints.
+    tau : ndarray, shape (nv,)
+        Generalized forces: base force and moment (zero for a free-floating base), then joint
+        torques.
+    baumgarte : (float, float)
+        Constraint stabilisation gains; (0, 0) gives the exact index-3 solution.
+
+    Raises
+    ------
+    ConstraintSingular
+        If the grasp constraints are singular at ``q``.
+    """
+    nv, m = model.nv, model.n_arms
+    a = np.empty(nv)
+    lam = np.zeros(6 * max(m - 1, 0))
+    W = np.empty((m, 6))
+    WI = np.empty((m, 6))
+    pe = np.empty((m, 3))
+    pt = np.empty(3)
+    Vt = np.empty(6)
+    status = _closed_chain_entry(
+        model.mf, model.mi, model.clf, _vec(q, model.nq, "q"), _vec(v, nv, "v"),
+        _vec(tau, nv, "tau"), float(baumgarte[0]), float(baumgarte[1]), model.ws,
+        a, lam, W, WI, pe, pt, Vt,
+    )  # fmt: skip
+    if status == 1:
+        raise np.linalg.LinAlgError("mass matrix is not positive definite")
+    if status == 2:
+        raise ConstraintSingular(
+            f"grasp constraints are singular at joint angles {np.round(q[7:], 6).tolist()} rad"
+        )
+    return ClosedChainState(a, W, WI, pe, pt, Vt, lam)

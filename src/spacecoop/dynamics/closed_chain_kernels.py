@@ -1,0 +1,300 @@
+"""Compiled closed-chain dynamics: the target held rigidly by every end effector.
+
+Formulation (paper Eq. 10-16, solved exactly rather than through the reduced Eq. 20-21):
+the target is merged into arm 1's last body (:mod:`.compiled`), and the grasp of every other
+arm a closes a 6-D loop: the spatial velocity of arm a's last body equals that of arm 1's
+last body, ``J_c nu = V_a - V_1 = 0``. In inertial-origin coordinates the base columns of
+``J_c`` cancel, so ``J_c`` holds only the two arms' joint axes. The constrained accelerations
+solve the KKT system by the Schur complement
+
+    M nu_dot = tau - C + J_c^T lam,   J_c nu_dot = gamma,
+    (J_c M^-1 J_c^T) lam = gamma - J_c M^-1 (tau - C),
+
+with ``M = L^T L`` from the tree factorisation. Constraint drift is stabilised by Baumgarte's
+method: ``gamma = -Jdot_c nu - 2 alpha (J_c nu) - beta^2 e`` with ``e`` the 6-D grasp pose
+error (first order, at the inertial origin). ``lam`` (per loop, a force at O) acts with +
+on arm a's chain and - on arm 1's (the target's) chain, so the wrench end effector a applies
+to the target is ``-lam_a``; arm 1's follows from the target's Newton-Euler equation.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .entry import tree_terms
+from .kernels import accelerations, inertia_times, ltl_solve
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@njit(**_JIT)
+def loop_error(mi, Rw, pw, clf, a, e):
+    """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e``.
+
+    ``clf[12 a : 12 a + 12]`` is arm a's last kernel frame in arm 1's last kernel frame at
+    the grasp (rotation row-major, then translation). Returns the position error norm [m].
+    """
+    nb = mi[0]
+    l0 = mi[5 + nb]
+    la = mi[5 + nb + a]
+    o = 12 * a
+    # desired pose of arm a's last frame: R_d = R_0 C_R, p_d = p_0 + R_0 C_p
+    ex = pw[la, 0] - pw[l0, 0]
+    ey = pw[la, 1] - pw[l0, 1]
+    ez = pw[la, 2] - pw[l0, 2]
+    for j in range(3):
+        ex -= Rw[l0, 0, j] * clf[o + 9 + j]
+        ey -= Rw[l0, 1, j] * clf[o + 9 + j]
+        ez -= Rw[l0, 2, j] * clf[o + 9 + j]
+    # rotation error R_a R_d^T; only its skew part is needed (small-angle vee)
+    r = e  # use the output as scratch for the six off-diagonal entries
+    idx = 0
+    for i in range(3):
+        for j in range(3):
+            if i == j:
+                continue
+            # (R_a R_d^T)[i, j] = sum_c R_a[i, c] R_d[j, c], R_d[j, c] = sum_k R_0[j, k] C[k, c]
+            acc = 0.0
+            for c in range(3):
+                rd = Rw[l0, j, 0] * clf[o + c] + Rw[l0, j, 1] * clf[o + 3 + c]
+                rd += Rw[l0, j, 2] * clf[o + 6 + c]
+                acc += Rw[la, i, c] * rd
+            r[idx] = acc
+            idx += 1
+    # order: (0,1) (0,2) (1,0) (1,2) (2,0) (2,1)
+    r01, r02, r10, r12, r20, r21 = r[0], r[1], r[2], r[3], r[4], r[5]
+    phx = 0.5 * (r21 - r12)
+    phy = 0.5 * (r02 - r20)
+    phz = 0.5 * (r10 - r01)
+    px, py, pz = pw[la, 0], pw[la, 1], pw[la, 2]
+    # point error at p_a -> spatial vector at O: [dp + p_a x dphi; dphi]
+    e[0] = ex + py * phz - pz * phy
+    e[1] = ey + pz * phx - px * phz
+    e[2] = ez + px * phy - py * phx
+    e[3] = phx
+    e[4] = phy
+    e[5] = phz
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@njit(**_JIT)
+def _dense_chol_solve(A, b):
+    """Solve ``A x = b`` in place (``A`` SPD, destroyed). Returns False if not SPD."""
+    n = A.shape[0]
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 1e-300:
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * b[k]
+        b[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * b[k]
+        b[i] = s / A[i, i]
+    return True
+
+
+@njit(**_JIT)
+def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
+    """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)).
+
+    ``vw`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
+    ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
+    constraint Jacobian is singular (the Schur complement is not positive definite).
+    """
+    nb = mi[0]
+    na = mi[1]
+    nv = 6 + nb
+    Rw, pw, S, V, Ab = vw[0], vw[1], vw[2], vw[3], vw[6]
+    M, t2 = vw[13], vw[15]
+    Jc, Y, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
+    sc = vw[24]
+    if not tree_terms(mf, mi, q, v, vw):
+        return 1
+    t1 = vw[14]
+    for i in range(nv):
+        out[i] = tau[i] - t1[i]
+    ltl_solve(mi, M, out)
+    if na < 2:
+        return 0
+    first0 = mi[4 + nb]
+    l0 = mi[5 + nb]
+    e = sc[0:6]
+    for a in range(1, na):
+        r0 = 6 * (a - 1)
+        la = mi[5 + nb + a]
+        firsta = mi[4 + nb + a]
+        for r in range(6):
+            for k in range(nv):
+                Jc[r0 + r, k] = 0.0
+            for k in range(firsta, la):
+                Jc[r0 + r, 6 + k] = S[k + 1, r]
+            for k in range(first0, l0):
+                Jc[r0 + r, 6 + k] = -S[k + 1, r]
+        loop_error(mi, Rw, pw, clf, a, e)
+        for r in range(6):
+            vrel = V[la, r] - V[l0, r]
+            l1[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
+    nc = 6 * (na - 1)
+    for r in range(nc):
+        for k in range(nv):
+            Y[r, k] = Jc[r, k]
+        ltl_solve(mi, M, Y[r])
+        acc = 0.0
+        for k in range(nv):
+            acc += Jc[r, k] * out[k]
+        l1[r] -= acc
+    for r in range(nc):
+        for c in range(r + 1):
+            acc = 0.0
+            for k in range(6, nv):
+                acc += Jc[r, k] * Y[c, k]
+            Sc[r, c] = acc
+            Sc[c, r] = acc
+    if not _dense_chol_solve(Sc, l1):
+        return 2
+    for r in range(nc):
+        lam[r] = l1[r]
+        for k in range(nv):
+            out[k] += Y[r, k] * l1[r]
+    for i in range(nv):
+        t2[i] = out[i]
+    return 0
+
+
+@njit(**_JIT)
+def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
+    """Wrench each end effector applies to the target, about its origin, inertial frame.
+
+    Call right after :func:`constrained_dynamics` (same ``vw``) with its ``a`` and ``lam``.
+    Fills ``W`` (m, 6) [force; moment about the EE origin], ``pe`` (m, 3) the EE origins,
+    ``pt`` (3) the target origin and ``Vt`` (6) the target twist [v of its origin; w].
+    """
+    nb = mi[0]
+    na = mi[1]
+    Rw, pw, S, V, A, Ab, sc = vw[0], vw[1], vw[2], vw[3], vw[4], vw[6], vw[24]
+    accelerations(mi, q, a, S, Ab, A)
+    l0 = mi[5 + nb]
+    for arm in range(na):
+        la = mi[5 + nb + arm]
+        o = 13 + 37 * nb + 12 * arm
+        for i in range(3):
+            acc = pw[la, i]
+            for j in range(3):
+                acc += Rw[la, i, j] * mf[o + 9 + j]
+            pe[arm, i] = acc
+    # target Newton-Euler at O: sum of EE wrenches = I_t A_t + V_t x* (I_t V_t)
+    ot = 13 + 37 * nb + 12 * na
+    mt = mf[ot]
+    for i in range(6):
+        W[0, i] = 0.0
+    for i in range(3):
+        acc = pw[l0, i]
+        for j in range(3):
+            acc += Rw[l0, i, j] * mf[ot + 22 + j]
+        pt[i] = acc
+    for i in range(3):
+        Vt[i] = V[l0, i]
+        Vt[3 + i] = V[l0, 3 + i]
+    wx, wy, wz = V[l0, 3], V[l0, 4], V[l0, 5]
+    Vt[0] += wy * pt[2] - wz * pt[1]
+    Vt[1] += wz * pt[0] - wx * pt[2]
+    Vt[2] += wx * pt[1] - wy * pt[0]
+    if mi[2] == 1 and mt > 0.0:
+        h = sc[6:9]
+        Ibt = sc[9:18].reshape((3, 3))
+        Rt = sc[18:27].reshape((3, 3))
+        # target attitude R_t = R_l0 R_g, CoM c = p_t + R_t com
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += Rw[l0, i, k] * mf[ot + 13 + 3 * k + j]
+                Rt[i, j] = acc
+        cx = pt[0] + Rt[0, 0] * mf[ot + 1] + Rt[0, 1] * mf[ot + 2] + Rt[0, 2] * mf[ot + 3]
+        cy = pt[1] + Rt[1, 0] * mf[ot + 1] + Rt[1, 1] * mf[ot + 2] + Rt[1, 2] * mf[ot + 3]
+        cz = pt[2] + Rt[2, 0] * mf[ot + 1] + Rt[2, 1] * mf[ot + 2] + Rt[2, 2] * mf[ot + 3]
+        c = (cx, cy, cz)
+        cc = cx * cx + cy * cy + cz * cz
+        h[0] = mt * cx
+        h[1] = mt * cy
+        h[2] = mt * cz
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    for m in range(3):
+                        acc += Rt[i, k] * mf[ot + 4 + 3 * k + m] * Rt[j, m]
+                acc -= mt * c[i] * c[j]
+                if i == j:
+                    acc += mt * cc
+                Ibt[i, j] = acc
+        f1 = sc[27:33]
+        f2 = sc[33:39]
+        inertia_times(mt, h, Ibt, V[l0], f1)
+        inertia_times(mt, h, Ibt, A[l0], f2)
+        vx, vy, vz = V[l0, 0], V[l0, 1], V[l0, 2]
+        W[0, 0] = f2[0] + wy * f1[2] - wz * f1[1]
+        W[0, 1] = f2[1] + wz * f1[0] - wx * f1[2]
+        W[0, 2] = f2[2] + wx * f1[1] - wy * f1[0]
+        W[0, 3] = f2[3] + wy * f1[5] - wz * f1[4] + vy * f1[2] - vz * f1[1]
+        W[0, 4] = f2[4] + wz * f1[3] - wx * f1[5] + vz * f1[0] - vx * f1[2]
+        W[0, 5] = f2[5] + wx * f1[4] - wy * f1[3] + vx * f1[1] - vy * f1[0]
+    for arm in range(1, na):
+        r0 = 6 * (arm - 1)
+        for i in range(6):
+            W[arm, i] = -lam[r0 + i]
+            W[0, i] += lam[r0 + i]
+    # moments about O -> about each EE origin: n_e = n_O - p_e x f
+    for arm in range(na):
+        fx, fy, fz = W[arm, 0], W[arm, 1], W[arm, 2]
+        px, py, pz = pe[arm, 0], pe[arm, 1], pe[arm, 2]
+        W[arm, 3] -= py * fz - pz * fy
+        W[arm, 4] -= pz * fx - px * fz
+        W[arm, 5] -= px * fy - py * fx
+
+
+@njit(**_JIT)
+def internal_force(W, pe, pt, out):
+    """Internal component of the stacked EE wrenches, Eq. 17-19, into ``out`` (m, 6).
+
+    With ``Xi = blockdiag(Theta)``, ``Theta = [[0, E], [E, 0]]``, every block satisfies
+    ``J_a^T Theta J_a = Theta``, so ``J_te^T Xi J_te = m Theta`` and the external part is
+    the equal share ``f_E,a = [F_t / m; (N_t - r_a x F_t) / m]`` of the net wrench
+    ``(F_t, N_t)`` about the target origin (``r_a = p_a - p_t``); ``f_I = f - f_E``.
+    """
+    na = W.shape[0]
+    Fx = Fy = Fz = Nx = Ny = Nz = 0.0
+    for a in range(na):
+        rx, ry, rz = pe[a, 0] - pt[0], pe[a, 1] - pt[1], pe[a, 2] - pt[2]
+        fx, fy, fz = W[a, 0], W[a, 1], W[a, 2]
+        Fx += fx
+        Fy += fy
+        Fz += fz
+        Nx += W[a, 3] + ry * fz - rz * fy
+        Ny += W[a, 4] + rz * fx - rx * fz
+        Nz += W[a, 5] + rx * fy - ry * fx
+    inv = 1.0 / na
+    for a in range(na):
+        rx, ry, rz = pe[a, 0] - pt[0], pe[a, 1] - pt[1], pe[a, 2] - pt[2]
+        out[a, 0] = W[a, 0] - Fx * inv
+        out[a, 1] = W[a, 1] - Fy * inv
+        out[a, 2] = W[a, 2] - Fz * inv
+        out[a, 3] = W[a, 3] - (Nx - (ry * Fz - rz * Fy)) * inv
+        out[a, 4] = W[a, 4] - (Ny - (rz * Fx - rx * Fz)) * inv
+        out[a, 5] = W[a, 5] - (Nz - (rx * Fy - ry * Fx)) * inv
