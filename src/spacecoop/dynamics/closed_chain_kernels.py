@@ -131,6 +131,8 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
         out[i] = tau[i] - t1[i]
     ltl_solve(mi, M, out)
     if na < 2:
+        for i in range(nv):
+            t2[i] = out[i]
         return 0
     first0 = mi[4 + nb]
     l0 = mi[5 + nb]

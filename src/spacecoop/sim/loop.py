@@ -1,0 +1,201 @@
+"""``simulate``: run a controller on a plant and return a :class:`SimulationResult`."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from .. import __version__
+from ..control.base import CompiledLaw, Controller, Measurement, config_of
+from ..control.kernels import KIND_GIVEN
+from . import kernels as K
+from .plant import Plant
+from .result import SimulationResult
+
+INTEGRATORS = {"rk4": 0, "heun": 1}
+_REASONS = {
+    K.BAD_TORQUE: "the controller returned a non-finite torque",
+    K.BLOWUP: "the state blew up (non-finite or beyond the plant's blow-up bound)",
+    K.LOOP_OPEN: "a grasp loop opened beyond the plant's loop tolerance",
+    K.SINGULAR: "the grasp constraints became singular (J_c M^-1 J_c^T not invertible)",
+    K.NOT_PD: "the mass matrix is not positive definite",
+    9: "unknown compiled control law",
+}
+
+
+class SimulationDiverged(RuntimeError):
+    """The run stopped early; ``result`` holds every sample up to the last good one."""
+
+    def __init__(self, message: str, result: SimulationResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def _steps(duration: float, dt: float, name: str) -> int:
+    n = duration / dt
+    if not (np.isfinite(n) and n >= 1 and abs(n - round(n)) < 1e-9 * max(1.0, n)):
+        raise ValueError(f"{name}: duration {duration} s must be a positive whole number of {dt} s")
+    return int(round(n))
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    *,
+    duration: float,
+    dt_control: float = 1e-3,
+    dt_integrator: float | None = None,
+    integrator: str = "rk4",
+    x0: np.ndarray | None = None,
+    config: dict[str, Any] | None = None,
+    compiled: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> SimulationResult:
+    """Simulate ``controller`` on ``plant`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+        Any object implementing the protocol; built-in ones with ``compiled`` run entirely in
+        compiled code (unless ``compiled=False``).
+    duration : float
+        Simulated time [s], a whole number of control periods.
+    dt_control : float
+        Control period [s]: the torque is held constant (zero-order hold) over it.
+    dt_integrator : float, optional
+        Integrator step [s]; ``dt_control`` divided by a whole number. Default ``dt_control``.
+    integrator : {"rk4", "heun"}
+        Classic 4th-order Runge-Kutta, or Heun's 2nd-order method (half the cost per step).
+    x0 : ndarray, optional
+        Initial state ``[q; nu]``; default: the plant's initial configuration at rest.
+    config : dict, optional
+        Extra run configuration stored (as TOML) in the result.
+    progress : callable, optional
+        Called with the fraction done, about every 2 % of the run.
+
+    Raises
+    ------
+    SimulationDiverged
+        If the run stops early; its ``result`` holds the samples computed so far.
+    """
+    model = plant.model
+    n_steps = _steps(duration, dt_control, "simulate")
+    dt_int = dt_control if dt_integrator is None else dt_integrator
+    n_sub = _steps(dt_control, dt_int, "dt_control")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}; got {integrator!r}")
+    x = model.initial_configuration() if x0 is None else np.array(x0, dtype=float)
+    if x.shape == (model.nq,):
+        x = np.concatenate([x, np.zeros(model.nv)])
+    if x.shape != (model.nq + model.nv,):
+        raise ValueError(f"x0 must have shape ({model.nq + model.nv},); got {x.shape}")
+    t = np.arange(n_steps) * dt_control
+    law: CompiledLaw | None = None
+    if compiled and hasattr(controller, "compiled"):
+        law = controller.compiled(model, dt_control, t)
+    else:
+        controller.reset(model, dt_control)
+    n, m = model.n_joints, model.n_arms
+    log = law.log if law is not None else {}
+    res = SimulationResult.allocate(
+        n_steps, n, m, controller_shapes={k: s for k, (_, s, _) in log.items()}
+    )
+    X = np.zeros((n_steps, x.size))
+    W = np.zeros((n_steps, m, 6))
+    WI = np.zeros((n_steps, m, 6))
+    LOG = np.zeros((n_steps, law.log_size if law is not None else 0))
+    fk_, fp = plant.friction.pack(n)
+    amp, dw, dph = plant.disturbance.pack(n)
+    alpha, beta = plant.baumgarte
+    ws = model.new_workspace()
+    t_wall = time.perf_counter()
+
+    def run(k0: int, count: int, lw: CompiledLaw) -> tuple[int, int]:
+        sl = slice(k0, k0 + count)
+        cm = lw.model
+        return K.run(
+            model.mf, model.mi, model.clf, x, k0 * dt_control, dt_control, n_sub, count,
+            INTEGRATORS[integrator], alpha, beta, fk_, fp, amp, dw, dph,
+            lw.kind, cm.mf, cm.mi, cm.clf, lw.params, lw.state, lw.ref[sl],
+            plant.loop_tolerance, plant.blowup, ws, cm.ws,
+            res.t[sl], X[sl], res.tau[sl], W[sl], WI[sl], res.target_position[sl],
+            res.target_quaternion[sl], res.target_twist[sl], res.momentum[sl],
+            res.loop_closure[sl], LOG[sl],
+        )  # fmt: skip
+
+    done, status = 0, K.OK
+    if law is not None:
+        chunk = max(1, n_steps // 50) if progress else n_steps
+        while done < n_steps and status == K.OK:
+            count = min(chunk, n_steps - done)
+            k, status = run(done, count, law)
+            done += k
+            if progress:
+                progress(done / n_steps)
+    else:
+        given = CompiledLaw(KIND_GIVEN, model, np.zeros(n), np.zeros(1), np.zeros((n_steps, 1)))
+        nq = model.nq
+        for k0 in range(n_steps):
+            meas = Measurement(
+                t=k0 * dt_control, q=x[7:nq].copy(), qd=x[nq + 6 :].copy(),
+                base_position=x[:3].copy(), base_quaternion=x[3:7].copy(),
+                base_twist=x[nq : nq + 6].copy(), wrenches=W[max(k0 - 1, 0)].copy(),
+            )  # fmt: skip
+            given.params[:] = np.asarray(controller.step(meas), dtype=float)
+            k, status = run(k0, 1, given)
+            done += k
+            if status != K.OK:
+                break
+            if progress and k0 % max(1, n_steps // 50) == 0:
+                progress(done / n_steps)
+    wall = time.perf_counter() - t_wall
+    _fill(res, X[:done], W[:done], WI[:done], LOG[:done], log, model, done)
+    cfg = {
+        "spacecoop_version": __version__,
+        "plant": plant.config(),
+        "controller": config_of(controller),
+        "run": {"duration_s": duration, "control_period_s": dt_control,
+                "integrator_step_s": dt_int, "integrator": integrator},
+    }  # fmt: skip
+    if config:
+        cfg.update(config)
+    fields: dict[str, Any] = {
+        "config": tomli_w.dumps(_clean(cfg)),
+        "meta": {"version": __version__, "wall_time_s": wall, "samples": done},
+        "units": {f"controller/{k}": u for k, (_, _, u) in log.items()},
+    }
+    if status != K.OK:
+        msg = f"{_REASONS.get(status, 'failed')} at t = {done * dt_control:.6g} s"
+        part = dataclasses.replace(res.truncated(done), status="diverged", message=msg, **fields)
+        raise SimulationDiverged(msg, part)
+    return dataclasses.replace(res, **fields)
+
+
+def _fill(res, X, W, WI, LOG, log, model, done) -> None:
+    nq = model.nq
+    res.base_position[:done] = X[:, :3]
+    res.base_quaternion[:done] = X[:, 3:7]
+    res.base_twist[:done] = X[:, nq : nq + 6]
+    res.q[:done] = X[:, 7:nq]
+    res.qd[:done] = X[:, nq + 6 :]
+    res.ee_wrench[:done] = W
+    res.internal_force[:done] = WI.reshape(done, -1)
+    for name, (o, shape, _) in log.items():
+        size = int(np.prod(shape))
+        res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
+
+
+def _clean(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {str(k): _clean(v) for k, v in d.items() if v is not None}
+    if isinstance(d, (list, tuple)):
+        return [_clean(v) for v in d]
+    if isinstance(d, np.generic):
+        return d.item()
+    return d
