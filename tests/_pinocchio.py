@@ -41,8 +41,9 @@ def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray |
     model.gravity = pin.Motion.Zero()  # free-floating in orbit: no gravity
     b = system.base
     base_id = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
-    model.appendBodyToJoint(base_id, pin.Inertia(b.mass, np.array(b.com), np.array(b.inertia)),
-                            pin.SE3.Identity())
+    model.appendBodyToJoint(
+        base_id, pin.Inertia(b.mass, np.array(b.com), np.array(b.inertia)), pin.SE3.Identity()
+    )
     link_frames, ee_frames, last_joints = [], [], []
     for arm in system.arms:
         parent = base_id
@@ -51,7 +52,9 @@ def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray |
             dh = link.dh
             if arm.convention == "modified":
                 # T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d): joint frame = Rx Tx Rz(theta) Tz(d)
-                placement = prev_post * _rx(dh.alpha) * _t(dh.a, 0, 0) * _rz(dh.theta) * _t(0, 0, dh.d)
+                placement = (
+                    prev_post * _rx(dh.alpha) * _t(dh.a, 0, 0) * _rz(dh.theta) * _t(0, 0, dh.d)
+                )
                 post = pin.SE3.Identity()
             else:
                 # T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha): joint frame = Rz(theta), then post
@@ -60,19 +63,26 @@ def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray |
             jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"{arm.name}_j{k + 1}")
             inertia = pin.Inertia(link.mass, np.array(link.com), np.array(link.inertia))
             model.appendBodyToJoint(jid, post.act(inertia), pin.SE3.Identity())
-            fid = model.addFrame(pin.Frame(f"{arm.name}_l{k + 1}", jid, post, pin.FrameType.OP_FRAME))
+            fid = model.addFrame(
+                pin.Frame(f"{arm.name}_l{k + 1}", jid, post, pin.FrameType.OP_FRAME)
+            )
             link_frames.append(fid)
             parent = jid
             prev_post = post
         ee = prev_post * _se3(arm.ee)
-        ee_frames.append(model.addFrame(pin.Frame(f"{arm.name}_ee", parent, ee, pin.FrameType.OP_FRAME)))
+        ee_frames.append(
+            model.addFrame(pin.Frame(f"{arm.name}_ee", parent, ee, pin.FrameType.OP_FRAME))
+        )
         last_joints.append(parent)
         if with_target and len(last_joints) == 1:
             t = system.target
             assert t is not None and target_in_ee1 is not None
             place = ee * _se3(target_in_ee1)
-            model.appendBodyToJoint(parent, place.act(pin.Inertia(t.mass, np.array(t.com), np.array(t.inertia))),
-                                    pin.SE3.Identity())
+            model.appendBodyToJoint(
+                parent,
+                place.act(pin.Inertia(t.mass, np.array(t.com), np.array(t.inertia))),
+                pin.SE3.Identity(),
+            )
     return model, link_frames, ee_frames, last_joints
 
 

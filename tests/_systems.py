@@ -62,8 +62,11 @@ def random_system(
                 q0=rng.uniform(-1.0, 1.0, size=n),
             )
         )
-    base = Base(mass=float(rng.uniform(50, 500)), inertia=random_inertia(rng, 20.0),
-                com=rng.uniform(-0.1, 0.1, size=3))
+    base = Base(
+        mass=float(rng.uniform(50, 500)),
+        inertia=random_inertia(rng, 20.0),
+        com=rng.uniform(-0.1, 0.1, size=3),
+    )
     tgt = Target(mass=2.5, inertia=random_inertia(rng, 0.1), com=rng.uniform(-0.05, 0.05, 3))
     return System(name="random", base=base, arms=tuple(arms), target=tgt if target else None)
 

@@ -15,12 +15,12 @@ Kinds
 
 from __future__ import annotations
 
-from numba import njit
+from .._jit import kernel
 
 KIND_GIVEN, KIND_ZERO, KIND_PD = -1, 0, 1
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def control_law(kind, cmf, cmi, cclf, cp, cs, k, t, dt, x, ref, wmeas, cws, tau, log):
     """Joint torques of law ``kind`` at sample ``k``; returns 0 or a nonzero error code."""
     n = tau.shape[0]

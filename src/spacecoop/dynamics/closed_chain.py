@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from .._jit import kernel
 from .closed_chain_kernels import constrained_dynamics, grasp_wrenches, internal_force
 from .compiled import CompiledModel
 from .entry import prepare
@@ -58,7 +58,7 @@ class ClosedChainState:
     loop_forces: np.ndarray
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def _closed_chain_entry(mf, mi, clf, q, v, tau, alpha, beta, ws, a, lam, W, WI, pe, pt, Vt):
     vw = prepare(mf, mi, q, ws)
     status = constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, a, lam)

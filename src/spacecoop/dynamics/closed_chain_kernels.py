@@ -21,15 +21,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from .._jit import kernel
 from .entry import tree_terms
 from .kernels import accelerations, inertia_times, ltl_solve
 
-_JIT = {"cache": True, "nogil": True}
 
-
-@njit(**_JIT)
+@kernel
 def loop_error(mi, Rw, pw, clf, a, e):
     """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e``.
 
@@ -79,7 +76,7 @@ def loop_error(mi, Rw, pw, clf, a, e):
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-@njit(**_JIT)
+@kernel
 def _dense_chol_solve(A, b):
     """Solve ``A x = b`` in place (``A`` SPD, destroyed). Returns False if not SPD."""
     n = A.shape[0]
@@ -109,7 +106,7 @@ def _dense_chol_solve(A, b):
     return True
 
 
-@njit(**_JIT)
+@kernel
 def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)).
 
@@ -179,7 +176,7 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     return 0
 
 
-@njit(**_JIT)
+@kernel
 def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     """Wrench each end effector applies to the target, about its origin, inertial frame.
 
@@ -271,7 +268,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
         W[arm, 5] -= px * fy - py * fx
 
 
-@njit(**_JIT)
+@kernel
 def internal_force(W, pe, pt, out):
     """Internal component of the stacked EE wrenches, Eq. 17-19, into ``out`` (m, 6).
 

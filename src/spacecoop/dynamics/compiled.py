@@ -28,7 +28,7 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+def _hom(R: np.ndarray, p: np.ndarray | list[float]) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = p
@@ -95,23 +95,20 @@ class CompiledModel:
     clf: np.ndarray
     ws: np.ndarray = field(repr=False, compare=False)
 
-    @property
-    def n_joints(self) -> int:
-        return int(self.mi[0])
+    # sizes are plain ints (read on every wrapper call; indexing ``mi`` costs ~0.2 us each)
+    n_joints: int = field(init=False)
+    n_arms: int = field(init=False)
+    nq: int = field(init=False)
+    nv: int = field(init=False)
 
-    @property
-    def n_arms(self) -> int:
-        return int(self.mi[1])
-
-    @property
-    def nq(self) -> int:
-        """Configuration size: base position (3), quaternion w x y z (4), joints."""
-        return 7 + self.n_joints
-
-    @property
-    def nv(self) -> int:
-        """Velocity size: base [v_b; w] (6), joint rates."""
-        return 6 + self.n_joints
+    def __post_init__(self) -> None:
+        nb, na = int(self.mi[0]), int(self.mi[1])
+        object.__setattr__(self, "n_joints", nb)
+        object.__setattr__(self, "n_arms", na)
+        # configuration: base position (3), quaternion w x y z (4), joints
+        object.__setattr__(self, "nq", 7 + nb)
+        # velocity: base [v_b; w] (6), joint rates
+        object.__setattr__(self, "nv", 6 + nb)
 
     def arm_joints(self, a: int) -> slice:
         """Joint indices (0-based, joints only) of arm ``a``."""
@@ -213,7 +210,9 @@ def compile_system(
         R_g, p_g = T_g[:3, :3], T_g[:3, 3]
         c_t = R_g @ np.asarray(tgt.com) + p_g
         I_t = R_g @ np.asarray(tgt.inertia) @ R_g.T
-        m, c, Ic = _merge_inertia(links[last][4], links[last][5], links[last][6], tgt.mass, c_t, I_t)
+        m, c, Ic = _merge_inertia(
+            links[last][4], links[last][5], links[last][6], tgt.mass, c_t, I_t
+        )
         links[last][4:7] = [m, c, Ic]
         o = L.target_offset(nb, na)
         mf[o] = tgt.mass

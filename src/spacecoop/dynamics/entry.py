@@ -7,8 +7,7 @@ scratch array ``ws``; it returns nothing or a success flag. The typed wrappers l
 
 from __future__ import annotations
 
-from numba import njit
-
+from .._jit import kernel
 from .kernels import (
     accelerations,
     axes_and_inertias,
@@ -25,10 +24,8 @@ from .kernels import (
     views,
 )
 
-_JIT = {"cache": True, "nogil": True}
 
-
-@njit(**_JIT)
+@kernel
 def prepare(mf, mi, q, ws):
     """Forward kinematics, joint axes and world inertias; returns the views."""
     vw = views(mi[0], mi[1], ws)
@@ -38,7 +35,7 @@ def prepare(mf, mi, q, ws):
     return vw
 
 
-@njit(**_JIT)
+@kernel
 def mass_matrix_entry(mf, mi, q, out, ws):
     """Mass matrix of the open tree into ``out`` (nv x nv)."""
     vw = prepare(mf, mi, q, ws)
@@ -47,7 +44,7 @@ def mass_matrix_entry(mf, mi, q, out, ws):
     crba(mi, q, S, Cm, Ch, Cb, out, sc)
 
 
-@njit(**_JIT)
+@kernel
 def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
     """Generalized forces ``M a + C`` into ``out`` (RNEA)."""
     vw = prepare(mf, mi, q, ws)
@@ -58,7 +55,7 @@ def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
     project_forces(mi, q, S, F, out)
 
 
-@njit(**_JIT)
+@kernel
 def bias_entry(mf, mi, q, v, out, ws):
     """Coriolis and centrifugal forces ``C(q, v)`` (RNEA with zero acceleration)."""
     vw = prepare(mf, mi, q, ws)
@@ -68,7 +65,7 @@ def bias_entry(mf, mi, q, v, out, ws):
     project_forces(mi, q, S, F, out)
 
 
-@njit(**_JIT)
+@kernel
 def tree_terms(mf, mi, q, v, vw):
     """Mass matrix (in vw's M, factorised in place as L^T L) and bias (in vw's t1).
 
@@ -84,7 +81,7 @@ def tree_terms(mf, mi, q, v, vw):
     return ltl(mi, M)
 
 
-@njit(**_JIT)
+@kernel
 def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
     """Accelerations of the open tree under generalized forces ``tau`` (CRBA + LTL)."""
     vw = prepare(mf, mi, q, ws)
@@ -97,7 +94,7 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
     return True
 
 
-@njit(**_JIT)
+@kernel
 def momentum_entry(mf, mi, q, v, out, ws):
     """Total linear and angular momentum about the inertial origin, ``sum_k I_k V_k``."""
     vw = prepare(mf, mi, q, ws)
@@ -112,7 +109,7 @@ def momentum_entry(mf, mi, q, v, out, ws):
             out[i] += tmp[i]
 
 
-@njit(**_JIT)
+@kernel
 def _chol6_solve(A, B, ncol):
     """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
     for j in range(6):
@@ -142,7 +139,7 @@ def _chol6_solve(A, B, ncol):
     return True
 
 
-@njit(**_JIT)
+@kernel
 def momentum_matrices_into(mi, q, vw, H1, H2):
     """``H1`` (6x6) and ``H2`` (6xn) of Eq. 1-7: momentum about O = H1 nu_b + H2 qd."""
     S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
@@ -155,7 +152,7 @@ def momentum_matrices_into(mi, q, vw, H1, H2):
             H2[i, k] = col[i]
 
 
-@njit(**_JIT)
+@kernel
 def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
     """Base Jacobian ``J_bm = -H1^-1 H2`` and GJM ``J_g = J_m + J_o J_bm`` (Eq. 8-9).
 
@@ -238,14 +235,14 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
     return True
 
 
-@njit(**_JIT)
+@kernel
 def gjm_entry(mf, mi, q, H1, H2, Jbm, Jg, ws):
     """GJM from Python: see :func:`gjm_into`."""
     vw = prepare(mf, mi, q, ws)
     return gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg)
 
 
-@njit(**_JIT)
+@kernel
 def kinematics_entry(mf, mi, q, Rw_out, pw_out, S_out, ws):
     """Kernel-frame poses and joint axes (world, at O) for the typed kinematics layer."""
     vw = prepare(mf, mi, q, ws)

@@ -29,12 +29,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
-_JIT = {"cache": True, "nogil": True}
+from .._jit import kernel
 
 
-@njit(**_JIT)
+@kernel
 def views(nb, na, ws):
     """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`).
 
@@ -74,7 +72,7 @@ def views(nb, na, ws):
     )  # fmt: skip
 
 
-@njit(**_JIT)
+@kernel
 def quat_to_rot(qw, qx, qy, qz, R):
     """Rotation matrix of the quaternion (w, x, y, z), normalised on the fly, into ``R``."""
     s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
@@ -89,7 +87,7 @@ def quat_to_rot(qw, qx, qy, qz, R):
     R[2, 2] = 1.0 - s * (qx * qx + qy * qy)
 
 
-@njit(**_JIT)
+@kernel
 def fk(mf, mi, q, Rw, pw):
     """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
     nb = mi[0]
@@ -115,7 +113,7 @@ def fk(mf, mi, q, Rw, pw):
             pw[k + 1, i] = pw[par, i] + r0 * mf[o + 9] + r1 * mf[o + 10] + r2 * mf[o + 11]
 
 
-@njit(**_JIT)
+@kernel
 def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
     """Joint motion subspaces ``S[k]`` (row 0 unused) and world spatial inertias."""
     nb = mi[0]
@@ -171,7 +169,7 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
             S[b, 5] = zz
 
 
-@njit(**_JIT)
+@kernel
 def inertia_times(m, h, Ib, X, out):
     """``out = I X`` for the spatial inertia ``(m, h, Ib)`` and a motion vector ``X``."""
     vx, vy, vz, wx, wy, wz = X[0], X[1], X[2], X[3], X[4], X[5]
@@ -184,7 +182,7 @@ def inertia_times(m, h, Ib, X, out):
     out[5] = hx * vy - hy * vx + Ib[2, 0] * wx + Ib[2, 1] * wy + Ib[2, 2] * wz
 
 
-@njit(**_JIT)
+@kernel
 def base_motion(q, v, V0):
     """Spatial velocity at O of the base from ``nu_b = [v_b; w]``: ``[v_b + p_b x w; w]``."""
     px, py, pz = q[0], q[1], q[2]
@@ -197,7 +195,7 @@ def base_motion(q, v, V0):
     V0[5] = wz
 
 
-@njit(**_JIT)
+@kernel
 def velocities(mi, q, v, S, V, Ab):
     """Body spatial velocities ``V`` and velocity-product accelerations ``Ab``.
 
@@ -238,7 +236,7 @@ def velocities(mi, q, v, S, V, Ab):
         Ab[b, 5] = Ab[par, 5] + a5 * qd
 
 
-@njit(**_JIT)
+@kernel
 def accelerations(mi, q, a, S, Ab, A):
     """Body spatial accelerations for generalized accelerations ``a`` (velocity terms in Ab)."""
     nb = mi[0]
@@ -252,7 +250,7 @@ def accelerations(mi, q, a, S, Ab, A):
             A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
 
 
-@njit(**_JIT)
+@kernel
 def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
     """Newton-Euler force on each body: ``F = I A + V x* (I V)`` (world coordinates)."""
     nb = mi[0]
@@ -271,7 +269,7 @@ def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
         F[b, 5] += wx * ny - wy * nx + vx * fy - vy * fx
 
 
-@njit(**_JIT)
+@kernel
 def project_forces(mi, q, S, F, tau):
     """Accumulate body forces towards the root and project them on the joints.
 
@@ -297,7 +295,7 @@ def project_forces(mi, q, S, F, tau):
     tau[5] = F[0, 5] - (px * fy - py * fx)
 
 
-@njit(**_JIT)
+@kernel
 def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
     """Composite (subtree) inertias; ``C[0]`` is the whole system's."""
     nb = mi[0]
@@ -317,7 +315,7 @@ def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
                 Cb[par, i, j] += Cb[b, i, j]
 
 
-@njit(**_JIT)
+@kernel
 def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
     """``H1 = C_0 S0``: momentum about O per unit base velocity (6x6, column j = C_0 S0 e_j)."""
     px, py, pz = q[0], q[1], q[2]
@@ -344,7 +342,7 @@ def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
             H1[i, j] = out[i]
 
 
-@njit(**_JIT)
+@kernel
 def crba(mi, q, S, Cm, Ch, Cb, M, sc):
     """Joint-space mass matrix of the free-floating tree by CRBA (composites given)."""
     nb = mi[0]
@@ -394,7 +392,7 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         M[5, j] = H1[5, j] - (px * fy - py * fx)
 
 
-@njit(**_JIT)
+@kernel
 def dof_parent(mi, d):
     """Parent of generalized coordinate ``d`` in the tree (-1 for the first base DOF)."""
     if d < 6:
@@ -403,7 +401,7 @@ def dof_parent(mi, d):
     return 5 if par == 0 else 5 + par
 
 
-@njit(**_JIT)
+@kernel
 def ltl(mi, M):
     """In-place sparse factorisation ``M = L^T L`` exploiting the tree (Featherstone 2005).
 
@@ -430,7 +428,7 @@ def ltl(mi, M):
     return True
 
 
-@njit(**_JIT)
+@kernel
 def ltl_solve(mi, L, x):
     """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
     n = L.shape[0]

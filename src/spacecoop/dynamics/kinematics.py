@@ -11,6 +11,7 @@ import numpy as np
 from . import entry
 from . import layout as L
 from .compiled import CompiledModel
+from .kernels import quat_to_rot
 from .tree import _vec
 
 
@@ -42,7 +43,7 @@ def _block(mf: np.ndarray, o: int) -> np.ndarray:
 def base_pose(q: np.ndarray) -> np.ndarray:
     """Base frame in the inertial frame (4x4)."""
     Rw = np.empty((1, 3, 3))
-    entry.quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
+    quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
     return _hom(Rw[0], np.asarray(q[:3]))
 
 

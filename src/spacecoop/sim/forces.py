@@ -14,7 +14,7 @@ import numpy as np
 FRICTION_NONE, FRICTION_LINEAR, FRICTION_STRIBECK = 0, 1, 2
 
 
-def _per_joint(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
+def _per_joint(value: float | tuple[float, ...] | np.ndarray, n: int, name: str) -> np.ndarray:
     a = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
     if not np.all(np.isfinite(a)) or np.any(a < 0):
         raise ValueError(f"{name} must be finite and >= 0 (scalar or one per joint); got {value!r}")

@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .._jit import kernel
 from ..control.kernels import control_law
 from ..dynamics.closed_chain_kernels import (
     constrained_dynamics,
@@ -22,12 +22,10 @@ from ..dynamics.closed_chain_kernels import (
 from ..dynamics.entry import prepare
 from ..dynamics.kernels import inertia_times, views
 
-_JIT = {"cache": True, "nogil": True}
-
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
 
 
-@njit(**_JIT)
+@kernel
 def friction_torque(kind, fp, qd, out):
     """``tau_f`` of Eq. 52a (kind 1) or 52b (kind 2) into ``out``; kind 0 gives zeros."""
     n = qd.shape[0]
@@ -43,7 +41,7 @@ def friction_torque(kind, fp, qd, out):
             out[j] = 0.0
 
 
-@njit(**_JIT)
+@kernel
 def disturbance_torque(t, amp, dw, dph, out):
     """``tau_d(t)`` of Eq. 53 into ``out``."""
     s = 0.0
@@ -53,7 +51,7 @@ def disturbance_torque(t, amp, dw, dph, out):
         out[j] = amp[j] * s
 
 
-@njit(**_JIT)
+@kernel
 def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, dx):
     """``dx = f(x)`` of the closed chain under joint torques ``tau``; returns a status code."""
     nb = mi[0]
@@ -92,28 +90,48 @@ def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, g
     return OK
 
 
-@njit(**_JIT)
+@kernel
 def rot_to_quat(R, out):
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0.0:
         s = 2.0 * math.sqrt(tr + 1.0)
-        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+        w, x, y, z = (
+            0.25 * s,
+            (R[2, 1] - R[1, 2]) / s,
+            (R[0, 2] - R[2, 0]) / s,
+            (R[1, 0] - R[0, 1]) / s,
+        )
     elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
         s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+        w, x, y, z = (
+            (R[2, 1] - R[1, 2]) / s,
+            0.25 * s,
+            (R[0, 1] + R[1, 0]) / s,
+            (R[0, 2] + R[2, 0]) / s,
+        )
     elif R[1, 1] > R[2, 2]:
         s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+        w, x, y, z = (
+            (R[0, 2] - R[2, 0]) / s,
+            (R[0, 1] + R[1, 0]) / s,
+            0.25 * s,
+            (R[1, 2] + R[2, 1]) / s,
+        )
     else:
         s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+        w, x, y, z = (
+            (R[1, 0] - R[0, 1]) / s,
+            (R[0, 2] + R[2, 0]) / s,
+            (R[1, 2] + R[2, 1]) / s,
+            0.25 * s,
+        )
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     out[0], out[1], out[2], out[3] = w, x, y, z
 
 
-@njit(**_JIT)
+@kernel
 def record(mf, mi, clf, x, lam, ws, W, WI, pt, qt, Vt, h, pe):
     """Outputs at a sample, from the derivative evaluation just done at ``x`` (same ``ws``).
 
@@ -153,36 +171,78 @@ def record(mf, mi, clf, x, lam, ws, W, WI, pt, qt, Vt, h, pe):
     return err
 
 
-@njit(**_JIT)
+@kernel
 def _axpy(out, x, h, k):
     for i in range(out.shape[0]):
         out[i] = x[i] + h * k[i]
 
 
-@njit(**_JIT)
-def step(mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K, xt, method):
+@kernel
+def step(
+    mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K, xt, method
+):
     """One integrator step of size ``h`` in place (``K``: (4, nx) stage buffer, ``K[0]``
     already holds f(x, t)). ``method`` 0: classic RK4; 1: Heun (explicit trapezoid, RK2).
     Renormalises the base quaternion. Returns a status code."""
     nx = x.shape[0]
     if method == 0:
         _axpy(xt, x, 0.5 * h, K[0])
-        s = derivative(mf, mi, clf, xt, t + 0.5 * h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[1])
+        s = derivative(
+            mf,
+            mi,
+            clf,
+            xt,
+            t + 0.5 * h,
+            tau,
+            alpha,
+            beta,
+            fk_,
+            fp,
+            amp,
+            dw,
+            dph,
+            ws,
+            gen,
+            lam,
+            K[1],
+        )
         if s != OK:
             return s
         _axpy(xt, x, 0.5 * h, K[1])
-        s = derivative(mf, mi, clf, xt, t + 0.5 * h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[2])
+        s = derivative(
+            mf,
+            mi,
+            clf,
+            xt,
+            t + 0.5 * h,
+            tau,
+            alpha,
+            beta,
+            fk_,
+            fp,
+            amp,
+            dw,
+            dph,
+            ws,
+            gen,
+            lam,
+            K[2],
+        )
         if s != OK:
             return s
         _axpy(xt, x, h, K[2])
-        s = derivative(mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[3])
+        s = derivative(
+            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[3]
+        )
         if s != OK:
             return s
         for i in range(nx):
             x[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
     else:
         _axpy(xt, x, h, K[0])
-        s = derivative(mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[1])
+        s = derivative(
+            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[1]
+        )
         if s != OK:
             return s
         for i in range(nx):
@@ -193,7 +253,7 @@ def step(mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen,
     return OK
 
 
-@njit(**_JIT)
+@kernel
 def run(
     mf, mi, clf, x, t0, dt, n_sub, n_steps, method, alpha, beta,
     fk_, fp, amp, dw, dph,
@@ -219,13 +279,17 @@ def run(
     h = dt / n_sub
     for k in range(n_steps):
         t = t0 + k * dt
-        s = control_law(ckind, cmf, cmi, cclf, cp, cs, k, t, dt, x, ref[k], W[max(k - 1, 0)], cws, tau, LOG[k])
+        s = control_law(
+            ckind, cmf, cmi, cclf, cp, cs, k, t, dt, x, ref[k], W[max(k - 1, 0)], cws, tau, LOG[k]
+        )
         if s != OK:
             return k, s
         for j in range(nb):
             if not math.isfinite(tau[j]):
                 return k, BAD_TORQUE
-        s = derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, Kst[0])
+        s = derivative(
+            mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, Kst[0]
+        )
         if s != OK:
             return k, s
         err = record(mf, mi, clf, x, lam, ws, W[k], WI[k], PT[k], QT[k], VT[k], H[k], pe)
@@ -239,10 +303,49 @@ def run(
             return k + 1, LOOP_OPEN
         for sub in range(n_sub):
             if sub > 0:
-                s = derivative(mf, mi, clf, x, t + sub * h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, Kst[0])
+                s = derivative(
+                    mf,
+                    mi,
+                    clf,
+                    x,
+                    t + sub * h,
+                    tau,
+                    alpha,
+                    beta,
+                    fk_,
+                    fp,
+                    amp,
+                    dw,
+                    dph,
+                    ws,
+                    gen,
+                    lam,
+                    Kst[0],
+                )
                 if s != OK:
                     return k + 1, s
-            s = step(mf, mi, clf, x, t + sub * h, h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, Kst, xt, method)
+            s = step(
+                mf,
+                mi,
+                clf,
+                x,
+                t + sub * h,
+                h,
+                tau,
+                alpha,
+                beta,
+                fk_,
+                fp,
+                amp,
+                dw,
+                dph,
+                ws,
+                gen,
+                lam,
+                Kst,
+                xt,
+                method,
+            )
             if s != OK:
                 return k + 1, s
         for i in range(nx):

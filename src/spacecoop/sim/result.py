@@ -59,16 +59,19 @@ _FIXED: tuple[tuple[str, str, tuple[str | int, ...], str, str], ...] = (
 #: Units of the fixed datasets, by HDF5 dataset path.
 UNITS: dict[str, str] = {path: unit for _, path, _, unit, _ in _FIXED}
 _GROUPS = {"reference": "reference signal", "controller": "controller internal"}
+_ASSIGNABLE = ("units", "config", "status", "message", "meta")
 
 
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
+@dataclasses.dataclass(eq=False, repr=False)
 class SimulationResult:
     """Time series of one simulation run, sampled at the control period.
 
-    K samples, n joints in total, m arms. Fields cannot be reassigned (use
-    :func:`dataclasses.replace`, e.g. to set ``status``), but the arrays are neither copied nor
-    made read-only, so the simulation loop may fill them in place (see :meth:`allocate`).
-    All vectors are in the inertial frame.
+    K samples, n joints in total, m arms. Frozen-ish: the arrays and the ``reference`` and
+    ``controller`` dicts cannot be rebound, but the arrays are neither copied nor made
+    read-only, so the simulation loop fills them in place (see :meth:`allocate`). ``units``,
+    ``config``, ``status``, ``message`` and ``meta`` may be assigned (and are then validated).
+    Construction raises ValueError naming the field if shapes are inconsistent (TypeError for
+    a wrong type; the fixed arrays must be float64 ndarrays). Vectors are in the inertial frame.
 
     Attributes
     ----------
@@ -78,10 +81,9 @@ class SimulationResult:
         Base frame origin [m] and attitude as a unit quaternion (w, x, y, z) [1].
     base_twist : ndarray, shape (K, 6)
         [velocity of the base frame origin (m/s); angular velocity (rad/s)].
-    q, qd : ndarray, shape (K, n)
-        Joint angles [rad] and rates [rad/s]; arm 1's joints first, each arm base to tip.
-    tau : ndarray, shape (K, n)
-        Joint torques [N m] applied over [t_k, t_k + h).
+    q, qd, tau : ndarray, shape (K, n)
+        Joint angles [rad], rates [rad/s] and torques [N m] (the torque applied over
+        [t_k, t_k + h)); arm 1's joints first, each arm base to tip.
     target_position, target_quaternion : ndarray, shape (K, 3) and (K, 4)
         Target frame origin [m] and attitude as a unit quaternion (w, x, y, z) [1].
     target_twist : ndarray, shape (K, 6)
@@ -99,9 +101,9 @@ class SimulationResult:
     controller : dict of str to ndarray, shape (K, ...)
         Controller internals, e.g. ``"s"`` (K, n), ``"r"`` (K, n, p), ``"tau_p"``.
     units : dict of str to str
-        Units of the ``reference`` and ``controller`` entries, keyed by dataset path
-        (``"reference/q"``, ``"controller/s"``); entries without one are saved with units
-        ``""``. Use ``"1"`` for dimensionless. Fixed fields have their units in :data:`UNITS`.
+        Units of ``reference``/``controller`` entries by name (a name in both gets the same),
+        non-empty (``"1"`` if dimensionless); entries without one are saved with units ``""``.
+        The fixed fields have their units in :data:`UNITS`.
     config : str
         The fully resolved run configuration as TOML text.
     status : {"ok", "diverged", "failed"}
@@ -110,13 +112,6 @@ class SimulationResult:
         Why the run stopped; empty if ``status == "ok"``.
     meta : dict of str to str, int or float
         Free metadata: software version, wall time [s], case name, ...
-
-    Raises
-    ------
-    ValueError
-        On inconsistent shapes (naming the field), bad names or units, non-TOML ``config``.
-    TypeError
-        On a wrong type (the fixed arrays must be float64 ndarrays).
     """
 
     t: NDArray[np.float64]
@@ -144,6 +139,19 @@ class SimulationResult:
     def __post_init__(self) -> None:
         self.validate()
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name not in self.__dict__:  # during __init__
+            return object.__setattr__(self, name, value)
+        if name not in _ASSIGNABLE:
+            raise AttributeError(f"{name} cannot be reassigned; fill its arrays in place")
+        old = self.__dict__[name]
+        object.__setattr__(self, name, value)
+        try:
+            self.validate()
+        except (TypeError, ValueError):
+            object.__setattr__(self, name, old)
+            raise
+
     def validate(self) -> None:
         """Check shapes and types (run on construction and before saving); see the class."""
         dims: dict[str, int] = {}
@@ -159,7 +167,7 @@ class SimulationResult:
                          for s in shape)  # fmt: skip
             if a.shape != want:
                 raise ValueError(f"{name} has shape {a.shape}, expected {spec} = {want}")
-        paths = set()
+        names = set()
         for group in _GROUPS:
             entries = getattr(self, group)
             if not isinstance(entries, dict):
@@ -170,17 +178,16 @@ class SimulationResult:
                 a = _check_array(f"{group}[{key!r}]", value, float64=False)
                 if a.ndim == 0 or a.shape[0] != dims["K"]:
                     raise ValueError(f"{group}[{key!r}] has shape {a.shape}, expected (K, ...)")
-                paths.add(f"{group}/{key}")
+                names.add(key)
         for key, unit in self.units.items():
-            if key not in paths:
+            if key not in names:
                 raise ValueError(f"units key {key!r} names no reference/controller entry")
             if not isinstance(unit, str) or not unit:
                 raise ValueError(f"units[{key!r}] must be a non-empty string, got {unit!r}")
-        for name in ("config", "status", "message"):
-            if not isinstance(getattr(self, name), str):
-                raise TypeError(f"{name} must be a str, got {type(getattr(self, name)).__name__}")
+        if not isinstance(self.message, str):
+            raise TypeError(f"message must be a str, got {type(self.message).__name__}")
         try:
-            tomllib.loads(self.config)
+            tomllib.loads(self.config)  # TypeError unless a str
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"config is not valid TOML: {exc}") from None
         if self.status not in STATUSES:
@@ -232,8 +239,8 @@ class SimulationResult:
         K, n, m : int
             Number of samples, joints and arms.
         controller_shapes, reference_shapes : mapping of str to tuple of int, optional
-            Shape of one sample of each entry; the array allocated is ``(K, *shape)``, so
-            ``{"s": (n,), "r": (n, p)}`` gives (K, n) and (K, n, p); ``()`` gives (K,).
+            Shape of one sample of each entry: ``{"s": (n,), "r": (n, p), "x": ()}`` allocates
+            (K, n), (K, n, p) and (K,).
         **fields
             Other fields by name (``units``, ``config``, ``status``, ``message``, ``meta``).
         """
@@ -286,8 +293,7 @@ class SimulationResult:
                 for group, what in _GROUPS.items():
                     g = f.create_group(group, track_order=True)
                     for key, a in getattr(self, group).items():
-                        unit = self.units.get(f"{group}/{key}", "")
-                        _write_dataset(g, key, a, unit, f"{what} {key}")
+                        _write_dataset(g, key, a, self.units.get(key, ""), f"{what} {key}")
 
         return _atomic_write(Path(path), write, overwrite)
 
@@ -315,7 +321,7 @@ class SimulationResult:
                 for key, ds in f.get(group, {}).items():
                     fields[group][key] = ds[()]
                     if unit := _attr(ds.attrs.get("units", "")):
-                        fields["units"][f"{group}/{key}"] = unit
+                        fields["units"][key] = unit
             for name in ("config", "status", "message"):
                 fields[name] = _attr(f.attrs.get(name, ""))
             meta = {k[5:]: _attr(v) for k, v in f.attrs.items() if k.startswith("meta_")}
@@ -328,16 +334,13 @@ class SimulationResult:
         ``tau1 [N m]``.., ``target_x [m]``.., ``target_qw [1]``.. and per arm ``fint1_x [N]``..,
         ``mint1_x [N m]``... Same overwrite rule and atomic write as :meth:`save`.
         """
-        xyz, wxyz = ("x", "y", "z"), ("qw", "qx", "qy", "qz")
-        joints = range(1, self.n_joints + 1)
-        names = ["t [s]"]
-        for body in ("base", "target"):
-            names += [f"{body}_{c} [m]" for c in xyz] + [f"{body}_{c} [1]" for c in wxyz]
-            if body == "base":
-                names += [f"q{i} [rad]" for i in joints] + [f"qd{i} [rad/s]" for i in joints]
-                names += [f"tau{i} [N m]" for i in joints]
-        for arm in range(1, self.n_arms + 1):
-            names += [f"fint{arm}_{c} [N]" for c in xyz] + [f"mint{arm}_{c} [N m]" for c in xyz]
+        pose = [f"{{0}}_{c} [m]" for c in "xyz"] + [f"{{0}}_q{c} [1]" for c in "wxyz"]
+        joint = (("q", "rad"), ("qd", "rad/s"), ("tau", "N m"))
+        names = ["t [s]", *(c.format("base") for c in pose)]
+        names += [f"{s}{i} [{u}]" for s, u in joint for i in range(1, self.n_joints + 1)]
+        names += [c.format("target") for c in pose]
+        names += [f"{fm}int{arm}_{c} [{u}]" for arm in range(1, self.n_arms + 1)
+                  for fm, u in (("f", "N"), ("m", "N m")) for c in "xyz"]  # fmt: skip
         data = np.column_stack([getattr(self, name) for name in _CSV_FIELDS])
 
         def write(tmp: Path) -> None:
@@ -352,10 +355,9 @@ class SimulationResult:
 def _check_array(label: str, a: Any, *, float64: bool) -> NDArray[Any]:
     if not isinstance(a, np.ndarray):
         raise TypeError(f"{label} must be a numpy array, got {type(a).__name__}")
-    if float64 and a.dtype != np.float64:
-        raise TypeError(f"{label} must have dtype float64, got {a.dtype}")
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"{label} must be a bool, integer or float array, got {a.dtype}")
+    want = "float64" if float64 else "bool, integer or float"
+    if (a.dtype != np.float64) if float64 else (a.dtype.kind not in "biuf"):
+        raise TypeError(f"{label} must have dtype {want}, got {a.dtype}")
     return a
 
 
