@@ -26,12 +26,18 @@ from .kernels import (
 
 
 @kernel
-def prepare(mf, mi, q, ws):
-    """Forward kinematics, joint axes and world inertias; returns the views."""
-    vw = views(mi[0], mi[1], ws)
+def prepare_views(mf, mi, q, vw):
+    """Forward kinematics, joint axes and world inertias into the views ``vw``."""
     Rw, pw, S, Im, Ih, Ib = vw[0], vw[1], vw[2], vw[7], vw[8], vw[9]
     fk(mf, mi, q, Rw, pw)
     axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib)
+
+
+@kernel
+def prepare(mf, mi, q, ws):
+    """Carve the views out of ``ws`` and fill them as :func:`prepare_views`; return them."""
+    vw = views(mi[0], mi[1], ws)
+    prepare_views(mf, mi, q, vw)
     return vw
 
 

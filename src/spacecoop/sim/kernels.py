@@ -19,7 +19,7 @@ from ..dynamics.closed_chain_kernels import (
     internal_force,
     loop_error,
 )
-from ..dynamics.entry import prepare
+from ..dynamics.entry import prepare_views
 from ..dynamics.kernels import inertia_times, views
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
@@ -52,14 +52,14 @@ def disturbance_torque(t, amp, dw, dph, out):
 
 
 @kernel
-def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, dx):
+def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, dx):
     """``dx = f(x)`` of the closed chain under joint torques ``tau``; returns a status code."""
     nb = mi[0]
     nq = 7 + nb
     nv = 6 + nb
     q = x[:nq]
     v = x[nq:]
-    vw = prepare(mf, mi, q, ws)
+    prepare_views(mf, mi, q, vw)
     tf = gen[nv : nv + nb]
     td = gen[nv + nb : nv + 2 * nb]
     friction_torque(fk_, fp, v[6:], tf)
@@ -132,8 +132,8 @@ def rot_to_quat(R, out):
 
 
 @kernel
-def record(mf, mi, clf, x, lam, ws, W, WI, pt, qt, Vt, h, pe):
-    """Outputs at a sample, from the derivative evaluation just done at ``x`` (same ``ws``).
+def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
+    """Outputs at a sample, from the derivative evaluation just done at ``x`` (same views).
 
     Fills wrenches ``W`` and internal force ``WI`` (m, 6), target position/quaternion/twist,
     momentum ``h`` (6); returns the largest grasp position error [m].
@@ -142,7 +142,6 @@ def record(mf, mi, clf, x, lam, ws, W, WI, pt, qt, Vt, h, pe):
     na = mi[1]
     nq = 7 + nb
     q = x[:nq]
-    vw = views(nb, na, ws)
     Rw, pw, V, Im, Ih, Ib, sc = vw[0], vw[1], vw[3], vw[7], vw[8], vw[9], vw[24]
     a = vw[15]  # constrained_dynamics leaves nu_dot in t2
     grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt)
@@ -179,7 +178,7 @@ def _axpy(out, x, h, k):
 
 @kernel
 def step(
-    mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K, xt, method
+    mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K, xt, method
 ):
     """One integrator step of size ``h`` in place (``K``: (4, nx) stage buffer, ``K[0]``
     already holds f(x, t)). ``method`` 0: classic RK4; 1: Heun (explicit trapezoid, RK2).
@@ -201,7 +200,7 @@ def step(
             amp,
             dw,
             dph,
-            ws,
+            vw,
             gen,
             lam,
             K[1],
@@ -223,7 +222,7 @@ def step(
             amp,
             dw,
             dph,
-            ws,
+            vw,
             gen,
             lam,
             K[2],
@@ -232,7 +231,7 @@ def step(
             return s
         _axpy(xt, x, h, K[2])
         s = derivative(
-            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[3]
+            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K[3]
         )
         if s != OK:
             return s
@@ -241,7 +240,7 @@ def step(
     else:
         _axpy(xt, x, h, K[0])
         s = derivative(
-            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, K[1]
+            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K[1]
         )
         if s != OK:
             return s
@@ -276,6 +275,7 @@ def run(
     xt = np.zeros(nx)
     pe = np.zeros((na, 3))
     tau = np.zeros(nb)
+    vw = views(nb, na, ws)
     h = dt / n_sub
     for k in range(n_steps):
         t = t0 + k * dt
@@ -288,11 +288,11 @@ def run(
             if not math.isfinite(tau[j]):
                 return k, BAD_TORQUE
         s = derivative(
-            mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, Kst[0]
+            mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, Kst[0]
         )
         if s != OK:
             return k, s
-        err = record(mf, mi, clf, x, lam, ws, W[k], WI[k], PT[k], QT[k], VT[k], H[k], pe)
+        err = record(mf, mi, clf, x, lam, vw, W[k], WI[k], PT[k], QT[k], VT[k], H[k], pe)
         T[k] = t
         for i in range(nx):
             X[k, i] = x[i]
@@ -317,7 +317,7 @@ def run(
                     amp,
                     dw,
                     dph,
-                    ws,
+                    vw,
                     gen,
                     lam,
                     Kst[0],
@@ -339,7 +339,7 @@ def run(
                 amp,
                 dw,
                 dph,
-                ws,
+                vw,
                 gen,
                 lam,
                 Kst,

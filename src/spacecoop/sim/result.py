@@ -1,14 +1,12 @@
 """The result of a simulation run and its HDF5 file format.
 
-One run is one HDF5 file (see :meth:`SimulationResult.save`)::
-
-    /  attrs format = "spacecoop-result", format_version = 1, config (TOML), status, message,
-       meta_<key>; datasets t (K,), base/{position, quaternion, twist}, joints/{q, qd, tau},
-       target/{position, quaternion, twist}, ee/wrench (K, m, 6), force/internal (K, 6m),
-       invariants/{momentum, loop_closure}, reference/<name>, controller/<name>
-
-Every dataset has string attributes ``units`` (those of the fixed datasets are :data:`UNITS`)
-and ``description``. Arrays of more than 1000 elements are gzip-compressed (level 4).
+One run is one HDF5 file (:meth:`SimulationResult.save`): root attributes ``format`` =
+``"spacecoop-result"``, ``format_version`` = 1, ``config`` (TOML), ``status``, ``message`` and
+``meta_<key>``; datasets ``t``, ``base/{position,quaternion,twist}``, ``joints/{q,qd,tau}``,
+``target/{position,quaternion,twist}``, ``ee/wrench``, ``force/internal``,
+``invariants/{momentum,loop_closure}``, ``reference/<name>`` and ``controller/<name>``, each
+with string attributes ``units`` (:data:`UNITS` for the fixed ones) and ``description``.
+Arrays of more than 1000 elements are gzip-compressed (level 4).
 """
 
 from __future__ import annotations
@@ -60,6 +58,7 @@ _FIXED: tuple[tuple[str, str, tuple[str | int, ...], str, str], ...] = (
 UNITS: dict[str, str] = {path: unit for _, path, _, unit, _ in _FIXED}
 _GROUPS = {"reference": "reference signal", "controller": "controller internal"}
 _ASSIGNABLE = ("units", "config", "status", "message", "meta")
+_DIMS = "K from t, n from q, m from ee_wrench"
 
 
 @dataclasses.dataclass(eq=False, repr=False)
@@ -101,9 +100,9 @@ class SimulationResult:
     controller : dict of str to ndarray, shape (K, ...)
         Controller internals, e.g. ``"s"`` (K, n), ``"r"`` (K, n, p), ``"tau_p"``.
     units : dict of str to str
-        Units of ``reference``/``controller`` entries by name (a name in both gets the same),
-        non-empty (``"1"`` if dimensionless); entries without one are saved with units ``""``.
-        The fixed fields have their units in :data:`UNITS`.
+        Units of ``reference``/``controller`` entries keyed by dataset path (``"reference/q"``,
+        ``"controller/s"``), non-empty (``"1"`` if dimensionless); entries without one are
+        saved with units ``""``. The fixed fields have their units in :data:`UNITS`.
     config : str
         The fully resolved run configuration as TOML text.
     status : {"ok", "diverged", "failed"}
@@ -140,10 +139,10 @@ class SimulationResult:
         self.validate()
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name not in self.__dict__:  # during __init__
+        if "meta" not in self.__dict__:  # during __init__ (meta is the last field)
             return object.__setattr__(self, name, value)
         if name not in _ASSIGNABLE:
-            raise AttributeError(f"{name} cannot be reassigned; fill its arrays in place")
+            raise AttributeError(f"{name} cannot be assigned (the arrays are filled in place)")
         old = self.__dict__[name]
         object.__setattr__(self, name, value)
         try:
@@ -166,8 +165,8 @@ class SimulationResult:
             want = tuple(6 * dims["m"] if s == "6m" else dims[s] if isinstance(s, str) else s
                          for s in shape)  # fmt: skip
             if a.shape != want:
-                raise ValueError(f"{name} has shape {a.shape}, expected {spec} = {want}")
-        names = set()
+                raise ValueError(f"{name} has shape {a.shape}, expected {spec} = {want} ({_DIMS})")
+        paths = set()
         for group in _GROUPS:
             entries = getattr(self, group)
             if not isinstance(entries, dict):
@@ -178,10 +177,10 @@ class SimulationResult:
                 a = _check_array(f"{group}[{key!r}]", value, float64=False)
                 if a.ndim == 0 or a.shape[0] != dims["K"]:
                     raise ValueError(f"{group}[{key!r}] has shape {a.shape}, expected (K, ...)")
-                names.add(key)
+                paths.add(f"{group}/{key}")
         for key, unit in self.units.items():
-            if key not in names:
-                raise ValueError(f"units key {key!r} names no reference/controller entry")
+            if key not in paths:
+                raise ValueError(f"units key {key!r} is not reference/<name> or controller/<name>")
             if not isinstance(unit, str) or not unit:
                 raise ValueError(f"units[{key!r}] must be a non-empty string, got {unit!r}")
         if not isinstance(self.message, str):
@@ -193,10 +192,9 @@ class SimulationResult:
         if self.status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
         for key, item in self.meta.items():
-            if not isinstance(key, str) or not key:
-                raise ValueError(f"meta key {key!r} must be a non-empty string")
-            if not isinstance(item, str | int | float):
-                raise TypeError(f"meta[{key!r}] must be str, int or float, got {type(item)}")
+            if not (isinstance(key, str) and key and isinstance(item, str | int | float)):
+                raise TypeError(f"meta[{key!r}] = {item!r}: need a non-empty str key and a "
+                                "str, int or float value")  # fmt: skip
 
     def __repr__(self) -> str:
         sizes = f"K={self.n_samples}, n={self.n_joints}, m={self.n_arms}"
@@ -293,7 +291,8 @@ class SimulationResult:
                 for group, what in _GROUPS.items():
                     g = f.create_group(group, track_order=True)
                     for key, a in getattr(self, group).items():
-                        _write_dataset(g, key, a, self.units.get(key, ""), f"{what} {key}")
+                        unit = self.units.get(f"{group}/{key}", "")
+                        _write_dataset(g, key, a, unit, f"{what} {key}")
 
         return _atomic_write(Path(path), write, overwrite)
 
@@ -321,7 +320,7 @@ class SimulationResult:
                 for key, ds in f.get(group, {}).items():
                     fields[group][key] = ds[()]
                     if unit := _attr(ds.attrs.get("units", "")):
-                        fields["units"][key] = unit
+                        fields["units"][f"{group}/{key}"] = unit
             for name in ("config", "status", "message"):
                 fields[name] = _attr(f.attrs.get(name, ""))
             meta = {k[5:]: _attr(v) for k, v in f.attrs.items() if k.startswith("meta_")}
