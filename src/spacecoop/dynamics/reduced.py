@@ -144,7 +144,8 @@ def reduced_model(
     open_model : CompiledModel
         Base + arms, compiled with ``target=False``.
     model : CompiledModel
-        The same system compiled with the target (as for :func:`.closed_chain_dynamics`).
+        The same system compiled with the target, as passed to
+        :func:`.closed_chain.closed_chain_dynamics`.
     q, v : ndarray
         State (see :mod:`.tree`); ``v`` should keep the grasps closed.
 
