@@ -177,6 +177,20 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
 
 
 @kernel
+def target_rotation(mf, mi, Rw, Rt):
+    """Target attitude ``R_t = R_l0 R_g`` (arm 1's last kernel frame times the grasp)."""
+    nb = mi[0]
+    l0 = mi[5 + nb]
+    ot = 13 + 37 * nb + 12 * mi[1]
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rw[l0, i, k] * mf[ot + 13 + 3 * k + j]
+            Rt[i, j] = acc
+
+
+@kernel
 def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     """Wrench each end effector applies to the target, about its origin, inertial frame.
 
@@ -218,13 +232,8 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
         h = sc[6:9]
         Ibt = sc[9:18].reshape((3, 3))
         Rt = sc[18:27].reshape((3, 3))
-        # target attitude R_t = R_l0 R_g, CoM c = p_t + R_t com
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += Rw[l0, i, k] * mf[ot + 13 + 3 * k + j]
-                Rt[i, j] = acc
+        # CoM c = p_t + R_t com
+        target_rotation(mf, mi, Rw, Rt)
         cx = pt[0] + Rt[0, 0] * mf[ot + 1] + Rt[0, 1] * mf[ot + 2] + Rt[0, 2] * mf[ot + 3]
         cy = pt[1] + Rt[1, 0] * mf[ot + 1] + Rt[1, 1] * mf[ot + 2] + Rt[1, 2] * mf[ot + 3]
         cz = pt[2] + Rt[2, 0] * mf[ot + 1] + Rt[2, 1] * mf[ot + 2] + Rt[2, 2] * mf[ot + 3]

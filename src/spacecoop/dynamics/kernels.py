@@ -402,29 +402,54 @@ def dof_parent(mi, d):
 
 
 @kernel
+def chain_start(mi, d):
+    """First generalized coordinate of the chain holding ``d``.
+
+    The tree is a base chain (coordinates 0-5) carrying one serial chain per arm, so the
+    ancestors of ``d`` are the contiguous range ``[chain_start(d), d)`` plus, for an arm
+    coordinate, all six base coordinates. Loops over contiguous ranges replace the
+    parent-pointer chase of the general algorithm (dependent loads, no vectorisation).
+    """
+    if d < 6:
+        return 0
+    nb = mi[0]
+    k = d - 6
+    for a in range(mi[1]):
+        if mi[4 + nb + a] <= k < mi[5 + nb + a]:
+            return 6 + mi[4 + nb + a]
+    return 6
+
+
+@kernel
 def ltl(mi, M):
     """In-place sparse factorisation ``M = L^T L`` exploiting the tree (Featherstone 2005).
 
-    Returns False if the matrix is not positive definite.
+    Only entries of ancestors are touched (see :func:`chain_start`). Returns False if the
+    matrix is not positive definite.
     """
     n = M.shape[0]
     for k in range(n - 1, -1, -1):
-        if M[k, k] <= 0.0:
+        if not M[k, k] > 0.0:
             return False
         a = math.sqrt(M[k, k])
         M[k, k] = a
-        i = dof_parent(mi, k)
-        while i >= 0:
+        c = chain_start(mi, k)
+        base_hi = 6 if k >= 6 else 0
+        for i in range(c, k):
             M[k, i] /= a
-            i = dof_parent(mi, i)
-        i = dof_parent(mi, k)
-        while i >= 0:
-            j = i
+        for i in range(base_hi):
+            M[k, i] /= a
+        # rank-1 update of the ancestors' block: M[i, j] -= L[k, i] L[k, j], j ancestor-or-self
+        for i in range(c, k):
             lki = M[k, i]
-            while j >= 0:
+            for j in range(c, i + 1):
                 M[i, j] -= lki * M[k, j]
-                j = dof_parent(mi, j)
-            i = dof_parent(mi, i)
+            for j in range(base_hi):
+                M[i, j] -= lki * M[k, j]
+        for i in range(base_hi):
+            lki = M[k, i]
+            for j in range(i + 1):
+                M[i, j] -= lki * M[k, j]
     return True
 
 
@@ -434,13 +459,19 @@ def ltl_solve(mi, L, x):
     n = L.shape[0]
     for i in range(n - 1, -1, -1):
         x[i] /= L[i, i]
-        j = dof_parent(mi, i)
-        while j >= 0:
-            x[j] -= L[i, j] * x[i]
-            j = dof_parent(mi, j)
+        xi = x[i]
+        c = chain_start(mi, i)
+        for j in range(c, i):
+            x[j] -= L[i, j] * xi
+        if i >= 6:
+            for j in range(6):
+                x[j] -= L[i, j] * xi
     for i in range(n):
-        j = dof_parent(mi, i)
-        while j >= 0:
-            x[i] -= L[i, j] * x[j]
-            j = dof_parent(mi, j)
-        x[i] /= L[i, i]
+        c = chain_start(mi, i)
+        acc = x[i]
+        for j in range(c, i):
+            acc -= L[i, j] * x[j]
+        if i >= 6:
+            for j in range(6):
+                acc -= L[i, j] * x[j]
+        x[i] = acc / L[i, i]

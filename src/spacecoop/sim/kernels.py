@@ -18,6 +18,7 @@ from ..dynamics.closed_chain_kernels import (
     grasp_wrenches,
     internal_force,
     loop_error,
+    target_rotation,
 )
 from ..dynamics.entry import prepare_views
 from ..dynamics.kernels import inertia_times, views
@@ -153,15 +154,8 @@ def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
         for i in range(6):
             h[i] += tmp[i]
-    l0 = mi[5 + nb]
     Rt = sc[46:55].reshape((3, 3))
-    ot = 13 + 37 * nb + 12 * na
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += Rw[l0, i, k] * mf[ot + 13 + 3 * k + j]
-            Rt[i, j] = acc
+    target_rotation(mf, mi, Rw, Rt)
     rot_to_quat(Rt, qt)
     err = 0.0
     e = sc[55:61]

@@ -36,10 +36,16 @@ class SimulationDiverged(RuntimeError):
         self.result = result
 
 
-def _steps(duration: float, dt: float, name: str) -> int:
-    n = duration / dt
-    if not (np.isfinite(n) and n >= 1 and abs(n - round(n)) < 1e-9 * max(1.0, n)):
-        raise ValueError(f"{name}: duration {duration} s must be a positive whole number of {dt} s")
+def _steps(total: float, step: float, total_name: str, step_name: str) -> int:
+    """Number of ``step`` in ``total``; both positive and ``total`` a whole multiple."""
+    for name, value in ((total_name, total), (step_name, step)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number of seconds; got {value!r}")
+    n = total / step
+    if not (n >= 1 and abs(n - round(n)) < 1e-9 * max(1.0, n)):
+        raise ValueError(
+            f"{total_name} ({total} s) must be a whole number of {step_name} ({step} s)"
+        )
     return int(round(n))
 
 
@@ -85,9 +91,9 @@ def simulate(
         If the run stops early; its ``result`` holds the samples computed so far.
     """
     model = plant.model
-    n_steps = _steps(duration, dt_control, "simulate")
+    n_steps = _steps(duration, dt_control, "duration", "dt_control")
     dt_int = dt_control if dt_integrator is None else dt_integrator
-    n_sub = _steps(dt_control, dt_int, "dt_control")
+    n_sub = _steps(dt_control, dt_int, "dt_control", "dt_integrator")
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}; got {integrator!r}")
     x = model.initial_configuration() if x0 is None else np.array(x0, dtype=float)
@@ -172,6 +178,8 @@ def simulate(
     }
     if status != K.OK:
         msg = f"{_REASONS.get(status, 'failed')} at t = {done * dt_control:.6g} s"
+        if status == K.SINGULAR:
+            msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
         part = dataclasses.replace(res.truncated(done), status="diverged", message=msg, **fields)
         raise SimulationDiverged(msg, part)
     return dataclasses.replace(res, **fields)
