@@ -15,7 +15,10 @@ FRICTION_NONE, FRICTION_LINEAR, FRICTION_STRIBECK = 0, 1, 2
 
 
 def _per_joint(value: float | tuple[float, ...] | np.ndarray, n: int, name: str) -> np.ndarray:
-    a = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.size != n):
+        raise ValueError(f"{name} must be a scalar or one value per joint ({n}); got {value!r}")
+    a = np.broadcast_to(arr, (n,)).copy()
     if not np.all(np.isfinite(a)) or np.any(a < 0):
         raise ValueError(f"{name} must be finite and >= 0 (scalar or one per joint); got {value!r}")
     return a
@@ -102,6 +105,10 @@ class SinusoidalDisturbance:
             if not all(np.isfinite(vals)):
                 raise ValueError(f"SinusoidalDisturbance.{name} must be finite; got {vals}")
             object.__setattr__(self, name, vals)
+        if any(a != 0.0 for a in self.amplitudes) and not self.frequencies:
+            raise ValueError(
+                "SinusoidalDisturbance.frequencies must be given when amplitudes are nonzero"
+            )
         if self.phases and len(self.phases) != len(self.frequencies):
             raise ValueError(
                 "SinusoidalDisturbance.phases must have one entry per frequency; got "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from collections.abc import Callable
 from typing import Any
@@ -39,7 +40,7 @@ class SimulationDiverged(RuntimeError):
 def _steps(total: float, step: float, total_name: str, step_name: str) -> int:
     """Number of ``step`` in ``total``; both positive and ``total`` a whole multiple."""
     for name, value in ((total_name, total), (step_name, step)):
-        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+        if not (isinstance(value, numbers.Real) and np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive number of seconds; got {value!r}")
     n = total / step
     if not (n >= 1 and abs(n - round(n)) < 1e-9 * max(1.0, n)):

@@ -50,6 +50,9 @@ class Plant:
                 raise ValueError(f"Plant.{name} must be a positive number; got {v!r}")
         if len(self.baumgarte) != 2 or not all(np.isfinite(b) and b >= 0 for b in self.baumgarte):
             raise ValueError(f"Plant.baumgarte must be two numbers >= 0; got {self.baumgarte!r}")
+        # pack once now so that a bad friction or disturbance fails here, not in simulate
+        self.friction.pack(self.system.n_joints)
+        self.disturbance.pack(self.system.n_joints)
         object.__setattr__(self, "model", compile_system(self.system, target=True))
 
     def config(self) -> dict[str, Any]:
