@@ -23,7 +23,7 @@ import math
 
 from .._jit import kernel
 from .entry import tree_terms
-from .kernels import accelerations, inertia_times, ltl_solve
+from .kernels import accelerations, inertia_times, ltl_solve, ltl_solve_lower, ltl_solve_upper
 
 
 @kernel
@@ -150,27 +150,33 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
             vrel = V[la, r] - V[l0, r]
             l1[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
     nc = 6 * (na - 1)
+    # With M = L^T L: J_c M^-1 J_c^T = Z^T Z for Z = L^-T J_c^T (one half-solve per row)
     for r in range(nc):
-        for k in range(nv):
-            Y[r, k] = Jc[r, k]
-        ltl_solve(mi, M, Y[r])
         acc = 0.0
         for k in range(nv):
+            Y[r, k] = Jc[r, k]
             acc += Jc[r, k] * out[k]
         l1[r] -= acc
+        ltl_solve_upper(mi, M, Y[r])
     for r in range(nc):
         for c in range(r + 1):
             acc = 0.0
-            for k in range(6, nv):
-                acc += Jc[r, k] * Y[c, k]
+            for k in range(nv):
+                acc += Y[r, k] * Y[c, k]
             Sc[r, c] = acc
             Sc[c, r] = acc
     if not _dense_chol_solve(Sc, l1):
         return 2
+    # nu_dot += M^-1 J_c^T lam = L^-1 (Z lam)
+    for k in range(nv):
+        t2[k] = 0.0
     for r in range(nc):
         lam[r] = l1[r]
         for k in range(nv):
-            out[k] += Y[r, k] * l1[r]
+            t2[k] += Y[r, k] * l1[r]
+    ltl_solve_lower(mi, M, t2)
+    for k in range(nv):
+        out[k] += t2[k]
     for i in range(nv):
         t2[i] = out[i]
     return 0

@@ -454,8 +454,8 @@ def ltl(mi, M):
 
 
 @kernel
-def ltl_solve(mi, L, x):
-    """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
+def ltl_solve_upper(mi, L, x):
+    """Solve ``L^T y = x`` in place (the first half of :func:`ltl_solve`)."""
     n = L.shape[0]
     for i in range(n - 1, -1, -1):
         x[i] /= L[i, i]
@@ -466,6 +466,12 @@ def ltl_solve(mi, L, x):
         if i >= 6:
             for j in range(6):
                 x[j] -= L[i, j] * xi
+
+
+@kernel
+def ltl_solve_lower(mi, L, x):
+    """Solve ``L y = x`` in place (the second half of :func:`ltl_solve`)."""
+    n = L.shape[0]
     for i in range(n):
         c = chain_start(mi, i)
         acc = x[i]
@@ -475,3 +481,10 @@ def ltl_solve(mi, L, x):
             for j in range(6):
                 acc -= L[i, j] * x[j]
         x[i] = acc / L[i, i]
+
+
+@kernel
+def ltl_solve(mi, L, x):
+    """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
+    ltl_solve_upper(mi, L, x)
+    ltl_solve_lower(mi, L, x)
