@@ -1,0 +1,155 @@
+"""Joint references from the target trajectory through the GJM (Eq. 8-9), and the
+consistent initial state of a run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics.compiled import CompiledModel, compile_system
+from ..dynamics.kinematics import gjm, target_pose
+from ..model.system import System
+from . import kernels as K
+from .trajectory import PaperHelix
+
+#: Closed-loop correction gain of the planner [1/s]. The resolved rates alone drift by
+#: the integration error only (~1e-13 per step with RK4 at 1 ms); the correction keeps the
+#: planned end effectors on the grasp-consistent poses over long horizons without
+#: changing the rates by more than that drift times the gain.
+CLIK_GAIN = 20.0
+#: J_g is declared singular below this ratio of smallest to largest singular value.
+SINGULAR_RATIO = 1e-6
+
+
+class SingularReference(RuntimeError):
+    """The GJM became (near) singular along the planned motion."""
+
+
+@dataclass(frozen=True)
+class JointReference:
+    """Planned motion at the control samples (SI, inertial frame).
+
+    Attributes
+    ----------
+    t : (K,) s
+    q, qd, qdd : (K, n)
+        Joint angle, rate and acceleration references.
+    base : (K, 7)
+        Base position and quaternion (w x y z) that the planned motion implies.
+    base_twist : (K, 6)
+        ``J_bm theta_dot``: [v of the base origin; w] at zero momentum.
+    target_position, target_quaternion : (K, 3), (K, 4)
+        Desired target pose; ``target_velocity``, ``target_acceleration`` (K, 3) its rates
+        (the attitude is constant).
+    planned_on : str
+        Name of the system the reference was planned on.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    base: np.ndarray
+    base_twist: np.ndarray
+    target_position: np.ndarray
+    target_quaternion: np.ndarray
+    target_velocity: np.ndarray
+    target_acceleration: np.ndarray
+    planned_on: str
+
+    def configuration(self, k: int) -> np.ndarray:
+        """Full configuration [base pose; joints] at sample k."""
+        return np.concatenate([self.base[k], self.q[k]])
+
+    def velocity(self, k: int) -> np.ndarray:
+        """Full velocity [base twist; joint rates] at sample k."""
+        return np.concatenate([self.base_twist[k], self.qd[k]])
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    from ..sim.kernels import rot_to_quat
+
+    out = np.empty(4)
+    rot_to_quat(np.ascontiguousarray(R), out)
+    return out
+
+
+def plan_joint_reference(
+    system: System | CompiledModel,
+    t: np.ndarray,
+    trajectory: PaperHelix | None = None,
+    *,
+    clik_gain: float = CLIK_GAIN,
+    substeps: int = 1,
+) -> JointReference:
+    """Plan the joint references of ``trajectory`` on ``system`` at sample times ``t``.
+
+    ``theta_dot_d = J_g^-1 (J_te V_t,d + K e)`` (Eq. 8-9, all arms stacked; ``e`` is the
+    end-effector pose error w.r.t. the grasp-consistent pose, gain ``clik_gain``), integrated
+    by RK4 together with the base pose it implies (``nu_b = J_bm theta_dot``), so the
+    reference is consistent with zero total momentum. ``theta_ddot_d`` is the second-order
+    central difference of ``theta_dot_d`` over the samples (one-sided second order at the
+    ends): its error is ``h^2 theta^(4) / 6``, below 1e-7 rad/s^2 for the paper's motion at
+    1 ms (checked against a finer grid in the tests).
+
+    Raises
+    ------
+    SingularReference
+        If J_g is singular or near singular (ratio of singular values below
+        ``SINGULAR_RATIO``) along the way; the message names the time and joint angles.
+    """
+    model = system if isinstance(system, CompiledModel) else compile_system(system)
+    traj = trajectory or PaperHelix()
+    t = np.ascontiguousarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must be an increasing 1-D array of at least two sample times")
+    if not (np.isfinite(clik_gain) and clik_gain >= 0):
+        raise ValueError(f"clik_gain must be >= 0; got {clik_gain!r}")
+    q0 = model.initial_configuration()
+    T0 = target_pose(model, q0)
+    K_ = t.size
+    Q = np.zeros((K_, model.nq))
+    QD = np.zeros((K_, model.n_joints))
+    VB = np.zeros((K_, 6))
+    smin = np.ones(K_)
+    done, status = K.plan(
+        model.mf, model.mi, q0, t, traj.params(), T0[:3, 3].copy(), T0[:3, :3].copy(),
+        np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps),
+        model.new_workspace(), Q, QD, VB, smin, 10,
+    )  # fmt: skip
+    bad = np.flatnonzero(smin[:done] < SINGULAR_RATIO)
+    if status != K.OK or bad.size:
+        k = int(bad[0]) if bad.size else done
+        raise SingularReference(
+            f"the GJM of {model.system.name!r} is singular at t = {t[k]:.4g} s "
+            f"(joint angles {np.round(Q[k, 7:], 4).tolist()} rad); the reference cannot be "
+            "planned through it"
+        )
+    qdd = np.gradient(QD, t, axis=0, edge_order=2)
+    disp = traj.displacement(t)
+    return JointReference(
+        t=t,
+        q=Q[:, 7:].copy(),
+        qd=QD,
+        qdd=qdd,
+        base=Q[:, :7].copy(),
+        base_twist=VB,
+        target_position=T0[:3, 3] + disp,
+        target_quaternion=np.tile(_quat(T0[:3, :3]), (K_, 1)),
+        target_velocity=traj.velocity(t),
+        target_acceleration=traj.acceleration(t),
+        planned_on=model.system.name,
+    )
+
+
+def initial_state(plant: CompiledModel, ref: JointReference) -> np.ndarray:
+    """State ``[q; nu]`` on the reference at its first sample with zero total momentum.
+
+    The joints start at ``ref.q[0]`` with rates ``ref.qd[0]``; the base twist is the plant's
+    own ``J_bm theta_dot`` (the physical base reacts with the plant's inertias, whatever
+    model the reference was planned on).
+    """
+    q = ref.configuration(0)
+    Jbm = gjm(plant, q)["Jbm"]
+    return np.concatenate([q, Jbm @ ref.qd[0], ref.qd[0]])

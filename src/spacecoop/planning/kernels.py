@@ -1,0 +1,203 @@
+"""Compiled joint-reference planner: GJM resolved rates with closed-loop correction.
+
+The joint rates solve ``J_g theta_dot = J_te V_t,d + K e`` (Eq. 8-9 stacked for all arms),
+where ``e`` stacks each end effector's pose error with respect to the pose the grasp
+prescribes on the desired target pose; the base moves with ``nu_b = J_bm theta_dot``
+(zero momentum). Configuration and base pose are integrated together by RK4.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+from ..dynamics.entry import gjm_into, prepare_views
+from ..dynamics.kernels import views
+
+OK, SINGULAR, NOT_FINITE = 0, 1, 2
+
+
+@kernel
+def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb):
+    """Joint rates ``qd`` and base twist ``vb`` of the reference at configuration ``q``.
+
+    ``hp`` = (A, w, c, z0) of the helix; ``p0``/``R0`` the target's start pose; ``G`` (m, 4, 4)
+    the target frame in each end-effector frame; ``clik`` the correction gain [1/s].
+    """
+    nb = mi[0]
+    na = mi[1]
+    prepare_views(mf, mi, q, vw)
+    if not gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
+        return SINGULAR
+    Rw, pw = vw[0], vw[1]
+    A, w, c = hp[0], hp[1], hp[2]
+    pd = np.empty(3)
+    pd[0] = p0[0] + A * math.sin(w * t)
+    pd[1] = p0[1] + c * t
+    pd[2] = p0[2] + A * (math.cos(w * t) - 1.0)
+    vd0 = A * w * math.cos(w * t)
+    vd1 = c
+    vd2 = -A * w * math.sin(w * t)
+    Re = np.empty((3, 3))
+    Rd = np.empty((3, 3))
+    pe = np.empty(3)
+    ped = np.empty(3)
+    for a in range(na):
+        last = mi[5 + nb + a]
+        o = 13 + 37 * nb + 12 * a
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += Rw[last, i, k] * mf[o + 3 * k + j]
+                Re[i, j] = acc
+            acc = pw[last, i]
+            for k in range(3):
+                acc += Rw[last, i, k] * mf[o + 9 + k]
+            pe[i] = acc
+        # desired EE pose: T_t,d G^-1, with R_t,d = R0 (constant attitude)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += R0[i, k] * G[a, j, k]  # R0 R_G^T
+                Rd[i, j] = acc
+        for i in range(3):
+            acc = pd[i]
+            for j in range(3):
+                # -R_d R_G^T ... : p_e,d = p_d - (R0 R_G^T) p_G
+                acc -= Rd[i, j] * G[a, j, 3]
+            ped[i] = acc
+        # rotation error: vee of the skew part of R_d R_e^T
+        e01 = e02 = e10 = e12 = e20 = e21 = 0.0
+        for i in range(3):
+            for j in range(3):
+                if i == j:
+                    continue
+                acc = 0.0
+                for k in range(3):
+                    acc += Rd[i, k] * Re[j, k]
+                if i == 0 and j == 1:
+                    e01 = acc
+                elif i == 0 and j == 2:
+                    e02 = acc
+                elif i == 1 and j == 0:
+                    e10 = acc
+                elif i == 1 and j == 2:
+                    e12 = acc
+                elif i == 2 and j == 0:
+                    e20 = acc
+                else:
+                    e21 = acc
+        r0 = 6 * a
+        # feedforward EE twist: target angular velocity is zero, so v_e = v_t,d
+        rhs[r0] = vd0 + clik * (ped[0] - pe[0])
+        rhs[r0 + 1] = vd1 + clik * (ped[1] - pe[1])
+        rhs[r0 + 2] = vd2 + clik * (ped[2] - pe[2])
+        rhs[r0 + 3] = clik * 0.5 * (e21 - e12)
+        rhs[r0 + 4] = clik * 0.5 * (e02 - e20)
+        rhs[r0 + 5] = clik * 0.5 * (e10 - e01)
+    sol = np.linalg.lstsq(Jg, rhs)[0] if Jg.shape[0] != Jg.shape[1] else np.linalg.solve(Jg, rhs)
+    for j in range(nb):
+        if not math.isfinite(sol[j]):
+            return NOT_FINITE
+        qd[j] = sol[j]
+    for i in range(6):
+        acc = 0.0
+        for j in range(nb):
+            acc += Jbm[i, j] * sol[j]
+        vb[i] = acc
+    return OK
+
+
+@kernel
+def _qdot(q, qd, vb, out):
+    nb = qd.shape[0]
+    out[0] = vb[0]
+    out[1] = vb[1]
+    out[2] = vb[2]
+    qw, qx, qy, qz = q[3], q[4], q[5], q[6]
+    wx, wy, wz = vb[3], vb[4], vb[5]
+    out[3] = 0.5 * (-wx * qx - wy * qy - wz * qz)
+    out[4] = 0.5 * (qw * wx + wy * qz - wz * qy)
+    out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
+    out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
+    for j in range(nb):
+        out[7 + j] = qd[j]
+
+
+@kernel
+def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_every):
+    """Integrate the reference over the sample times ``t``; fill Q (K, nq), QD, VB.
+
+    Every ``check_every`` samples the smallest singular value of J_g relative to its largest
+    is stored in SMIN (others are left at 1). Returns (samples done, status).
+    """
+    nb = mi[0]
+    na = mi[1]
+    nq = 7 + nb
+    vw = views(nb, na, ws)
+    H1 = np.empty((6, 6))
+    H2 = np.empty((6, nb))
+    Jbm = np.empty((6, nb))
+    Jg = np.empty((6 * na, nb))
+    rhs = np.empty(6 * na)
+    qd = np.empty(nb)
+    vb = np.empty(6)
+    k1 = np.empty(nq)
+    k2 = np.empty(nq)
+    k3 = np.empty(nq)
+    k4 = np.empty(nq)
+    qt = np.empty(nq)
+    q = q0.copy()
+    K = t.shape[0]
+    for k in range(K):
+        s = rates(mf, mi, q, t[k], hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+        if s != OK:
+            return k, s
+        if k % check_every == 0:
+            sv = np.linalg.svd(Jg)[1]
+            SMIN[k] = sv[-1] / sv[0]
+        for i in range(nq):
+            Q[k, i] = q[i]
+        for j in range(nb):
+            QD[k, j] = qd[j]
+        for i in range(6):
+            VB[k, i] = vb[i]
+        if k == K - 1:
+            break
+        h = (t[k + 1] - t[k]) / n_sub
+        tk = t[k]
+        for sub in range(n_sub):
+            ts = tk + sub * h
+            if sub > 0:
+                s = rates(mf, mi, q, ts, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+                if s != OK:
+                    return k, s
+            _qdot(q, qd, vb, k1)
+            for i in range(nq):
+                qt[i] = q[i] + 0.5 * h * k1[i]
+            s = rates(mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            if s != OK:
+                return k, s
+            _qdot(qt, qd, vb, k2)
+            for i in range(nq):
+                qt[i] = q[i] + 0.5 * h * k2[i]
+            s = rates(mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            if s != OK:
+                return k, s
+            _qdot(qt, qd, vb, k3)
+            for i in range(nq):
+                qt[i] = q[i] + h * k3[i]
+            s = rates(mf, mi, qt, ts + h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            if s != OK:
+                return k, s
+            _qdot(qt, qd, vb, k4)
+            for i in range(nq):
+                q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            nrm = math.sqrt(q[3] ** 2 + q[4] ** 2 + q[5] ** 2 + q[6] ** 2)
+            for i in range(3, 7):
+                q[i] /= nrm
+    return K, OK
