@@ -65,6 +65,8 @@ class CompiledLaw:
         Reference row per sample.
     log : dict[str, tuple[int, tuple[int, ...], str]]
         Logged internals: name -> (offset in the log row, shape per sample, unit).
+    width : int
+        Log row width when the law needs scratch space beyond its logged entries.
     """
 
     kind: int
@@ -73,10 +75,13 @@ class CompiledLaw:
     state: np.ndarray
     ref: np.ndarray
     log: dict[str, tuple[int, tuple[int, ...], str]] = field(default_factory=dict)
+    width: int = 0
 
     @property
     def log_size(self) -> int:
-        return max((o + int(np.prod(s)) for o, s, _ in self.log.values()), default=0)
+        """Width of one log row: the logged entries, or ``width`` if larger (scratch)."""
+        used = max((o + int(np.prod(s)) for o, s, _ in self.log.values()), default=0)
+        return max(used, self.width)
 
 
 @runtime_checkable

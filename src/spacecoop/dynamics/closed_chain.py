@@ -116,3 +116,26 @@ def closed_chain_dynamics(
             f"grasp constraints are singular at joint angles {np.round(q[7:], 6).tolist()} rad"
         )
     return ClosedChainState(a, W, WI, pe, pt, Vt, lam)
+
+
+def closed_chain_inverse_dynamics(
+    model: CompiledModel, q: np.ndarray, v: np.ndarray, qdd: np.ndarray
+) -> np.ndarray:
+    """Smallest joint torques whose closed-chain motion best matches joint accelerations
+    ``qdd`` (least squares; exact when ``qdd`` is consistent with the loops).
+
+    The joint accelerations are affine in the torques, ``qdd = A tau + b``; ``A`` has the
+    internal-force directions as its null space, so the minimum-norm solution carries no
+    internal force. Costs n + 1 closed-chain solves (used for warm starts and baselines,
+    not in the hot loop).
+    """
+    n = model.n_joints
+    tau = np.zeros(model.nv)
+    b = closed_chain_dynamics(model, q, v, tau, baumgarte=(0.0, 0.0)).nu_dot[6:]
+    A = np.empty((n, n))
+    for j in range(n):
+        tau[:] = 0.0
+        tau[6 + j] = 1.0
+        A[:, j] = closed_chain_dynamics(model, q, v, tau, baumgarte=(0.0, 0.0)).nu_dot[6:] - b
+    sol, *_ = np.linalg.lstsq(A, np.asarray(qdd, dtype=float) - b, rcond=1e-10)
+    return np.asarray(sol)

@@ -126,7 +126,7 @@ def plan_joint_reference(
             f"(joint angles {np.round(Q[k, 7:], 4).tolist()} rad); the reference cannot be "
             "planned through it"
         )
-    qdd = np.gradient(QD, t, axis=0, edge_order=2)
+    qdd = np.asarray(np.gradient(QD, t, axis=0, edge_order=2))
     disp = traj.displacement(t)
     return JointReference(
         t=t,

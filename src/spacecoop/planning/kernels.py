@@ -179,13 +179,17 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_e
             _qdot(q, qd, vb, k1)
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k1[i]
-            s = rates(mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            s = rates(
+                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb
+            )
             if s != OK:
                 return k, s
             _qdot(qt, qd, vb, k2)
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k2[i]
-            s = rates(mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            s = rates(
+                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb
+            )
             if s != OK:
                 return k, s
             _qdot(qt, qd, vb, k3)

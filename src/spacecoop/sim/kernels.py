@@ -9,10 +9,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from .._jit import kernel
-from ..control.kernels import control_law
+from .._jit import borrowing
 from ..dynamics.closed_chain_kernels import (
     constrained_dynamics,
     grasp_wrenches,
@@ -21,12 +18,12 @@ from ..dynamics.closed_chain_kernels import (
     target_rotation,
 )
 from ..dynamics.entry import prepare_views
-from ..dynamics.kernels import inertia_times, views
+from ..dynamics.kernels import inertia_times
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
 
 
-@kernel
+@borrowing
 def friction_torque(kind, fp, qd, out):
     """``tau_f`` of Eq. 52a (kind 1) or 52b (kind 2) into ``out``; kind 0 gives zeros."""
     n = qd.shape[0]
@@ -42,7 +39,7 @@ def friction_torque(kind, fp, qd, out):
             out[j] = 0.0
 
 
-@kernel
+@borrowing
 def disturbance_torque(t, amp, dw, dph, out):
     """``tau_d(t)`` of Eq. 53 into ``out``."""
     s = 0.0
@@ -52,7 +49,7 @@ def disturbance_torque(t, amp, dw, dph, out):
         out[j] = amp[j] * s
 
 
-@kernel
+@borrowing
 def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, dx):
     """``dx = f(x)`` of the closed chain under joint torques ``tau``; returns a status code."""
     nb = mi[0]
@@ -91,7 +88,7 @@ def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, g
     return OK
 
 
-@kernel
+@borrowing
 def rot_to_quat(R, out):
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -132,7 +129,7 @@ def rot_to_quat(R, out):
     out[0], out[1], out[2], out[3] = w, x, y, z
 
 
-@kernel
+@borrowing
 def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
     """Outputs at a sample, from the derivative evaluation just done at ``x`` (same views).
 
@@ -164,13 +161,13 @@ def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
     return err
 
 
-@kernel
+@borrowing
 def _axpy(out, x, h, k):
     for i in range(out.shape[0]):
         out[i] = x[i] + h * k[i]
 
 
-@kernel
+@borrowing
 def step(
     mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K, xt, method
 ):
@@ -244,105 +241,3 @@ def step(
     for i in range(3, 7):
         x[i] /= nrm
     return OK
-
-
-@kernel
-def run(
-    mf, mi, clf, x, t0, dt, n_sub, n_steps, method, alpha, beta,
-    fk_, fp, amp, dw, dph,
-    ckind, cmf, cmi, cclf, cp, cs, ref,
-    loop_tol, blowup, ws, cws,
-    T, X, TAU, W, WI, PT, QT, VT, H, LC, LOG,
-):  # fmt: skip
-    """Run ``n_steps`` control periods from ``x`` (modified in place); fill the sample arrays.
-
-    Sample k holds the state at ``t_k = t0 + k dt``, the torque applied over
-    ``[t_k, t_k + dt)`` and the wrenches under that torque. Returns ``(k_done, status)``:
-    ``k_done`` samples are valid; status != 0 means the run stopped (see module codes).
-    """
-    nb = mi[0]
-    na = mi[1]
-    nx = x.shape[0]
-    gen = np.zeros(6 + 3 * nb)
-    lam = np.zeros(6 * max(na - 1, 0))
-    Kst = np.zeros((4, nx))
-    xt = np.zeros(nx)
-    pe = np.zeros((na, 3))
-    tau = np.zeros(nb)
-    vw = views(nb, na, ws)
-    h = dt / n_sub
-    for k in range(n_steps):
-        t = t0 + k * dt
-        s = control_law(
-            ckind, cmf, cmi, cclf, cp, cs, k, t, dt, x, ref[k], W[max(k - 1, 0)], cws, tau, LOG[k]
-        )
-        if s != OK:
-            return k, s
-        for j in range(nb):
-            if not math.isfinite(tau[j]):
-                return k, BAD_TORQUE
-        s = derivative(
-            mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, Kst[0]
-        )
-        if s != OK:
-            return k, s
-        err = record(mf, mi, clf, x, lam, vw, W[k], WI[k], PT[k], QT[k], VT[k], H[k], pe)
-        T[k] = t
-        for i in range(nx):
-            X[k, i] = x[i]
-        for j in range(nb):
-            TAU[k, j] = tau[j]
-        LC[k] = err
-        if not err <= loop_tol:
-            return k + 1, LOOP_OPEN
-        for sub in range(n_sub):
-            if sub > 0:
-                s = derivative(
-                    mf,
-                    mi,
-                    clf,
-                    x,
-                    t + sub * h,
-                    tau,
-                    alpha,
-                    beta,
-                    fk_,
-                    fp,
-                    amp,
-                    dw,
-                    dph,
-                    vw,
-                    gen,
-                    lam,
-                    Kst[0],
-                )
-                if s != OK:
-                    return k + 1, s
-            s = step(
-                mf,
-                mi,
-                clf,
-                x,
-                t + sub * h,
-                h,
-                tau,
-                alpha,
-                beta,
-                fk_,
-                fp,
-                amp,
-                dw,
-                dph,
-                vw,
-                gen,
-                lam,
-                Kst,
-                xt,
-                method,
-            )
-            if s != OK:
-                return k + 1, s
-        for i in range(nx):
-            if not (math.isfinite(x[i]) and abs(x[i]) < blowup):
-                return k + 1, BLOWUP
-    return n_steps, OK

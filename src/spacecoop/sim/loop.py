@@ -15,6 +15,7 @@ from .. import __version__
 from ..control.base import CompiledLaw, Controller, Measurement, config_of
 from ..control.kernels import KIND_GIVEN
 from . import kernels as K
+from . import run_kernel
 from .plant import Plant
 from .result import SimulationResult
 
@@ -123,13 +124,15 @@ def simulate(
     ws = model.new_workspace()
     t_wall = time.perf_counter()
 
+    wi_prev = np.zeros(6 * m)
+
     def run(k0: int, count: int, lw: CompiledLaw) -> tuple[int, int]:
         sl = slice(k0, k0 + count)
         cm = lw.model
-        return K.run(
-            model.mf, model.mi, model.clf, x, k0 * dt_control, dt_control, n_sub, count,
+        return run_kernel.run(
+            model.mf, model.mi, model.clf, x, k0, dt_control, n_sub, count,
             INTEGRATORS[integrator], alpha, beta, fk_, fp, amp, dw, dph,
-            lw.kind, cm.mf, cm.mi, cm.clf, lw.params, lw.state, lw.ref[sl],
+            lw.kind, cm.mf, cm.mi, cm.clf, lw.params, lw.state, lw.ref, wi_prev,
             plant.loop_tolerance, plant.blowup, ws, cm.ws,
             res.t[sl], X[sl], res.tau[sl], W[sl], WI[sl], res.target_position[sl],
             res.target_quaternion[sl], res.target_twist[sl], res.momentum[sl],

@@ -1,0 +1,67 @@
+"""PI internal-force loop, Eq. 39: ``tau_I = J_g^T (f_Id + K_p e_f + K_i int e_f)``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels as K
+from .packing import per_joint
+
+MODES = {"off": K.PI_OFF, "algebraic": K.PI_ALGEBRAIC, "causal": K.PI_CAUSAL}
+
+
+def paper_f_id(n_arms: int = 2) -> tuple[float, ...]:
+    """Section 4: f_1I = [20, 0, 0, 0, 0, 0] N, f_2I = [-20, 0, 0, 0, 0, 0] N (2 arms)."""
+    if n_arms != 2:
+        return (0.0,) * (6 * n_arms)
+    return (20.0, 0.0, 0.0, 0.0, 0.0, 0.0, -20.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class InternalForcePI:
+    """PI control of the internal force measured by the wrist sensors (Eq. 39).
+
+    Parameters
+    ----------
+    kp, ki : float or sequence of 6m floats
+        Gains (Table 3: K_p = 10, K_i = 100; case C: 5 and 200).
+    f_id : sequence of 6m floats
+        Internal-force reference [N, N m], stacked per arm (default: the paper's).
+    mode : {"algebraic", "causal", "off"}
+        With a rigid grasp the internal force responds instantly to ``tau_I = J_g^T u``
+        (``f_I = f_I(tau_p) + u``). "algebraic" solves that loop within the step, as a
+        block diagram with an algebraic loop would (default for the paper's cases).
+        "causal" feeds back the previous sample's measured wrench: the loop then has a pole
+        at ``-K_p`` and is stable only for ``K_p < 1`` and ``K_i h < 2 (1 - K_p)``; gains
+        outside that bound are refused.
+    """
+
+    kp: float | tuple[float, ...] = 10.0
+    ki: float | tuple[float, ...] = 100.0
+    f_id: tuple[float, ...] | None = None
+    mode: str = "algebraic"
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(
+                f"InternalForcePI.mode must be one of {sorted(MODES)}; got {self.mode!r}"
+            )
+
+    def arrays(self, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nm = 6 * m
+        kp = per_joint(self.kp, nm, "InternalForcePI.kp", positive=False)
+        ki = per_joint(self.ki, nm, "InternalForcePI.ki", positive=False)
+        fd = np.asarray(self.f_id if self.f_id is not None else paper_f_id(m), dtype=float)
+        if fd.shape != (nm,) or not np.all(np.isfinite(fd)):
+            raise ValueError(f"InternalForcePI.f_id must be {nm} finite numbers; got {self.f_id!r}")
+        if self.mode == "causal":
+            bad = (kp >= 1.0) | (ki * dt >= 2.0 * (1.0 - kp))
+            if np.any(bad):
+                raise ValueError(
+                    "InternalForcePI (causal): the one-sample-delayed loop is stable only for "
+                    f"kp < 1 and ki * dt < 2 (1 - kp); got kp = {kp[bad][0]}, ki = {ki[bad][0]}, "
+                    f"dt = {dt}: use mode='algebraic' or smaller gains"
+                )
+        return kp, ki, fd
