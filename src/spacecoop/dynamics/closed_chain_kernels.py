@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import math
 
-from .._jit import kernel
+from .._jit import borrowing
 from .entry import tree_terms
 from .kernels import accelerations, inertia_times, ltl_solve, ltl_solve_lower, ltl_solve_upper
 
 
-@kernel
+@borrowing
 def loop_error(mi, Rw, pw, clf, a, e):
     """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e``.
 
@@ -76,7 +76,7 @@ def loop_error(mi, Rw, pw, clf, a, e):
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-@kernel
+@borrowing
 def _dense_chol_solve(A, b):
     """Solve ``A x = b`` in place (``A`` SPD, destroyed). Returns False if not SPD."""
     n = A.shape[0]
@@ -106,7 +106,7 @@ def _dense_chol_solve(A, b):
     return True
 
 
-@kernel
+@borrowing
 def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)).
 
@@ -182,7 +182,7 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     return 0
 
 
-@kernel
+@borrowing
 def target_rotation(mf, mi, Rw, Rt):
     """Target attitude ``R_t = R_l0 R_g`` (arm 1's last kernel frame times the grasp)."""
     nb = mi[0]
@@ -196,7 +196,7 @@ def target_rotation(mf, mi, Rw, Rt):
             Rt[i, j] = acc
 
 
-@kernel
+@borrowing
 def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     """Wrench each end effector applies to the target, about its origin, inertial frame.
 
@@ -283,7 +283,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
         W[arm, 5] -= px * fy - py * fx
 
 
-@kernel
+@borrowing
 def internal_force(W, pe, pt, out):
     """Internal component of the stacked EE wrenches, Eq. 17-19, into ``out`` (m, 6).
 

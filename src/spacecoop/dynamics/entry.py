@@ -7,7 +7,7 @@ scratch array ``ws``; it returns nothing or a success flag. The typed wrappers l
 
 from __future__ import annotations
 
-from .._jit import kernel
+from .._jit import borrowing, kernel
 from .kernels import (
     accelerations,
     axes_and_inertias,
@@ -25,7 +25,7 @@ from .kernels import (
 )
 
 
-@kernel
+@borrowing
 def prepare_views(mf, mi, q, vw):
     """Forward kinematics, joint axes and world inertias into the views ``vw``."""
     Rw, pw, S, Im, Ih, Ib = vw[0], vw[1], vw[2], vw[7], vw[8], vw[9]
@@ -71,7 +71,7 @@ def bias_entry(mf, mi, q, v, out, ws):
     project_forces(mi, q, S, F, out)
 
 
-@kernel
+@borrowing
 def tree_terms(mf, mi, q, v, vw):
     """Mass matrix (in vw's M, factorised in place as L^T L) and bias (in vw's t1).
 
@@ -115,7 +115,7 @@ def momentum_entry(mf, mi, q, v, out, ws):
             out[i] += tmp[i]
 
 
-@kernel
+@borrowing
 def _chol6_solve(A, B, ncol):
     """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
     for j in range(6):
@@ -145,7 +145,7 @@ def _chol6_solve(A, B, ncol):
     return True
 
 
-@kernel
+@borrowing
 def momentum_matrices_into(mi, q, vw, H1, H2):
     """``H1`` (6x6) and ``H2`` (6xn) of Eq. 1-7: momentum about O = H1 nu_b + H2 qd."""
     S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
@@ -158,7 +158,7 @@ def momentum_matrices_into(mi, q, vw, H1, H2):
             H2[i, k] = col[i]
 
 
-@kernel
+@borrowing
 def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
     """Base Jacobian ``J_bm = -H1^-1 H2`` and GJM ``J_g = J_m + J_o J_bm`` (Eq. 8-9).
 

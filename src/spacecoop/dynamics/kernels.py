@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from .._jit import kernel
+from .._jit import borrowing, kernel
 
 
 @kernel
@@ -72,7 +72,7 @@ def views(nb, na, ws):
     )  # fmt: skip
 
 
-@kernel
+@borrowing
 def quat_to_rot(qw, qx, qy, qz, R):
     """Rotation matrix of the quaternion (w, x, y, z), normalised on the fly, into ``R``."""
     s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
@@ -87,7 +87,7 @@ def quat_to_rot(qw, qx, qy, qz, R):
     R[2, 2] = 1.0 - s * (qx * qx + qy * qy)
 
 
-@kernel
+@borrowing
 def fk(mf, mi, q, Rw, pw):
     """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
     nb = mi[0]
@@ -113,7 +113,7 @@ def fk(mf, mi, q, Rw, pw):
             pw[k + 1, i] = pw[par, i] + r0 * mf[o + 9] + r1 * mf[o + 10] + r2 * mf[o + 11]
 
 
-@kernel
+@borrowing
 def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
     """Joint motion subspaces ``S[k]`` (row 0 unused) and world spatial inertias."""
     nb = mi[0]
@@ -169,7 +169,7 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
             S[b, 5] = zz
 
 
-@kernel
+@borrowing
 def inertia_times(m, h, Ib, X, out):
     """``out = I X`` for the spatial inertia ``(m, h, Ib)`` and a motion vector ``X``."""
     vx, vy, vz, wx, wy, wz = X[0], X[1], X[2], X[3], X[4], X[5]
@@ -182,7 +182,7 @@ def inertia_times(m, h, Ib, X, out):
     out[5] = hx * vy - hy * vx + Ib[2, 0] * wx + Ib[2, 1] * wy + Ib[2, 2] * wz
 
 
-@kernel
+@borrowing
 def base_motion(q, v, V0):
     """Spatial velocity at O of the base from ``nu_b = [v_b; w]``: ``[v_b + p_b x w; w]``."""
     px, py, pz = q[0], q[1], q[2]
@@ -195,7 +195,7 @@ def base_motion(q, v, V0):
     V0[5] = wz
 
 
-@kernel
+@borrowing
 def velocities(mi, q, v, S, V, Ab):
     """Body spatial velocities ``V`` and velocity-product accelerations ``Ab``.
 
@@ -236,7 +236,7 @@ def velocities(mi, q, v, S, V, Ab):
         Ab[b, 5] = Ab[par, 5] + a5 * qd
 
 
-@kernel
+@borrowing
 def accelerations(mi, q, a, S, Ab, A):
     """Body spatial accelerations for generalized accelerations ``a`` (velocity terms in Ab)."""
     nb = mi[0]
@@ -250,7 +250,7 @@ def accelerations(mi, q, a, S, Ab, A):
             A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
 
 
-@kernel
+@borrowing
 def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
     """Newton-Euler force on each body: ``F = I A + V x* (I V)`` (world coordinates)."""
     nb = mi[0]
@@ -269,7 +269,7 @@ def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
         F[b, 5] += wx * ny - wy * nx + vx * fy - vy * fx
 
 
-@kernel
+@borrowing
 def project_forces(mi, q, S, F, tau):
     """Accumulate body forces towards the root and project them on the joints.
 
@@ -295,7 +295,7 @@ def project_forces(mi, q, S, F, tau):
     tau[5] = F[0, 5] - (px * fy - py * fx)
 
 
-@kernel
+@borrowing
 def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
     """Composite (subtree) inertias; ``C[0]`` is the whole system's."""
     nb = mi[0]
@@ -315,7 +315,7 @@ def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
                 Cb[par, i, j] += Cb[b, i, j]
 
 
-@kernel
+@borrowing
 def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
     """``H1 = C_0 S0``: momentum about O per unit base velocity (6x6, column j = C_0 S0 e_j)."""
     px, py, pz = q[0], q[1], q[2]
@@ -342,7 +342,7 @@ def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
             H1[i, j] = out[i]
 
 
-@kernel
+@borrowing
 def crba(mi, q, S, Cm, Ch, Cb, M, sc):
     """Joint-space mass matrix of the free-floating tree by CRBA (composites given)."""
     nb = mi[0]
@@ -392,7 +392,7 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         M[5, j] = H1[5, j] - (px * fy - py * fx)
 
 
-@kernel
+@borrowing
 def dof_parent(mi, d):
     """Parent of generalized coordinate ``d`` in the tree (-1 for the first base DOF)."""
     if d < 6:
@@ -401,7 +401,7 @@ def dof_parent(mi, d):
     return 5 if par == 0 else 5 + par
 
 
-@kernel
+@borrowing
 def chain_start(mi, d):
     """First generalized coordinate of the chain holding ``d``.
 
@@ -420,7 +420,7 @@ def chain_start(mi, d):
     return 6
 
 
-@kernel
+@borrowing
 def ltl(mi, M):
     """In-place sparse factorisation ``M = L^T L`` exploiting the tree (Featherstone 2005).
 
@@ -453,7 +453,7 @@ def ltl(mi, M):
     return True
 
 
-@kernel
+@borrowing
 def ltl_solve_upper(mi, L, x):
     """Solve ``L^T y = x`` in place (the first half of :func:`ltl_solve`)."""
     n = L.shape[0]
@@ -468,7 +468,7 @@ def ltl_solve_upper(mi, L, x):
                 x[j] -= L[i, j] * xi
 
 
-@kernel
+@borrowing
 def ltl_solve_lower(mi, L, x):
     """Solve ``L y = x`` in place (the second half of :func:`ltl_solve`)."""
     n = L.shape[0]
@@ -483,7 +483,7 @@ def ltl_solve_lower(mi, L, x):
         x[i] = acc / L[i, i]
 
 
-@kernel
+@borrowing
 def ltl_solve(mi, L, x):
     """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
     ltl_solve_upper(mi, L, x)
