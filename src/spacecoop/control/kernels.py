@@ -27,7 +27,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import kernel
+from ..dynamics.closed_chain_kernels import constrained_dynamics
 from ..dynamics.entry import gjm_into, prepare_views
 
 KIND_GIVEN, KIND_ZERO, KIND_PD, KIND_PACKED = -1, 0, 1, 2
@@ -178,6 +181,51 @@ def tde_law(cp, cs, kg, dt, x, ref, tau, log):
 
 
 @kernel
+def ctc_law(cp, cmf, cmi, cclf, kg, x, ref, cvw, tau, log):
+    """Computed torque on the controller's nominal closed chain (baseline).
+
+    ``theta_ddot* = theta_ddot_d + Kd e_dot + Kp e`` (Kd, Kp in the K1, K2 slots); the
+    joint accelerations are affine in the torques, ``theta_ddot = A tau + b``, with ``A`` and
+    ``b`` from n + 1 closed-chain solves of the nominal model, and ``tau_p`` is the
+    least-squares (minimum-norm) solution, which carries no internal force.
+    """
+    n = tau.shape[0]
+    nq = 7 + n
+    nv = 6 + n
+    oh = HEADER
+    q = x[:nq]
+    v = x[nq:]
+    prepare_views(cmf, cmi, q, cvw)
+    g = np.zeros(nv)
+    a = np.zeros(nv)
+    lam = np.zeros(6 * max(cmi[1] - 1, 0))
+    b = np.zeros(n)
+    A = np.zeros((n, n))
+    if constrained_dynamics(cmf, cmi, cclf, q, v, g, 0.0, 0.0, cvw, a, lam) != 0:
+        return SINGULAR_GJM
+    for i in range(n):
+        b[i] = a[6 + i]
+    for j in range(n):
+        g[6 + j] = 1.0
+        if constrained_dynamics(cmf, cmi, cclf, q, v, g, 0.0, 0.0, cvw, a, lam) != 0:
+            return SINGULAR_GJM
+        g[6 + j] = 0.0
+        for i in range(n):
+            A[i, j] = a[6 + i] - b[i]
+    rhs = np.zeros(n)
+    for i in range(n):
+        e = ref[kg, i] - x[7 + i]
+        ed = ref[kg, n + i] - x[nq + 6 + i]
+        rhs[i] = ref[kg, 2 * n + i] + cp[oh + n + i] * ed + cp[oh + 2 * n + i] * e - b[i]
+        log[i] = e
+    sol = np.linalg.lstsq(A, rhs, 1e-10)[0]
+    for i in range(n):
+        tau[i] = sol[i]
+        log[2 * n + i] = sol[i]
+    return 0
+
+
+@kernel
 def gjm_transpose_times(Jg, u, out, add):
     """``out (+)= J_g^T u``."""
     nr, n = Jg.shape
@@ -264,6 +312,10 @@ def control_law(kind, cmf, cmi, cclf, cp, cs, kg, t, dt, x, ref, cvw, Jg, H1, H2
         family = int(cp[10])
         if family == FAMILY_TDE:
             tde_law(cp, cs, kg, dt, x, ref, tau, log)
+        elif family == FAMILY_CTC:
+            s = ctc_law(cp, cmf, cmi, cclf, kg, x, ref, cvw, tau, log)
+            if s != 0:
+                return s
         elif family == FAMILY_PD:
             oh = HEADER
             for j in range(n):

@@ -71,3 +71,103 @@ def _pd(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> C
     return JointPD(
         kp=tuple(kp) if isinstance(kp, list) else kp, kd=tuple(kd) if isinstance(kd, list) else kd
     )
+
+
+def _tuple(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v
+
+
+def _common(spec: Mapping[str, Any], extra_gains: set[str]):
+    from .internal_force import InternalForcePI
+    from .tde import TDE, SlidingSurface
+
+    _check_keys(
+        spec,
+        {"kind", "model", "delay_steps", "estimator", "gains", "fuzzy", "internal_force",
+         "torque_limit"},
+        "controller",
+    )  # fmt: skip
+    gains = dict(spec.get("gains", {}))
+    _check_keys(gains, {"Hbar", "K1", "K2"} | extra_gains, "controller.gains")
+    tde_kw: dict[str, Any] = {}
+    if "Hbar" in gains:
+        tde_kw["hbar"] = _tuple(gains["Hbar"])
+    tde = TDE(
+        delay_steps=spec.get("delay_steps", 1), estimator=spec.get("estimator", "velocity"),
+        **tde_kw,
+    )  # fmt: skip
+    surf_kw = {k.lower(): _tuple(gains[k]) for k in ("K1", "K2") if k in gains}
+    surface = SlidingSurface(**surf_kw)
+    pi = dict(spec.get("internal_force", {}))
+    _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
+    internal = InternalForcePI(
+        kp=_tuple(pi.get("Kp", 10.0)), ki=_tuple(pi.get("Ki", 100.0)),
+        f_id=_tuple(pi["f_Id"]) if "f_Id" in pi else None, mode=pi.get("mode", "algebraic"),
+    )  # fmt: skip
+    return tde, surface, internal, gains, _tuple(spec.get("torque_limit"))
+
+
+def _ismc(switching: str) -> Builder:
+    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
+        from .ismc import PHI_DEFAULT, TDEISMC
+
+        if ref is None:
+            raise ValueError(f"controller ismc_{switching} needs a reference")
+        if "fuzzy" in spec:
+            raise ValueError("controller: key 'fuzzy' applies to kind 'afismc' only")
+        extra = {"G", "Phi"} if switching == "sat" else {"G"}
+        tde, surface, internal, gains, tmax = _common(spec, extra)
+        return TDEISMC(
+            model=model, reference=ref, internal=internal, tde=tde, surface=surface,
+            g=_tuple(gains.get("G", 3.0)), switching=switching,
+            phi=gains.get("Phi", PHI_DEFAULT), tau_max=tmax,
+        )  # fmt: skip
+
+    return build
+
+
+register("ismc_sign")(_ismc("sign"))
+register("ismc_sat")(_ismc("sat"))
+
+
+@register("afismc")
+def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
+    from .afismc import LAMBDA1_PAPER, TDEAFISMC, FuzzySets
+
+    if ref is None:
+        raise ValueError("controller afismc needs a reference")
+    tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"})
+    fz = dict(spec.get("fuzzy", {}))
+    _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
+    return TDEAFISMC(
+        model=model, reference=ref, internal=internal, tde=tde, surface=surface,
+        lambda1=_tuple(gains.get("Lambda1", LAMBDA1_PAPER)),
+        lambda2=_tuple(gains.get("Lambda2", 3.0)), fuzzy=FuzzySets(**fz), tau_max=tmax,
+    )  # fmt: skip
+
+
+def _baseline(cls_name: str) -> Builder:
+    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
+        from . import baselines
+        from .internal_force import InternalForcePI
+
+        if ref is None:
+            raise ValueError(f"controller {spec.get('kind')} needs a reference")
+        _check_keys(spec, {"kind", "model", "gains", "internal_force"}, "controller")
+        gains = dict(spec.get("gains", {}))
+        _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
+        pi = dict(spec.get("internal_force", {}))
+        _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
+        internal = InternalForcePI(
+            kp=_tuple(pi.get("Kp", 10.0)), ki=_tuple(pi.get("Ki", 100.0)),
+            f_id=_tuple(pi["f_Id"]) if "f_Id" in pi else None, mode=pi.get("mode", "algebraic"),
+        )  # fmt: skip
+        cls = getattr(baselines, cls_name)
+        kw = {k.lower(): _tuple(v) for k, v in gains.items()}
+        return cls(model=model, reference=ref, internal=internal, **kw)
+
+    return build
+
+
+register("ctc")(_baseline("ComputedTorque"))
+register("pd_track")(_baseline("TrackingPD"))

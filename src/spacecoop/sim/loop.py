@@ -27,6 +27,7 @@ _REASONS = {
     K.SINGULAR: "the grasp constraints became singular (J_c M^-1 J_c^T not invertible)",
     K.NOT_PD: "the mass matrix is not positive definite",
     9: "unknown compiled control law",
+    10: "the controller model's GJM or closed chain is singular at the measured state",
 }
 
 
@@ -197,7 +198,7 @@ def _fill(res, X, W, WI, LOG, log, model, done) -> None:
     res.q[:done] = X[:, 7:nq]
     res.qd[:done] = X[:, nq + 6 :]
     res.ee_wrench[:done] = W
-    res.internal_force[:done] = WI.reshape(done, -1)
+    res.internal_force[:done] = WI.reshape(done, 6 * model.n_arms)
     for name, (o, shape, _) in log.items():
         size = int(np.prod(shape))
         res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
