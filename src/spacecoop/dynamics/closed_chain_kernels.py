@@ -23,7 +23,7 @@ import math
 
 from .._jit import borrowing
 from .entry import tree_terms
-from .kernels import accelerations, inertia_times, ltl_solve, ltl_solve_lower, ltl_solve_upper
+from .kernels import accelerations, inertia_times, ltl_solve
 
 
 @borrowing
@@ -107,30 +107,102 @@ def _dense_chol_solve(A, b):
 
 
 @borrowing
+def _upper_solve_multi(mi, L, rinv, y, Z, nc):
+    """``L^T X = X`` in place for the columns ``y`` and ``Z[r]`` (r < nc) at once.
+
+    ``rinv`` holds ``1 / L[i, i]``. The arms' chains are independent (each touches only
+    its own coordinates and the base's), so they are swept one after the other, then the
+    base chain; the ``nc + 1`` columns give the CPU independent work at every step.
+    """
+    nb = mi[0]
+    na = mi[1]
+    for arm in range(na - 1, -1, -1):
+        c = 6 + mi[4 + nb + arm]
+        for i in range(6 + mi[5 + nb + arm] - 1, c - 1, -1):
+            d = rinv[i]
+            yi = y[i] * d
+            y[i] = yi
+            for j in range(c, i):
+                y[j] -= L[i, j] * yi
+            for j in range(6):
+                y[j] -= L[i, j] * yi
+            for r in range(nc):
+                zr = Z[r]
+                zi = zr[i] * d
+                zr[i] = zi
+                for j in range(c, i):
+                    zr[j] -= L[i, j] * zi
+                for j in range(6):
+                    zr[j] -= L[i, j] * zi
+    for i in range(5, -1, -1):
+        d = rinv[i]
+        yi = y[i] * d
+        y[i] = yi
+        for j in range(i):
+            y[j] -= L[i, j] * yi
+        for r in range(nc):
+            zr = Z[r]
+            zi = zr[i] * d
+            zr[i] = zi
+            for j in range(i):
+                zr[j] -= L[i, j] * zi
+
+
+@borrowing
+def _lower_solve(mi, L, rinv, x):
+    """``L x = x`` in place with ``rinv = 1 / diag(L)`` (base chain first, then each arm)."""
+    nb = mi[0]
+    for i in range(6):
+        acc = x[i]
+        for j in range(i):
+            acc -= L[i, j] * x[j]
+        x[i] = acc * rinv[i]
+    for arm in range(mi[1]):
+        c = 6 + mi[4 + nb + arm]
+        for i in range(c, 6 + mi[5 + nb + arm]):
+            acc = x[i]
+            for j in range(6):
+                acc -= L[i, j] * x[j]
+            for j in range(c, i):
+                acc -= L[i, j] * x[j]
+            x[i] = acc * rinv[i]
+
+
+@borrowing
 def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)).
 
     ``vw`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
     ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
     constraint Jacobian is singular (the Schur complement is not positive definite).
+    ``nu_dot`` is also left in vw's ``t2``; vw's ``Jc`` and ``Y`` buffers are scratch.
     """
     nb = mi[0]
     na = mi[1]
     nv = 6 + nb
     Rw, pw, S, V, Ab = vw[0], vw[1], vw[2], vw[3], vw[6]
     M, t2 = vw[13], vw[15]
-    Jc, Y, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
+    Jc, Z, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
     sc = vw[24]
     if not tree_terms(mf, mi, q, v, vw):
         return 1
     t1 = vw[14]
-    for i in range(nv):
-        out[i] = tau[i] - t1[i]
-    ltl_solve(mi, M, out)
     if na < 2:
+        for i in range(nv):
+            out[i] = tau[i] - t1[i]
+        ltl_solve(mi, M, out)
         for i in range(nv):
             t2[i] = out[i]
         return 0
+    # With M = L^T L and y = L^-T (tau - C), Z = L^-T J_c^T (column r = Z[r]):
+    #   J_c M^-1 J_c^T = Z^T Z,  J_c M^-1 (tau - C) = Z^T y,  nu_dot = L^-1 (y + Z lam).
+    # J_c^T's rows are the joint axes (base rows 0): +S on arm a's chain, -S on arm 1's.
+    rinv = Jc[0]
+    for i in range(nv):
+        rinv[i] = 1.0 / M[i, i]
+    y = t2
+    for i in range(nv):
+        y[i] = tau[i] - t1[i]
     first0 = mi[4 + nb]
     l0 = mi[5 + nb]
     e = sc[0:6]
@@ -139,46 +211,44 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
         la = mi[5 + nb + a]
         firsta = mi[4 + nb + a]
         for r in range(6):
+            zr = Z[r0 + r]
             for k in range(nv):
-                Jc[r0 + r, k] = 0.0
+                zr[k] = 0.0
             for k in range(firsta, la):
-                Jc[r0 + r, 6 + k] = S[k + 1, r]
+                zr[6 + k] = S[k + 1, r]
             for k in range(first0, l0):
-                Jc[r0 + r, 6 + k] = -S[k + 1, r]
+                zr[6 + k] = -S[k + 1, r]
         loop_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]
             l1[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
     nc = 6 * (na - 1)
-    # With M = L^T L: J_c M^-1 J_c^T = Z^T Z for Z = L^-T J_c^T (one half-solve per row)
+    _upper_solve_multi(mi, M, rinv, y, Z, nc)
     for r in range(nc):
+        zr = Z[r]
         acc = 0.0
         for k in range(nv):
-            Y[r, k] = Jc[r, k]
-            acc += Jc[r, k] * out[k]
+            acc += zr[k] * y[k]
         l1[r] -= acc
-        ltl_solve_upper(mi, M, Y[r])
-    for r in range(nc):
         for c in range(r + 1):
+            zc = Z[c]
             acc = 0.0
             for k in range(nv):
-                acc += Y[r, k] * Y[c, k]
+                acc += zr[k] * zc[k]
             Sc[r, c] = acc
             Sc[c, r] = acc
     if not _dense_chol_solve(Sc, l1):
         return 2
-    # nu_dot += M^-1 J_c^T lam = L^-1 (Z lam)
-    for k in range(nv):
-        t2[k] = 0.0
     for r in range(nc):
         lam[r] = l1[r]
-        for k in range(nv):
-            t2[k] += Y[r, k] * l1[r]
-    ltl_solve_lower(mi, M, t2)
     for k in range(nv):
-        out[k] += t2[k]
+        acc = y[k]
+        for r in range(nc):
+            acc += Z[r, k] * l1[r]
+        y[k] = acc
+    _lower_solve(mi, M, rinv, y)
     for i in range(nv):
-        t2[i] = out[i]
+        out[i] = y[i]
     return 0
 
 
