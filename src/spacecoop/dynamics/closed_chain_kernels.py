@@ -107,45 +107,74 @@ def _dense_chol_solve(A, b):
 
 
 @borrowing
-def _upper_solve_multi(mi, L, rinv, y, Z, nc):
-    """``L^T X = X`` in place for the columns ``y`` and ``Z[r]`` (r < nc) at once.
+def _dot6(L, Z, y, i, b, k0, k1, a0, a1, a2, a3, a4, a5, ay):
+    """Accumulators minus ``sum_{k0 <= k < k1} L[k, i] (Z[k, b:b+6], y[k])``."""
+    for k in range(max(k0, 0), k1):
+        lki = L[k, i]
+        zk = Z[k]
+        a0 -= lki * zk[b]
+        a1 -= lki * zk[b + 1]
+        a2 -= lki * zk[b + 2]
+        a3 -= lki * zk[b + 3]
+        a4 -= lki * zk[b + 4]
+        a5 -= lki * zk[b + 5]
+        ay -= lki * y[k]
+    return a0, a1, a2, a3, a4, a5, ay
 
-    ``rinv`` holds ``1 / L[i, i]``. The arms' chains are independent (each touches only
-    its own coordinates and the base's), so they are swept one after the other, then the
-    base chain; the ``nc + 1`` columns give the CPU independent work at every step.
+
+@borrowing
+def _upper_solve_multi(mi, L, rinv, y, Z):
+    b = 0
+    """``L^T X = X`` in place for the column ``y`` and the columns of ``Z`` (nv x nc).
+
+    ``rinv`` holds ``1 / L[i, i]``. Dot-product form: ``x_i`` is its right-hand side minus
+    the contributions of its descendants (later coordinates of its arm; for a base
+    coordinate, every arm coordinate and the later base ones), accumulated in registers
+    for a block of six columns (one loop) and ``y``. The arms' chains are independent.
     """
     nb = mi[0]
     na = mi[1]
-    for arm in range(na - 1, -1, -1):
-        c = 6 + mi[4 + nb + arm]
-        for i in range(6 + mi[5 + nb + arm] - 1, c - 1, -1):
+    nc = Z.shape[1]
+    for b in range(0, nc, 6):
+        b = max(b, 0)
+        for arm in range(na):
+            c = max(6 + mi[4 + nb + arm], 0)
+            e = max(6 + mi[5 + nb + arm], c)
+            for i in range(e - 1, c - 1, -1):
+                zi = Z[i]
+                a0, a1, a2, a3, a4, a5, ay = _dot6(
+                    L, Z, y, i, b, i + 1, e,
+                    zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i],
+                )  # fmt: skip
+                d = rinv[i]
+                zi[b] = a0 * d
+                zi[b + 1] = a1 * d
+                zi[b + 2] = a2 * d
+                zi[b + 3] = a3 * d
+                zi[b + 4] = a4 * d
+                zi[b + 5] = a5 * d
+                if b == 0:
+                    y[i] = ay * d
+        for i in range(5, -1, -1):
+            zi = Z[i]
+            a0, a1, a2, a3, a4, a5, ay = _dot6(
+                L, Z, y, i, b, i + 1, 6,
+                zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i],
+            )  # fmt: skip
+            for arm in range(na):
+                a0, a1, a2, a3, a4, a5, ay = _dot6(
+                    L, Z, y, i, b, 6 + mi[4 + nb + arm], 6 + mi[5 + nb + arm],
+                    a0, a1, a2, a3, a4, a5, ay,
+                )  # fmt: skip
             d = rinv[i]
-            yi = y[i] * d
-            y[i] = yi
-            for j in range(c, i):
-                y[j] -= L[i, j] * yi
-            for j in range(6):
-                y[j] -= L[i, j] * yi
-            for r in range(nc):
-                zr = Z[r]
-                zi = zr[i] * d
-                zr[i] = zi
-                for j in range(c, i):
-                    zr[j] -= L[i, j] * zi
-                for j in range(6):
-                    zr[j] -= L[i, j] * zi
-    for i in range(5, -1, -1):
-        d = rinv[i]
-        yi = y[i] * d
-        y[i] = yi
-        for j in range(i):
-            y[j] -= L[i, j] * yi
-        for r in range(nc):
-            zr = Z[r]
-            zi = zr[i] * d
-            zr[i] = zi
-            for j in range(i):
-                zr[j] -= L[i, j] * zi
+            zi[b] = a0 * d
+            zi[b + 1] = a1 * d
+            zi[b + 2] = a2 * d
+            zi[b + 3] = a3 * d
+            zi[b + 4] = a4 * d
+            zi[b + 5] = a5 * d
+            if b == 0:
+                y[i] = ay * d
 
 
 @borrowing
@@ -175,14 +204,14 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     ``vw`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
     ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
     constraint Jacobian is singular (the Schur complement is not positive definite).
-    ``nu_dot`` is also left in vw's ``t2``; vw's ``Jc`` and ``Y`` buffers are scratch.
+    ``nu_dot`` is also left in vw's ``t2``; vw's ``Jc`` and ``Y`` are scratch.
     """
     nb = mi[0]
     na = mi[1]
     nv = 6 + nb
     Rw, pw, S, V, Ab = vw[0], vw[1], vw[2], vw[3], vw[6]
     M, t2 = vw[13], vw[15]
-    Jc, Z, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
+    Jc, Y, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
     sc = vw[24]
     if not tree_terms(mf, mi, q, v, vw):
         return 1
@@ -194,15 +223,20 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
         for i in range(nv):
             t2[i] = out[i]
         return 0
-    # With M = L^T L and y = L^-T (tau - C), Z = L^-T J_c^T (column r = Z[r]):
+    # With M = L^T L and y = L^-T (tau - C), Z = L^-T J_c^T (nv x nc):
     #   J_c M^-1 J_c^T = Z^T Z,  J_c M^-1 (tau - C) = Z^T y,  nu_dot = L^-1 (y + Z lam).
     # J_c^T's rows are the joint axes (base rows 0): +S on arm a's chain, -S on arm 1's.
-    rinv = Jc[0]
+    rinv = Y[0]
     for i in range(nv):
         rinv[i] = 1.0 / M[i, i]
     y = t2
     for i in range(nv):
         y[i] = tau[i] - t1[i]
+    nc = 6 * (na - 1)
+    Z = Jc.reshape((nv, nc))  # Z[k, r]: the constraint columns, row k contiguous
+    for k in range(nv):
+        for r in range(nc):
+            Z[k, r] = 0.0
     first0 = mi[4 + nb]
     l0 = mi[5 + nb]
     e = sc[0:6]
@@ -210,41 +244,40 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
         r0 = 6 * (a - 1)
         la = mi[5 + nb + a]
         firsta = mi[4 + nb + a]
-        for r in range(6):
-            zr = Z[r0 + r]
-            for k in range(nv):
-                zr[k] = 0.0
-            for k in range(firsta, la):
-                zr[6 + k] = S[k + 1, r]
-            for k in range(first0, l0):
-                zr[6 + k] = -S[k + 1, r]
+        for k in range(firsta, la):
+            for r in range(6):
+                Z[6 + k, r0 + r] = S[k + 1, r]
+        for k in range(first0, l0):
+            for r in range(6):
+                Z[6 + k, r0 + r] = -S[k + 1, r]
         loop_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]
             l1[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
-    nc = 6 * (na - 1)
-    _upper_solve_multi(mi, M, rinv, y, Z, nc)
+    _upper_solve_multi(mi, M, rinv, y, Z)
     for r in range(nc):
-        zr = Z[r]
-        acc = 0.0
-        for k in range(nv):
-            acc += zr[k] * y[k]
-        l1[r] -= acc
         for c in range(r + 1):
-            zc = Z[c]
-            acc = 0.0
-            for k in range(nv):
-                acc += zr[k] * zc[k]
-            Sc[r, c] = acc
-            Sc[c, r] = acc
+            Sc[r, c] = 0.0
+    for k in range(nv):
+        zk = Z[k]
+        yk = y[k]
+        for r in range(nc):
+            zr = zk[r]
+            l1[r] -= zr * yk
+            for c in range(r + 1):
+                Sc[r, c] += zr * zk[c]
+    for r in range(nc):
+        for c in range(r):
+            Sc[c, r] = Sc[r, c]
     if not _dense_chol_solve(Sc, l1):
         return 2
     for r in range(nc):
         lam[r] = l1[r]
     for k in range(nv):
+        zk = Z[k]
         acc = y[k]
         for r in range(nc):
-            acc += Z[r, k] * l1[r]
+            acc += zk[r] * l1[r]
         y[k] = acc
     _lower_solve(mi, M, rinv, y)
     for i in range(nv):
