@@ -40,8 +40,17 @@ factorisation) and the constraint solve (``constrained_dynamics`` minus ``tree_t
 then a control period (the compiled loop's own wall time from the result's meta, over the
 steps) against four derivatives plus ``record`` (sample outputs).
 
+(d) Closed loop: the same ``paper`` plant tracking the Eq. 50 reference with TDE + AFISMC
+    and the algebraic PI internal-force loop (``TDEAFISMC(model=system,
+    reference=plan_joint_reference(system, t))``, Table 3's gains), 1 kHz, RK4, from
+    ``x0 = initial_state(plant.model, ref)``; next to it ``ZeroTorque`` from the same x0.
+    Both are warmed by a short run first, then timed alternately (best of 5 each, the whole
+    ``simulate`` call: the closed loop's set-up packs the law and its warm-start rows).
+    ``ratio_afismc_zero`` is the closed-loop wall time over the zero-torque one (the cost of
+    the control law, its GJM and the algebraic loop's extra plant derivative per period).
+
 The last line is machine-readable. Targets (reported, never asserted): ``rtf >= 100``,
-``ratio_pin >= 3.5``, ``ratio_mujoco >= 3.5``.
+``ratio_pin >= 3.5``, ``ratio_mujoco >= 3.5``, ``ratio_afismc_zero <= 1.5``.
 """
 
 from __future__ import annotations
@@ -66,12 +75,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import _pinocchio as P  # noqa: E402  (test helper: independent Pinocchio builder)
 
-from spacecoop.control import JointPD  # noqa: E402
+from spacecoop.control import JointPD, ZeroTorque  # noqa: E402
+from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
+from spacecoop.control.internal_force import paper_f_id  # noqa: E402
 from spacecoop.dynamics import entry  # noqa: E402
 from spacecoop.dynamics.closed_chain_kernels import constrained_dynamics  # noqa: E402
 from spacecoop.dynamics.kernels import views  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
-from spacecoop.sim import Plant, simulate  # noqa: E402
+from spacecoop.planning import initial_state, plan_joint_reference  # noqa: E402
+from spacecoop.sim import Plant, run_kernel, simulate  # noqa: E402
 from spacecoop.sim import kernels as K  # noqa: E402
 
 KP, KD, OFFSET = 50.0, 10.0, 0.05  # PD gains [N m/rad], [N m s/rad]; posture offset [rad]
@@ -80,6 +92,8 @@ REPEATS = 3
 LONG_RUN_S = 20.0  # above this wall time per repeat, do not repeat
 WARM_S = 0.01  # warm-up run of spacecoop [s simulated]
 STIFF_WELD = 'solref="0.002 1" solimp="0.999 0.9999 0.001"'
+CLOSED_LOOP_REPEATS = 5  # alternating repeats of the closed-loop and zero-torque runs
+RATIO_AFISMC_MAX = 1.5  # requirement: the closed-loop run costs at most this x zero torque
 
 
 def best_of(fn: Callable[[], tuple[float, Any]]) -> tuple[float, Any]:
@@ -301,6 +315,48 @@ def run_mujoco(
     return time.perf_counter() - t0, qs
 
 
+# --------------------------------------------------------------------------- (d) closed loop
+
+
+def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
+    """TDE + AFISMC (algebraic PI) and zero torque from the same on-reference x0, warm."""
+    system = plant.system
+    n_steps = int(round(duration / DT))
+    ref = plan_joint_reference(system, np.arange(n_steps) * DT)
+    x0 = initial_state(plant.model, ref)
+
+    def afismc() -> Any:
+        return TDEAFISMC(model=system, reference=ref)
+
+    def timed(make: Callable[[], Any], d: float) -> tuple[float, Any]:
+        ctrl = make()
+        t0 = time.perf_counter()
+        res = simulate(plant, ctrl, duration=d, dt_control=DT, integrator="rk4", x0=x0)
+        return time.perf_counter() - t0, res
+
+    for make in (afismc, ZeroTorque):  # load the numba caches, build the dispatchers
+        timed(make, WARM_S)
+    walls: dict[str, float] = {"afismc": np.inf, "zero": np.inf}
+    results: dict[str, Any] = {}
+    for _ in range(CLOSED_LOOP_REPEATS):
+        for name, make in (("afismc", afismc), ("zero", ZeroTorque)):
+            w, res = timed(make, duration)
+            if w < walls[name]:
+                walls[name], results[name] = w, res
+    res = results["afismc"]
+    e_pos = ref.target_position - res.target_position
+    f_id = np.array(paper_f_id(plant.model.n_arms))
+    k1 = min(1000, n_steps - 1)
+    return {
+        "wall_afismc": walls["afismc"],
+        "wall_zero": walls["zero"],
+        "loop_afismc": float(res.meta.get("wall_time_s", walls["afismc"])),
+        "loop_zero": float(results["zero"].meta.get("wall_time_s", walls["zero"])),
+        "pose_rms": np.sqrt(np.mean(e_pos**2, axis=0)),
+        "fi_rms": float(np.sqrt(np.mean((res.internal_force[k1:] - f_id) ** 2))),
+    }
+
+
 # --------------------------------------------------------------------------- breakdown
 
 
@@ -464,7 +520,8 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     simulate(plant, ctrl, duration=WARM_S, dt_control=DT)
     first = time.perf_counter() - t0
-    hits, misses = sum(K.run.stats.cache_hits.values()), sum(K.run.stats.cache_misses.values())
+    loop = getattr(run_kernel, "run", None) or K.run  # the loop moved to sim.run_kernel
+    hits, misses = sum(loop.stats.cache_hits.values()), sum(loop.stats.cache_misses.values())
     wall_sc, res = best_of(lambda: run_spacecoop(plant, ctrl, duration))
     rtf = duration / wall_sc
     print("\n(a) spacecoop simulate (compiled loop)")
@@ -571,14 +628,41 @@ def main(argv: list[str] | None = None) -> None:
     ):
         print(f"    {label:<42s} {t * 1e6:7.2f} us  {t / period:6.1%}")
 
+    # (d) closed loop
+    cl = closed_loop(plant, duration)
+    rtf_af = duration / cl["wall_afismc"]
+    ratio_af = cl["wall_afismc"] / cl["wall_zero"]
+    print(
+        "\n(d) closed loop: TDE + AFISMC + PI (algebraic) vs zero torque, same x0 on the reference"
+    )
+    for label, w, lw in (
+        ("TDE + AFISMC", cl["wall_afismc"], cl["loop_afismc"]),
+        ("zero torque", cl["wall_zero"], cl["loop_zero"]),
+    ):
+        print(
+            f"  {label:<13s} wall {w:.4f} s (best of {CLOSED_LOOP_REPEATS}), "
+            f"{w / n_steps * 1e6:.2f} us/step, rtf {duration / w:.1f}; compiled loop {lw:.4f} s"
+        )
+    print(
+        f"  ratio closed loop / zero torque: {ratio_af:.2f} (requirement <= "
+        f"{RATIO_AFISMC_MAX:g}: {'met' if ratio_af <= RATIO_AFISMC_MAX else 'NOT met'}); "
+        f"loops only {cl['loop_afismc'] / cl['loop_zero']:.2f}"
+    )
+    print(
+        f"  tracking: target position RMS {np.array2string(cl['pose_rms'], precision=2)} m, "
+        f"internal-force error RMS after 1 s {cl['fi_rms']:.3f} N"
+    )
+
     print(
         f"\ntargets (not asserted): rtf >= 100: {rtf:.1f}; ratio_pin >= 3.5: "
-        f"{rtf / rtf_pin:.2f}; ratio_mujoco >= 3.5: {rtf / rtf_mj:.2f}"
+        f"{rtf / rtf_pin:.2f}; ratio_mujoco >= 3.5: {rtf / rtf_mj:.2f}; "
+        f"ratio_afismc_zero <= {RATIO_AFISMC_MAX:g}: {ratio_af:.2f}"
     )
     print(f"script wall time {time.perf_counter() - t_script:.1f} s")
     print(
         f"RESULT rtf={rtf:.1f} rtf_pin={rtf_pin:.1f} rtf_mujoco={rtf_mj:.1f} "
-        f"ratio_pin={rtf / rtf_pin:.2f} ratio_mujoco={rtf / rtf_mj:.2f}"
+        f"ratio_pin={rtf / rtf_pin:.2f} ratio_mujoco={rtf / rtf_mj:.2f} "
+        f"rtf_afismc={rtf_af:.1f} ratio_afismc_zero={ratio_af:.2f}"
     )
 
 

@@ -1,0 +1,988 @@
+"""The controllers of Section 3 (``spacecoop.control``), checked against their equations.
+
+* Each compiled law (``kernels.control_law``) against a value computed here in numpy from its
+  equation: TDE + ISMC with sgn / sat (Eq. 30), TDE + AFISMC (Eq. 35-38), the TDE itself
+  (Eq. 25, both acceleration estimators), the integral sliding surface (Eq. 29), computed
+  torque (``theta_ddot = A tau + b``), the internal-force PI (Eq. 39, both modes).
+* The fuzzy basis (Eq. 35-36): a partition of unity, smooth, one-hot far out, never NaN.
+* Closed loop on the paper system: tracking accuracy of case A, the internal-force loop's
+  stability statements of NOTES.md, the TDE pairing at delta = 5 ms, the warm start.
+* Eq. 43 on a one-joint plant written here; random gains never produce NaN and invalid
+  gains are refused by name; torque limits; compiled and Python paths.
+
+Every run starts on the reference (``initial_state``); the plant is the ``paper`` preset
+without friction or disturbance unless stated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import spacecoop.control.packed as packed_mod
+from spacecoop.control import kernels as K
+from spacecoop.control.afismc import TDEAFISMC, FuzzySets
+from spacecoop.control.baselines import ComputedTorque
+from spacecoop.control.internal_force import InternalForcePI, paper_f_id
+from spacecoop.control.ismc import TDEISMC
+from spacecoop.control.packing import pack
+from spacecoop.control.registry import build_controller
+from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
+from spacecoop.dynamics import gjm, jacobians
+from spacecoop.dynamics.closed_chain import closed_chain_dynamics, closed_chain_inverse_dynamics
+from spacecoop.dynamics.closed_chain_kernels import internal_force
+from spacecoop.dynamics.kernels import views
+from spacecoop.model.presets import load_preset
+from spacecoop.planning import initial_state, plan_joint_reference
+from spacecoop.sim import Plant, SimulationDiverged, simulate
+
+DT = 1e-3
+N_SAMPLES = 10_000  # 10 s at 1 kHz (Section 4)
+F_ID = np.array(paper_f_id(2))
+N = 12  # joints of the paper system
+
+# ----------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_preset("paper")
+
+
+@pytest.fixture(scope="module")
+def plant(system):
+    return Plant(system)
+
+
+@pytest.fixture(scope="module")
+def ref(system):
+    """The Eq. 50 reference planned on the nominal model over 10 s."""
+    return plan_joint_reference(system, np.arange(N_SAMPLES) * DT)
+
+
+@pytest.fixture(scope="module")
+def x0(plant, ref):
+    return initial_state(plant.model, ref)
+
+
+@pytest.fixture(scope="module")
+def nominal_run(system, plant, ref, x0):
+    """Case A: TDE + AFISMC with Table 3's gains and the algebraic PI loop, 10 s."""
+    return simulate(plant, TDEAFISMC(model=system, reference=ref), duration=10.0, x0=x0)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def quat_to_rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis * angle) of a rotation matrix."""
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.linalg.norm(v)
+    angle = math.atan2(s, 0.5 * (np.trace(R) - 1.0))
+    return v if s < 1e-300 else v * (angle / s)
+
+
+def pose_errors(res, ref) -> tuple[np.ndarray, np.ndarray]:
+    """Target position error (K, 3) and rotation vector of ``R_d R^T`` (K, 3)."""
+    k = res.t.size
+    ep = ref.target_position[:k] - res.target_position
+    er = np.array(
+        [
+            rotvec(quat_to_rot(qd) @ quat_to_rot(q).T)
+            for qd, q in zip(ref.target_quaternion[:k], res.target_quaternion, strict=True)
+        ]
+    )
+    return ep, er
+
+
+def rms(a: np.ndarray, axis=None) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(a), axis=axis))
+
+
+def call_law(law, kg: int, x: np.ndarray, dt: float = DT):
+    """One call of the compiled ``control_law`` (as ``packed.py``'s ``step`` makes it)."""
+    cm = law.model
+    n, m = cm.n_joints, cm.n_arms
+    tau = np.zeros(n)
+    log = np.zeros(law.log_size)
+    Jg = np.zeros((6 * m, n))
+    status = K.control_law(
+        law.kind, cm.mf, cm.mi, cm.clf, law.params, law.state, kg, kg * dt, dt, x, law.ref,
+        views(n, m, cm.ws), Jg, np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)), tau, log,
+    )  # fmt: skip
+    assert status == 0
+    return tau, log, Jg
+
+
+GRID = 2.0**-30  # dyadic grid: differences and small-integer multiples are exact
+
+
+def on_grid(a: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(a) / GRID) * GRID
+
+
+def make_states(ref, count: int, seed: int, scale: float = 1.0) -> list[np.ndarray]:
+    """States near the reference (joints perturbed by ``scale`` x 2 mrad, 20 mrad/s), joint
+    parts on the dyadic grid."""
+    rng = np.random.default_rng(seed)
+    nq = 7 + N
+    out = []
+    for k in range(count):
+        x = np.concatenate([ref.configuration(k), ref.velocity(k)])
+        x[7:nq] = on_grid(x[7:nq] + rng.normal(0.0, 2e-3 * scale, N))
+        x[nq + 6 :] = on_grid(x[nq + 6 :] + rng.normal(0.0, 2e-2 * scale, N))
+        out.append(x)
+    return out
+
+
+def gridded(law):
+    """Put the law's reference angles and rates on the dyadic grid (e exact in floats)."""
+    law.ref[:, : 2 * N] = on_grid(law.ref[:, : 2 * N])
+    return law
+
+
+def fuzzy_basis_np(s: float, centres: np.ndarray, sigma: float) -> np.ndarray:
+    """Eq. 35-36 as implemented: ``mu_l = exp(-(s - c_l)^2 / (2 sigma^2))``, normalised
+    (each mu divided by the largest first, which leaves P unchanged and avoids 0 / 0)."""
+    q = (s - centres) ** 2 / (2.0 * sigma**2)
+    mu = np.exp(-(q - q.min()))
+    return mu / mu.sum()
+
+
+def tde_oracle(g: dict, X: list[np.ndarray], table: np.ndarray, dt: float) -> list[dict]:
+    """The TDE family written from the equations, one dict per sample of ``X``.
+
+    Eq. 29 with the trapezoidal integral of e (the kernel's quadrature), written as
+    ``s = (e_dot - e_dot(0)) + K1 (e - e(0)) + K2 int e`` so that ``s(0) = 0`` exactly.
+    Eq. 25 ``N_hat = tau_p(k - d) - Hbar theta_ddot(k - d)`` with the forward difference of
+    the rates (or the centred second difference of the angles paired with the mean of the
+    two torques around it); before that history exists, the warm start
+    ``N_hat = tau_ff - Hbar theta_ddot_d``. Eq. 30 / 38 for ``tau_p``; Eq. 37 by explicit
+    Euler, the weights used in Eq. 38 being those before the update.
+    """
+    n = N
+    nq = 7 + n
+    d = g["delay"]
+    r = np.full((n, len(g.get("centres", [0.0]))), g.get("r0", 0.0))
+    out: list[dict] = []
+    integ = np.zeros(n)
+    taus: list[np.ndarray] = []
+    for k, x in enumerate(X):
+        th, thd = x[7:nq], x[nq + 6 :]
+        e = table[k, :n] - th
+        ed = table[k, n : 2 * n] - thd
+        qdd = table[k, 2 * n : 3 * n]
+        if k == 0:
+            e0, ed0 = e, ed
+        else:
+            e_prev = table[k - 1, :n] - X[k - 1][7:nq]
+            integ = integ + 0.5 * dt * (e + e_prev)
+        s = (ed - ed0) + g["k1"] * (e - e0) + g["k2"] * integ
+        if g["estimator"] == "velocity" and k >= d:
+            acc = (X[k - d + 1][nq + 6 :] - X[k - d][nq + 6 :]) / dt
+            nhat = taus[k - d] - g["hbar"] * acc
+        elif g["estimator"] == "position" and k >= d + 1:
+            acc = (X[k - d + 1][7:nq] - 2.0 * X[k - d][7:nq] + X[k - d - 1][7:nq]) / dt**2
+            nhat = 0.5 * (taus[k - d - 1] + taus[k - d]) - g["hbar"] * acc
+        else:
+            nhat = table[k, 3 * n :] - g["hbar"] * qdd
+        u = g["hbar"] * (qdd + g["k1"] * ed + g["k2"] * e) + nhat
+        r_used = r.copy()
+        if g["switching"] == "sign":
+            u = u + g["g"] * np.sign(s)
+        elif g["switching"] == "sat":
+            u = u + g["g"] * np.clip(s / g["phi"], -1.0, 1.0)
+        elif g["switching"] == "fuzzy":
+            P = np.array([fuzzy_basis_np(s[j], g["centres"], g["sigma"]) for j in range(n)])
+            u = u + g["lambda1"] * np.sum(r * P, axis=1) + g["lambda2"] * s
+            r = r + dt * s[:, None] * P
+        taus.append(u)
+        out.append({"s": s, "nhat": nhat, "tau": u, "r_used": r_used, "r": r.copy()})
+    return out
+
+
+def random_gains(seed: int) -> dict:
+    """Different gains on every joint; K1 on a 1/16 grid, so that with the states on the
+    dyadic grid every operation of Eq. 29 at kg = 0 is exact in floating point."""
+    rng = np.random.default_rng(seed)
+    return {
+        "hbar": rng.uniform(0.02, 0.6, N),
+        "k1": np.round(rng.uniform(5.0, 40.0, N) * 16) / 16,
+        "k2": rng.uniform(5.0, 40.0, N),
+        "g": rng.uniform(0.5, 5.0, N),
+        "lambda1": rng.uniform(50.0, 400.0, N),
+        "lambda2": rng.uniform(0.5, 5.0, N),
+    }
+
+
+def law_of(controller, plant, count: int = 50):
+    law = controller.compiled(plant.model, DT, np.arange(count) * DT)
+    return gridded(law)
+
+
+# ----------------------------------------------------------------------------- 1. laws
+
+
+SWITCHING = [
+    pytest.param("sign", "velocity", 1, id="ismc-sign-Eq30"),
+    pytest.param("sat", "velocity", 2, id="ismc-sat-Eq30"),
+    pytest.param("fuzzy", "velocity", 1, id="afismc-Eq38"),
+    pytest.param("fuzzy", "position", 2, id="afismc-position-estimator"),
+    pytest.param("sat", "position", 3, id="ismc-sat-position-estimator"),
+]
+
+
+@pytest.mark.parametrize(("switching", "estimator", "delay"), SWITCHING)
+def test_tde_family_matches_equations(system, plant, ref, switching, estimator, delay):
+    """Eq. 25 + 29 + 30/38 at kg = 0 (warm start, s = 0) and at every later sample up to a
+    filled TDE history, against :func:`tde_oracle`; per-joint gains all different, so an
+    index slip in the packing would show."""
+    g = random_gains(7)
+    g.update(delay=delay, estimator=estimator, switching=switching)
+    tde = TDE(hbar=tuple(g["hbar"]), delay_steps=delay, estimator=estimator)
+    surf = SlidingSurface(k1=tuple(g["k1"]), k2=tuple(g["k2"]))
+    if switching == "fuzzy":
+        fz = FuzzySets(sets=5, spacing=0.004, width=0.003, r0=0.01)
+        g.update(centres=fz.centres(), sigma=fz.width, r0=fz.r0)
+        ctrl = TDEAFISMC(
+            model=system, reference=ref, tde=tde, surface=surf, lambda1=tuple(g["lambda1"]),
+            lambda2=tuple(g["lambda2"]), fuzzy=fz,
+        )  # fmt: skip
+    else:
+        g["phi"] = 0.02
+        ctrl = TDEISMC(
+            model=system, reference=ref, tde=tde, surface=surf, g=tuple(g["g"]),
+            switching=switching, phi=g["phi"],
+        )  # fmt: skip
+    law = law_of(ctrl, plant)
+    count = delay + 6
+    # fuzzy: small errors, so that s moves across the sets (P not one-hot)
+    X = make_states(ref, count, seed=3, scale=0.05 if switching == "fuzzy" else 1.0)
+    expect = tde_oracle(g, X, law.ref, DT)
+    lay = K.log_layout(N, int(law.params[6]), 2)
+    o_r = K.state_offsets(law.params)[0]
+    p = int(law.params[6])
+    for k, x in enumerate(X):
+        tau, log, Jg = call_law(law, k, x)
+        ex = expect[k]
+        np.testing.assert_allclose(log[:N], ex["s"], rtol=1e-9, atol=1e-13, err_msg=f"s, k={k}")
+        np.testing.assert_allclose(log[N : 2 * N], ex["nhat"], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(tau, ex["tau"], rtol=1e-9, atol=1e-9, err_msg=f"tau k={k}")
+        np.testing.assert_array_equal(log[2 * N : 3 * N], tau)  # logged tau_p
+        if switching == "fuzzy":
+            r_state = law.state[o_r : o_r + N * p].reshape(N, p)
+            np.testing.assert_allclose(r_state, ex["r"], rtol=1e-12, atol=1e-15)
+            o = lay["r"][0]
+            np.testing.assert_array_equal(log[o : o + N * p].reshape(N, p), r_state)
+            if k > 0:  # the update did something, and P was not one-hot
+                assert np.abs(ex["r"] - ex["r_used"]).max() > 0
+                P = [fuzzy_basis_np(sj, g["centres"], g["sigma"]) for sj in ex["s"]]
+                assert min(np.max(Pj) for Pj in P) < 0.99
+        if k == 0:
+            # Eq. 29: s(0) = 0 (no reaching phase); sgn(0) = 0, f_hat = r(0)^T P(0) = r0
+            np.testing.assert_array_equal(log[:N], 0.0)
+            warm = law.ref[0, 3 * N :] + g["hbar"] * (g["k1"] * (law.ref[0, N : 2 * N] - x[25:]))
+            warm = warm + g["hbar"] * g["k2"] * (law.ref[0, :N] - x[7:19])
+            if switching == "fuzzy":
+                warm = warm + g["lambda1"] * g["r0"]
+            np.testing.assert_allclose(tau, warm, rtol=1e-12, atol=1e-12)
+            # the packed family leaves the controller model's GJM in Jg for the PI loop
+            np.testing.assert_allclose(Jg, gjm(law.model, x[:19])["Jg"], atol=1e-12)
+    if switching == "sat":  # both branches of sat(s / Phi) were exercised
+        y = np.abs(np.concatenate([ex["s"] for ex in expect[1:]])) / g["phi"]
+        assert np.any(y < 1.0) and np.any(y > 1.0)
+    # the delayed estimate is in use by the end (not the warm start any more)
+    last = expect[-1]["nhat"]
+    warm_last = law.ref[count - 1, 3 * N :] - g["hbar"] * law.ref[count - 1, 2 * N : 3 * N]
+    assert np.abs(last - warm_last).max() > 1e-3
+
+
+def test_sliding_surface_zero_at_start_to_roundoff(system, plant, ref):
+    """Eq. 29 at kg = 0 on states off the floating-point grid: |s(0)| at round-off."""
+    ctrl = TDEAFISMC(model=system, reference=ref)
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(50):
+        law = ctrl.compiled(plant.model, DT, np.arange(5) * DT)
+        x = np.concatenate([ref.configuration(0), ref.velocity(0)])
+        x[7:19] += rng.normal(0.0, 1e-3, N)
+        x[25:] += rng.normal(0.0, 1e-2, N)
+        _, log, _ = call_law(law, 0, x)
+        worst = max(worst, np.abs(log[:N]).max())
+    assert worst <= 1e-15
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: tde_law computes s = e_dot + K1 e + K2 z - K1 e(0) - e_dot(0) left to right, "
+    "so s(0) = (e_dot + K1 e) - K1 e - e_dot is ~1e-17, not 0, for generic states (Eq. 29); "
+    "with sgn switching that gives +-G at kg = 0. Fix: s = (e_dot - e_dot(0)) + K1 (e - e(0)) "
+    "+ K2 z.",
+)
+def test_sliding_surface_exactly_zero_at_start(system, plant, ref):
+    """Eq. 29: s(0) = 0 exactly for any initial error (so sgn(s(0)) = 0)."""
+    ctrl = TDEISMC(model=system, reference=ref)
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        law = ctrl.compiled(plant.model, DT, np.arange(5) * DT)
+        x = np.concatenate([ref.configuration(0), ref.velocity(0)])
+        x[7:19] += rng.normal(0.0, 1e-3, N)
+        x[25:] += rng.normal(0.0, 1e-2, N)
+        _, log, _ = call_law(law, 0, x)
+        np.testing.assert_array_equal(log[:N], 0.0)
+
+
+def test_ctc_reproduces_loop_consistent_acceleration(system, plant, ref):
+    """CTC: ``theta_ddot* = theta_ddot_d + Kd e_dot + Kp e``; the closed chain's joint
+    accelerations are affine in the torques, ``theta_ddot = A tau + b``. When theta_ddot* is
+    loop-consistent (here: A tau0 + b for some tau0), the law's torque reproduces it, and it
+    is the minimum-norm one (no component along A's null space, the internal-force
+    directions)."""
+    kp, kd = 100.0, 20.0
+    ctrl = ComputedTorque(model=system, reference=ref, kp=kp, kd=kd)
+    law = ctrl.compiled(plant.model, DT, np.arange(50) * DT)
+    model = plant.model
+    rng = np.random.default_rng(5)
+    for k in (0, 17):
+        q, v = ref.configuration(k), ref.velocity(k)  # loop-consistent state
+        x = np.concatenate([q, v])
+        zero = np.zeros(model.nv)
+        b = closed_chain_dynamics(model, q, v, zero, baumgarte=(0.0, 0.0)).nu_dot[6:]
+        A = np.empty((N, N))
+        for j in range(N):
+            unit = zero.copy()
+            unit[6 + j] = 1.0
+            A[:, j] = closed_chain_dynamics(model, q, v, unit, baumgarte=(0.0, 0.0)).nu_dot[6:] - b
+        target = A @ rng.normal(0.0, 2.0, N) + b
+        e = rng.normal(0.0, 1e-3, N)
+        ed = rng.normal(0.0, 1e-2, N)
+        law.ref[k, :N] = q[7:] + e
+        law.ref[k, N : 2 * N] = v[6:] + ed
+        law.ref[k, 2 * N : 3 * N] = (
+            target - kd * (law.ref[k, N : 2 * N] - v[6:]) - kp * (law.ref[k, :N] - q[7:])
+        )
+        tau, _, _ = call_law(law, k, x)
+        np.testing.assert_allclose(A @ tau + b, target, atol=1e-8 * np.abs(target).max())
+        U, sv, Vt = np.linalg.svd(A)
+        null = Vt[sv < 1e-8 * sv[0]]
+        assert null.shape[0] == 6  # one internal wrench of 6 components for two arms
+        assert np.abs(null @ tau).max() < 1e-8 * np.linalg.norm(tau)
+
+
+def test_warm_start_torque_is_nominal_inverse_dynamics(system, plant, ref):
+    """On the reference at kg = 0 (e = e_dot = 0, s = 0, r(0) = 0) the warm-started law
+    returns ``tau_ff``, the nominal closed-chain inverse dynamics of the reference, which
+    does produce theta_ddot_d(0) on the nominal plant."""
+    ctrl = TDEAFISMC(model=system, reference=ref)
+    law = ctrl.compiled(plant.model, DT, np.arange(50) * DT)
+    x = np.concatenate([ref.configuration(0), ref.velocity(0)])
+    tau, _, _ = call_law(law, 0, x)
+    ff = closed_chain_inverse_dynamics(
+        plant.model, ref.configuration(0), ref.velocity(0), ref.qdd[0]
+    )
+    np.testing.assert_allclose(tau, ff, rtol=1e-12, atol=1e-12)
+    acc = closed_chain_dynamics(
+        plant.model, x[:19], x[19:], np.r_[np.zeros(6), tau], baumgarte=(0.0, 0.0)
+    ).nu_dot[6:]
+    # to the loop inconsistency of theta_ddot_d(0) (a one-sided difference, ~1e-6 rad/s^2)
+    np.testing.assert_allclose(acc, ref.qdd[0], atol=1e-5)
+
+
+def _pi_params(mode: int, kp, ki, dt=DT):
+    n, m = N, 2
+    return pack(
+        n=n, m=m, family=K.FAMILY_TDE, pi_mode=mode, kp_f=np.broadcast_to(kp, 12),
+        ki_f=np.broadcast_to(ki, 12), f_d=F_ID,
+    )  # fmt: skip
+
+
+def test_pi_algebraic_closed_form():
+    """Eq. 39 with f_I = g + u (rigid grasp: the internal wrench adds instantly):
+    ``u = f_Id + Kp e + Ki z``, ``e = f_Id - (g + u)``, ``z' = e`` (backward Euler) --
+    the implicit equations hold to round-off at every step, for changing g."""
+    rng = np.random.default_rng(2)
+    kp = rng.uniform(1.0, 20.0, 12)
+    ki = rng.uniform(10.0, 300.0, 12)
+    cp, cs = _pi_params(K.PI_ALGEBRAIC, kp, ki)
+    o_z = K.state_offsets(cp)[1]
+    z = np.zeros(12)
+    for _ in range(20):
+        g = F_ID + rng.normal(0.0, 5.0, 12)
+        u = np.zeros(12)
+        ef = np.zeros(12)
+        K.pi_update(cp, cs, g, DT, u, ef)
+        e = F_ID - (g + u)
+        z = z + DT * e
+        np.testing.assert_allclose(ef, e, atol=1e-12)
+        np.testing.assert_allclose(cs[o_z : o_z + 12], z, atol=1e-14)
+        np.testing.assert_allclose(u, F_ID + kp * e + ki * z, atol=1e-11)
+    # the integral is nonzero (the test exercised it)
+    assert np.abs(z).max() > 1e-4
+
+
+def test_pi_causal_form():
+    """Causal Eq. 39: ``e = f_Id - f_I(previous)``, ``z += h e``, ``u = f_Id + Kp e + Ki z``."""
+    rng = np.random.default_rng(3)
+    kp, ki = 0.5, 50.0
+    cp, cs = _pi_params(K.PI_CAUSAL, kp, ki)
+    o_z = K.state_offsets(cp)[1]
+    z = np.zeros(12)
+    for _ in range(10):
+        g = F_ID + rng.normal(0.0, 5.0, 12)
+        u = np.zeros(12)
+        ef = np.zeros(12)
+        K.pi_update(cp, cs, g, DT, u, ef)
+        e = F_ID - g
+        z = z + DT * e
+        np.testing.assert_allclose(ef, e, atol=1e-13)
+        np.testing.assert_allclose(cs[o_z : o_z + 12], z, atol=1e-15)
+        np.testing.assert_allclose(u, F_ID + kp * e + ki * z, atol=1e-12)
+
+
+def test_internal_wrench_adds_instantly(plant, ref):
+    """NOTES.md: with a rigid grasp an internal wrench u applied through tau_I = J_g^T u adds
+    to the internal force at once and leaves the motion alone; J_g^T u = J_m^T u
+    (J_o^T u = 0). This is what the algebraic loop (f_I = g + u) relies on."""
+    model = plant.model
+    rng = np.random.default_rng(4)
+    k = 700
+    q, v = ref.configuration(k), ref.velocity(k)
+    tau0 = np.r_[np.zeros(6), rng.normal(0.0, 1.0, N)]
+    st0 = closed_chain_dynamics(model, q, v, tau0)
+    u2 = np.zeros((2, 6))
+    internal_force(rng.normal(0.0, 10.0, (2, 6)), st0.ee_positions, st0.target_position, u2)
+    u = u2.ravel()
+    Jg = gjm(model, q)["Jg"]
+    Jo, Jm = jacobians(model, q)
+    np.testing.assert_allclose(Jo[0].T @ u[:6] + Jo[1].T @ u[6:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(Jg.T @ u, Jm[0].T @ u[:6] + Jm[1].T @ u[6:], atol=1e-12)
+    st1 = closed_chain_dynamics(model, q, v, tau0 + np.r_[np.zeros(6), Jg.T @ u])
+    np.testing.assert_allclose(st1.internal.ravel() - st0.internal.ravel(), u, atol=1e-10)
+    np.testing.assert_allclose(st1.nu_dot, st0.nu_dot, atol=1e-10)
+
+
+def test_algebraic_loop_on_the_plant(nominal_run):
+    """The logged e_f of the algebraic loop is the error the plant then shows, to 1e-3 N.
+
+    Not to round-off: f_Id = [20, 0, ...; -20, 0, ...] is constant in the inertial frame, so
+    once the target's attitude is off by ~1e-6 rad it has a non-internal part of ~1e-5 N m;
+    the loop takes u = f_Id + ... as internal, and that part moves the target instead of
+    adding to f_I (measured residual up to ~3e-4 N over 10 s; projecting f_Id or u on the
+    internal subspace would remove it)."""
+    ef = nominal_run.controller["e_f"]
+    gap = np.abs(ef - (F_ID - nominal_run.internal_force)).max()
+    print(f"\nalgebraic loop: |logged e_f - (f_Id - f_I)| max {gap:.2e} N")
+    assert gap < 1e-3
+
+
+# ----------------------------------------------------------------------------- 2. fuzzy basis
+
+
+@pytest.mark.parametrize("sets", [1, 2, 5, 9])
+def test_fuzzy_basis_properties(sets):
+    """Eq. 35-36: P(s) sums to 1, matches the formula, is Lipschitz with the analytic bound
+    ``|dP_l/ds| = P_l |c_l - c_bar| / sigma^2 <= (c_max - c_min) / sigma^2``, tends to the
+    outermost set far outside and is never NaN up to |s| = 1e6.
+
+    Note: the kernel's Gaussian is ``exp(-(s - c)^2 / (2 sigma^2))``; the paper's Eq. 35
+    reads ``exp(-(s - mu0)^2 / sigma^2)`` in the extracted text (sigma_paper = sqrt(2) sigma),
+    a reparametrisation of an unspecified width.
+    """
+    fz = FuzzySets(sets=sets)
+    c = fz.centres()
+    sigma = fz.width
+    out = np.zeros(sets)
+    grid = np.linspace(-0.2, 0.2, 40001)
+    h = grid[1] - grid[0]
+    Ps = np.empty((grid.size, sets))
+    for i, s in enumerate(grid):
+        K.fuzzy_basis(s, c, sigma, out)
+        Ps[i] = out
+    np.testing.assert_allclose(Ps.sum(axis=1), 1.0, atol=1e-14)
+    assert np.all(Ps >= 0.0)
+    for s in (-0.013, 0.0, 0.004, 0.02):
+        K.fuzzy_basis(s, c, sigma, out)
+        np.testing.assert_allclose(out, fuzzy_basis_np(s, c, sigma), rtol=1e-12, atol=1e-300)
+    bound = (c.max() - c.min()) / sigma**2
+    jumps = np.abs(np.diff(Ps, axis=0)).max()
+    assert jumps <= bound * h * (1 + 1e-6) + 1e-15
+    if sets > 1:
+        # derivative vs the analytic one (smooth: no kinks), at a few points
+        for s in (-0.011, 0.003, 0.017):
+            K.fuzzy_basis(s, c, sigma, out)
+            analytic = out * (c - out @ c) / sigma**2
+            p1, p2 = np.zeros(sets), np.zeros(sets)
+            K.fuzzy_basis(s + 1e-7, c, sigma, p1)
+            K.fuzzy_basis(s - 1e-7, c, sigma, p2)
+            np.testing.assert_allclose((p1 - p2) / 2e-7, analytic, rtol=1e-5, atol=1e-3)
+    for s in (1.0, 1e3, 1e6):
+        K.fuzzy_basis(s, c, sigma, out)
+        assert np.all(np.isfinite(out)) and out[-1] > 1 - 1e-12
+        K.fuzzy_basis(-s, c, sigma, out)
+        assert np.all(np.isfinite(out)) and out[0] > 1 - 1e-12
+
+
+# ----------------------------------------------------------------------------- 3. case A
+
+
+def test_nominal_afismc_tracks_reference(nominal_run, ref):
+    """Case A (nominal plant = controller model, delta = 1 ms, no friction): 10 s of Eq. 50
+    with target pose RMS errors below 1e-4 m / 1e-4 rad and internal-force error RMS below
+    1 N after the first second (f_Id of Section 4)."""
+    res = nominal_run
+    assert res.status == "ok" and res.t.size == N_SAMPLES
+    ep, er = pose_errors(res, ref)
+    rp, rr = rms(ep, axis=0), rms(er, axis=0)
+    ef = res.internal_force[1000:] - F_ID
+    rf = rms(ef)
+    print(f"\ncase A AFISMC: position RMS {rp} m, rotation RMS {rr} rad, f_I RMS {rf:.3g} N")
+    assert np.all(rp < 1e-4) and np.all(rr < 1e-4)
+    assert rf < 1.0
+    assert res.loop_closure.max() < 1e-9
+
+
+# ----------------------------------------------------------------------------- 4. PI loop
+
+
+class _CausalKp10(TDEAFISMC):
+    """Causal loop with K_p = 10 written into the packed parameters (bypassing the check)."""
+
+    def compiled(self, plant, dt, t):
+        law = super().compiled(plant, dt, t)
+        o_kp = K.offsets(law.params)[5]
+        law.params[o_kp : o_kp + 12] = 10.0
+        return law
+
+
+def test_causal_pi_refuses_unstable_gain(system, plant, ref):
+    """NOTES.md: the one-sample-delayed loop has a pole at -K_p; K_p = 10 is refused."""
+    ctrl = TDEAFISMC(
+        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=10.0, ki=100.0)
+    )
+    with pytest.raises(ValueError, match=r"stable only for kp < 1 and ki \* dt < 2 \(1 - kp\)"):
+        ctrl.compiled(plant.model, DT, np.arange(10) * DT)
+    spec = {"kind": "afismc", "internal_force": {"mode": "causal", "Kp": 10.0}}
+    with pytest.raises(ValueError, match="kp < 1"):
+        build_controller(spec, system, ref).compiled(plant.model, DT, np.arange(10) * DT)
+
+
+def test_causal_pi_kp10_diverges_by_ten_per_step(system, plant, ref, x0):
+    """Bypassing the check, causal K_p = 10 diverges within milliseconds, the internal-force
+    error multiplied by about -K_p every step (pole at -K_p)."""
+    ctrl = _CausalKp10(
+        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=100.0)
+    )
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(plant, ctrl, duration=0.05, x0=x0)
+    res = info.value.result
+    assert res.t.size <= 10  # within 10 ms
+    ex = res.internal_force[:, 0] - F_ID[0]
+    ratios = ex[1:] / ex[:-1]
+    print(f"\ncausal K_p = 10: e_f,x = {ex}, ratios {ratios}")
+    assert ratios.size >= 4
+    np.testing.assert_allclose(ratios, -10.0, rtol=0.05)
+    assert np.abs(ex[-1]) > 1e5
+
+
+def test_algebraic_pi_kp10_converges(nominal_run):
+    """The same K_p = 10 (Table 3) with the algebraic loop: error below 0.1 N from the
+    first sample on and below 1 N RMS over the run."""
+    ef = nominal_run.internal_force - F_ID
+    assert np.abs(ef[:100]).max() < 0.1
+    assert rms(ef) < 1.0
+
+
+def test_causal_pi_small_gain_converges(system, plant, ref, x0):
+    """Causal loop with K_p = 0.5, K_i = 50 (inside the bound) converges."""
+    ctrl = TDEAFISMC(
+        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=50.0)
+    )
+    res = simulate(plant, ctrl, duration=2.0, x0=x0)
+    ef = res.internal_force - F_ID
+    early, late = np.abs(ef[:10]).max(), rms(ef[1000:])
+    print(f"\ncausal K_p 0.5 K_i 50: first 10 ms max {early:.3g} N, RMS over [1, 2] s {late:.3g} N")
+    assert late < 0.2
+    assert np.abs(ef[1000:]).max() < early / 10
+
+
+# ----------------------------------------------------------------------------- 5. TDE pairing
+
+
+def _case_c5(system, ref, estimator):
+    return TDEAFISMC(
+        model=system, reference=ref, tde=TDE(delay_steps=5, estimator=estimator),
+        surface=SlidingSurface(tuple(3 * k for k in K1_PAPER), tuple(3 * k for k in K2_PAPER)),
+        lambda1=60.0, lambda2=0.5, internal=InternalForcePI(kp=5.0, ki=200.0),
+    )  # fmt: skip
+
+
+def test_delay5_forward_difference_and_position_estimator(system, plant, ref, x0):
+    """delta = 5 steps with case C5's gains (K1, K2 x3, Lambda1 60, Lambda2 0.5, Kp 5,
+    Ki 200), nominal plant, 2 s.
+
+    The forward-difference estimator (tau_p(t - delta) paired with the mean acceleration
+    over the period it acted) runs without diverging, pose RMS of a few 1e-6.
+
+    The position estimator (centred second difference of the angles at t - delta, paired
+    with the mean of the two torques that acted around that sample) is a consistent pairing
+    as well: measured, it also runs stably at delta = 5 ms, with errors within ~10 % of the
+    forward difference's (NOTES.md's diverging variants -- the backward pairing and a
+    difference over the whole delta window -- are not implemented).
+    """
+    out = {}
+    for est in ("velocity", "position"):
+        res = simulate(plant, _case_c5(system, ref, est), duration=2.0, x0=x0)
+        ep, _ = pose_errors(res, ref)
+        out[est] = rms(ep, axis=0)
+        s_max = np.abs(res.controller["s"]).max()
+        print(f"\ndelta 5 ms, {est}: position RMS {out[est]} m, max |s| {s_max:.3g}")
+        assert res.t.size == 2000
+        assert np.all(out[est] < 1e-4)
+        assert s_max < 0.05
+    assert np.all(out["position"] < 1.5 * out["velocity"])
+
+
+# ----------------------------------------------------------------------------- 6. warm start
+
+
+class _Cold(TDEAFISMC):
+    """The same law with the warm start removed (tau_ff column of the table zeroed)."""
+
+    def compiled(self, plant, dt, t):
+        law = super().compiled(plant, dt, t)
+        law.ref[:, 3 * plant.n_joints :] = 0.0
+        return law
+
+
+def test_warm_start(system, plant, ref, x0):
+    """With the nominal warm start the internal-force error RMS over the first second is
+    below 1 N, and the pose error over the first second is several times smaller than
+    without it (tau_ff zeroed).
+
+    NOTES.md says that without the warm start the internal-force error costs several N over
+    the first second. Not here: with the algebraic PI loop (and with the causal one) the
+    loop cancels whatever internal force tau_p makes, and the TDE replaces the warm start
+    after delta samples, so both runs show ~0.02 N; the start shows in the pose instead.
+    """
+    out = {}
+    for name, cls in (("warm", TDEAFISMC), ("cold", _Cold)):
+        res = simulate(plant, cls(model=system, reference=ref), duration=1.0, x0=x0)
+        ep, _ = pose_errors(res, ref)
+        out[name] = (rms(res.internal_force - F_ID), rms(ep))
+        print(f"\n{name}: f_I RMS (first s) {out[name][0]:.3g} N, pose RMS {out[name][1]:.3g} m")
+    assert out["warm"][0] < 1.0
+    assert out["warm"][1] < out["cold"][1] / 3
+
+
+# ----------------------------------------------------------------------------- 7. Lyapunov
+
+
+def _one_joint(r0: np.ndarray, h: float, *, exact: bool, T: float = 2.0):
+    """``I theta'' = tau + d(t)`` under the AFISMC law (Eq. 38 with this file's TDE or an
+    exact estimate), RK4 at ``h`` with tau held over the step. Returns s, r per sample."""
+    inertia, hbar, k1, k2, l1, l2 = 0.3, 0.26, 20.0, 25.0, 360.0, 3.0
+    fz = FuzzySets()
+    c, sigma = fz.centres(), fz.width
+
+    def dist(t):  # bounded smooth disturbance [N m]
+        return 0.2 + 0.5 * math.sin(2 * math.pi * t) + 0.3 * math.cos(3 * t)
+
+    def des(t):
+        return 0.3 * math.sin(t), 0.3 * math.cos(t), -0.3 * math.sin(t)
+
+    th, w = des(0)[0] - 0.01, des(0)[1] + 0.05
+    r = np.array(r0, dtype=float)
+    P = np.zeros(c.size)
+    z = 0.0
+    S, R = [], []
+    tau_prev = w_prev = e_prev = e0 = ed0 = 0.0
+    steps = int(round(T / h))
+    for k in range(steps):
+        t = k * h
+        a, b, acc_d = des(t)
+        e, ed = a - th, b - w
+        if k == 0:
+            e0, ed0 = e, ed
+        else:
+            z += 0.5 * h * (e + e_prev)
+        e_prev = e
+        s = (ed - ed0) + k1 * (e - e0) + k2 * z
+        K.fuzzy_basis(s, c, sigma, P)
+        fhat = r @ P
+        v = acc_d + k1 * ed + k2 * e
+        if exact:  # N_hat = N_bar exactly: Hbar theta'' + N_bar = tau with the true plant
+            tau = inertia * (v + (l1 * fhat + l2 * s) / hbar) - dist(t)
+        else:
+            if k == 0:  # warm start from the true model
+                nhat = (inertia - hbar) * acc_d - dist(t)
+            else:  # Eq. 25, forward difference of the rate
+                nhat = tau_prev - hbar * (w - w_prev) / h
+            tau = hbar * v + nhat + l1 * fhat + l2 * s
+        S.append(s)
+        R.append(r.copy())
+        r = r + h * s * P  # Eq. 37
+        tau_prev, w_prev = tau, w
+
+        def f(tt, y, tau=tau):
+            return np.array([y[1], (tau + dist(tt)) / inertia])
+
+        y = np.array([th, w])
+        q1 = f(t, y)
+        q2 = f(t + h / 2, y + h / 2 * q1)
+        q3 = f(t + h / 2, y + h / 2 * q2)
+        q4 = f(t + h, y + h * q3)
+        th, w = y + h / 6 * (q1 + 2 * q2 + 2 * q3 + q4)
+    return np.array(S), np.array(R), {"hbar": hbar, "l1": l1, "l2": l2}
+
+
+def test_lyapunov_eq43_one_joint():
+    """Eq. 43-48 on ``I theta'' = tau + d(t)``.
+
+    The paper's V = 1/2 e_f^2 + 1/2 s^2 + 1/2 Lambda1/Hbar (r_d - r)^2 needs the unknown
+    ideal weights r_d. With no TDE error (exact estimate of N_bar) the ideal weights are
+    r_d = 0 (Delta = 0 satisfies Eq. 47 with zeta = 0), so V = 1/2 s^2 + 1/2 Lambda1/Hbar
+    |r|^2 is computable, and Eq. 46 gives V' = -Lambda2/Hbar s^2. Checked with r(0) != 0
+    (with r(0) = 0 and no error s stays at 0 and there is nothing to see):
+
+    * V is non-increasing up to the discretisation (ZOH torque, Euler update of r): the
+      largest one-step increase shrinks by ~4 when h halves (O(h^2));
+    * the decrease V(0) - V(T) matches the dissipation integral Lambda2/Hbar int s^2 (to
+      O(h));
+    * the weights stay in the ball V bounds: |r|^2 <= 2 V(0) Hbar / Lambda1;
+    * V2 = 1/2 s^2 alone is not monotone (r(0)^T P pushes s off zero first): V3 is needed.
+
+    With the real TDE (one-step delay, disturbance), s and r stay bounded and small.
+    """
+    r0 = np.array([0.02, -0.01, 0.03, 0.0, -0.02])
+    rises, gaps = [], []
+    for h in (1e-3, 5e-4):
+        S, R, g = _one_joint(r0, h, exact=True)
+        V = 0.5 * S**2 + 0.5 * g["l1"] / g["hbar"] * np.sum(R**2, axis=1)
+        rises.append(np.diff(V).max())
+        diss = g["l2"] / g["hbar"] * np.sum(S[:-1] ** 2) * h
+        gaps.append(abs((V[0] - V[-1]) - diss) / diss)
+        assert V[-1] < V[0]
+        assert rises[-1] < 1e-3 * V[0]
+        ball = np.sqrt(2 * V[0] * g["hbar"] / g["l1"])
+        assert np.sqrt(np.sum(R**2, axis=1)).max() <= ball * (1 + 1e-3)
+        assert (0.5 * S**2).max() > 1e-3  # V2 alone rises from 0
+    print(f"\nEq. 43: max one-step rise of V {rises}, balance gaps {gaps}")
+    assert rises[0] / rises[1] > 3.0
+    assert gaps[1] < gaps[0] < 0.2
+    # real TDE, r(0) = 0: bounded
+    S, R, _ = _one_joint(np.zeros(5), 1e-3, exact=False, T=3.0)
+    assert np.abs(S).max() < 1e-3 and np.abs(R).max() < 1e-4
+
+
+# ----------------------------------------------------------------------------- 8. gains
+
+
+_ref_cache: dict = {}
+
+
+def _short_setup():
+    if not _ref_cache:
+        s = load_preset("paper")
+        p = Plant(s)
+        r = plan_joint_reference(s, np.arange(200) * DT)
+        _ref_cache.update(system=s, plant=p, ref=r, x0=initial_state(p.model, r))
+    return _ref_cache
+
+
+def _gain(lo, hi):
+    return st.one_of(
+        st.floats(lo, hi), st.lists(st.floats(lo, hi), min_size=N, max_size=N).map(tuple)
+    )
+
+
+@settings(
+    derandomize=True, max_examples=30, deadline=None, database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)  # fmt: skip
+@given(
+    kind=st.sampled_from(["afismc", "ismc_sign", "ismc_sat"]),
+    hbar=_gain(0.01, 1.0), k1=_gain(1.0, 60.0), k2=_gain(1.0, 100.0),
+    lambda1=_gain(1.0, 500.0), lambda2=_gain(0.1, 5.0), g=_gain(0.1, 5.0),
+    phi=st.floats(0.005, 0.5), sets=st.integers(1, 9), delay=st.integers(1, 5),
+)  # fmt: skip
+def test_random_valid_gains_never_nan(kind, hbar, k1, k2, lambda1, lambda2, g, phi, sets, delay):
+    """0.2 s on the paper system with random valid gains: it may diverge (SimulationDiverged
+    is acceptable) but every sample reported is finite."""
+    c = _short_setup()
+    gains = {"Hbar": hbar, "K1": k1, "K2": k2}
+    spec: dict = {"kind": kind, "delay_steps": delay}
+    if kind == "afismc":
+        gains.update(Lambda1=lambda1, Lambda2=lambda2)
+        spec["fuzzy"] = {"sets": sets}
+    else:
+        gains["G"] = g
+        if kind == "ismc_sat":
+            gains["Phi"] = phi
+    spec["gains"] = {k: list(v) if isinstance(v, tuple) else v for k, v in gains.items()}
+    ctrl = build_controller(spec, c["system"], c["ref"])
+    try:
+        res = simulate(c["plant"], ctrl, duration=0.2, x0=c["x0"])
+    except SimulationDiverged as exc:
+        res = exc.result
+    for name in ("q", "qd", "tau", "target_position", "internal_force", "base_twist"):
+        assert np.all(np.isfinite(getattr(res, name))), name
+    for name, arr in res.controller.items():
+        assert np.all(np.isfinite(arr)), name
+
+
+BAD = [
+    ({"gains": {"Hbar": -0.1}}, "TDE.hbar"),
+    ({"gains": {"Hbar": [0.1] * 11}}, "TDE.hbar"),
+    ({"gains": {"K1": float("nan")}}, "K1"),
+    ({"gains": {"K2": 0.0}}, "K2"),
+    ({"gains": {"K2": float("inf")}}, "K2"),
+    ({"gains": {"Lambda1": -360.0}}, "Lambda1"),
+    ({"gains": {"Lambda1": [360.0] * 13}}, "Lambda1"),
+    ({"gains": {"Lambda2": 0.0}}, "Lambda2"),
+    ({"gains": {"Lambda2": "three"}}, "Lambda2"),
+    ({"delay_steps": 1.5}, "delay_steps"),
+    ({"delay_steps": 0}, "delay_steps"),
+    ({"fuzzy": {"sets": 0}}, "FuzzySets.sets"),
+    ({"fuzzy": {"sets": 2.5}}, "FuzzySets.sets"),
+    ({"fuzzy": {"width": 0.0}}, "FuzzySets.width"),
+    ({"fuzzy": {"spacing": -1.0}}, "FuzzySets.spacing"),
+    ({"internal_force": {"Kp": -1.0}}, "InternalForcePI.kp"),
+    ({"internal_force": {"Ki": [1.0] * 5}}, "InternalForcePI.ki"),
+    ({"internal_force": {"f_Id": [0.0] * 11}}, "InternalForcePI.f_id"),
+    ({"torque_limit": -1.0}, "tau_max"),
+]
+
+
+@pytest.mark.parametrize(("extra", "name"), BAD)
+def test_invalid_gains_refused_by_name_registry(system, plant, ref, extra, name):
+    """Invalid gains (negative, zero where > 0 is required, wrong length, not finite, not a
+    number, non-integer delay) raise a ValueError naming the gain, at the latest when the
+    controller is packed for a run (``compiled``, which ``simulate`` calls)."""
+    spec = {"kind": "afismc", **extra}
+    with pytest.raises(ValueError, match=name.replace(".", r"\.")):
+        build_controller(spec, system, ref).compiled(plant.model, DT, np.arange(10) * DT)
+
+
+@pytest.mark.parametrize(
+    ("make", "name"),
+    [
+        (lambda s, r: TDEISMC(model=s, reference=r, g=0.0), "G"),
+        (lambda s, r: TDEISMC(model=s, reference=r, g=[3.0] * 3), "G"),
+        (lambda s, r: TDEISMC(model=s, reference=r, switching="sat", phi=0.0), "phi"),
+        (lambda s, r: TDEISMC(model=s, reference=r, phi=float("nan")), "phi"),
+        (lambda s, r: TDEISMC(model=s, reference=r, switching="tanh"), "switching"),
+        (lambda s, r: TDEAFISMC(model=s, reference=r, lambda2=-3.0), "Lambda2"),
+        (lambda s, r: TDEAFISMC(model=s, reference=r, tde=TDE(delay_steps=2.0)), "delay_steps"),
+        (lambda s, r: TDEAFISMC(model=s, reference=r, tde=TDE(estimator="x")), "estimator"),
+        (lambda s, r: TDEAFISMC(model=s, reference=r, fuzzy=FuzzySets(r0=math.inf)), "r0"),
+        (lambda s, r: TDEAFISMC(model=s, reference=r, tau_max=0.0), "tau_max"),
+        (lambda s, r: ComputedTorque(model=s, reference=r, kp=-1.0), "Kp"),
+        (lambda s, r: TDEISMC(model=s, reference=r, internal=InternalForcePI(mode="x")), "mode"),
+    ],
+)
+def test_invalid_gains_refused_by_name_classes(system, plant, ref, make, name):
+    with pytest.raises(ValueError, match=name):
+        make(system, ref).compiled(plant.model, DT, np.arange(10) * DT)
+
+
+# ----------------------------------------------------------------------------- 9. torque limit
+
+
+def test_torque_limit(system, plant, ref, x0):
+    """With tau_max every applied |tau| <= tau_max and the state's hit counter counts the
+    clipped samples; off by default (no counting, larger torques pass)."""
+    tmax = np.full(N, 10.0)
+    tmax[[0, 8]] = 1.2, 3.05  # within the range these joints need: some samples clipped
+    ctrl = TDEAFISMC(model=system, reference=ref, tau_max=tuple(tmax))
+    try:
+        res = simulate(plant, ctrl, duration=0.2, x0=x0)
+    except SimulationDiverged as exc:
+        res = exc.result
+    law = ctrl._law
+    o_hits = K.state_offsets(law.params)[3]
+    assert np.all(np.abs(res.tau) <= tmax + 1e-12)
+    clipped = np.any(np.abs(np.abs(res.tau) - tmax) < 1e-12, axis=1).sum()
+    hits = law.state[o_hits]
+    print(f"\ntorque limit: {hits:.0f} clipped samples of {res.t.size}")
+    assert 0 < hits < res.t.size and hits == clipped
+    free = TDEAFISMC(model=system, reference=ref)
+    res2 = simulate(plant, free, duration=0.2, x0=x0)
+    assert free._law.params[9] == 0.0 and free._law.state[o_hits] == 0.0
+    assert np.any(np.abs(res2.tau) > tmax)
+
+
+# ----------------------------------------------------------------------------- 10. paths
+
+
+def _causal(system, ref, cls=TDEAFISMC):
+    return cls(model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=50))
+
+
+FIELDS = ("q", "qd", "tau", "internal_force", "target_position", "base_twist")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: PackedController.step (Python path) decomposes the previous sample's "
+    "wrenches into f_I with the current sample's end-effector/target positions, while the "
+    "compiled loop uses the f_I computed at the sample the wrenches belong to; the paths "
+    "differ by ~1e-7 N m in tau over 0.3 s.",
+)
+def test_compiled_matches_python_path(system, plant, ref, x0):
+    """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI)."""
+    r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
+    r2 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
+
+
+class _PrevGeometry(TDEAFISMC):
+    """Python path that decomposes the measured wrenches at the sample they were taken."""
+
+    def reset(self, model, dt):
+        super().reset(model, dt)
+        self._x_prev = None
+
+    def step(self, meas):
+        x = np.concatenate(
+            [meas.base_position, meas.base_quaternion, meas.q, meas.base_twist, meas.qd]
+        )
+        xp = x if self._x_prev is None else self._x_prev
+        orig = packed_mod._ee_and_target
+        packed_mod._ee_and_target = lambda cm, q: orig(cm, xp[: cm.nq])
+        try:
+            tau = super().step(meas)
+        finally:
+            packed_mod._ee_and_target = orig
+        self._x_prev = x
+        return tau
+
+
+def test_python_path_matches_with_wrenches_at_their_sample(system, plant, ref, x0):
+    """Pins the cause of the xfail above: with the wrench decomposition done at the sample
+    the wrenches were measured, the Python path equals the compiled one to 1e-9."""
+    r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
+    r2 = simulate(plant, _causal(system, ref, _PrevGeometry), duration=0.3, x0=x0, compiled=False)
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
+    r3 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
+    assert np.abs(r3.tau - r1.tau).max() < 1e-5  # the unpatched path: close, not equal
+
+
+def test_hbar_paper_is_table3():
+    assert HBAR_PAPER[:6] == (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) and len(HBAR_PAPER) == N

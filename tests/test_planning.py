@@ -1,0 +1,276 @@
+"""The references (``spacecoop.planning``): the Eq. 50 helix and the joint references of
+Eq. 8-9.
+
+* PaperHelix's closed-form velocity and acceleration against finite differences.
+* The planned reference keeps the target on x_d(t) (forward kinematics), both grasps
+  closed and zero total momentum; the base pose integrates the planned base twist.
+* theta_ddot_d (central differences of theta_dot_d) against a reference planned on a 4x
+  finer grid: the h^2 law and its size.
+* The model the reference is planned on matters (paper vs paper_uncertain).
+* Singular trajectories: SingularReference with a clear message, never NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spacecoop.dynamics import compile_system, end_effector_poses, gjm, momentum, target_pose
+from spacecoop.model.presets import load_preset
+from spacecoop.planning import PaperHelix, SingularReference, initial_state, plan_joint_reference
+from spacecoop.sim import Plant
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_preset("paper")
+
+
+@pytest.fixture(scope="module")
+def model(system):
+    return compile_system(system)
+
+
+@pytest.fixture(scope="module")
+def ref(system):
+    return plan_joint_reference(system, np.arange(10_001) * DT)
+
+
+def quat_to_rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+# ----------------------------------------------------------------------------- helix
+
+
+def test_helix_is_eq50_relative_to_start():
+    """x(t) - x(0) with x(t) = [0.1 sin 2t, 0.01 t, 0.1 cos 2t + 0.5] (Eq. 50)."""
+    t = np.linspace(0.0, 10.0, 101)
+    x = np.stack([0.1 * np.sin(2 * t), 0.01 * t, 0.1 * np.cos(2 * t) + 0.5], axis=-1)
+    np.testing.assert_allclose(PaperHelix().displacement(t), x - x[0], atol=1e-15)
+    assert PaperHelix().displacement(0.0).shape == (3,)
+
+
+@pytest.mark.parametrize("helix", [PaperHelix(), PaperHelix(0.3, 1.3, -0.02, 0.0)])
+def test_helix_closed_forms_match_finite_differences(helix):
+    t = np.linspace(0.0, 10.0, 57)
+    h = 1e-5
+    v_fd = (helix.displacement(t + h) - helix.displacement(t - h)) / (2 * h)
+    a_fd = (helix.velocity(t + h) - helix.velocity(t - h)) / (2 * h)
+    np.testing.assert_allclose(helix.velocity(t), v_fd, atol=1e-9)
+    np.testing.assert_allclose(helix.acceleration(t), a_fd, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["amplitude", "omega", "rate", "z0"])
+def test_helix_refuses_non_finite(name):
+    with pytest.raises(ValueError, match=f"PaperHelix.{name}"):
+        PaperHelix(**{name: float("nan")})
+
+
+# ----------------------------------------------------------------------------- reference
+
+
+def test_reference_keeps_target_on_trajectory(ref, model):
+    """FK of every planned configuration puts the target on x_d(t) with the start attitude
+    (1e-9 m / rad); both end effectors sit on their grasps (loop closure)."""
+    x_d = model.target_pose0[:3, 3] + PaperHelix().displacement(ref.t)
+    np.testing.assert_allclose(ref.target_position, x_d, atol=1e-15)
+    R0 = model.target_pose0[:3, :3]
+    np.testing.assert_allclose(quat_to_rot(ref.target_quaternion[0]), R0, atol=1e-15)
+    worst_p = worst_r = worst_loop = 0.0
+    for k in range(0, ref.t.size, 5):
+        q = ref.configuration(k)
+        ee = end_effector_poses(model, q)
+        T = [ee[a] @ model.grasps[a] for a in range(model.n_arms)]
+        worst_p = max(worst_p, np.abs(T[0][:3, 3] - x_d[k]).max())
+        worst_r = max(worst_r, np.abs(T[0][:3, :3] - R0).max())
+        worst_loop = max(worst_loop, np.abs(T[1] - T[0]).max())
+    print(
+        f"\nplanned target: position {worst_p:.2e} m, attitude {worst_r:.2e}, loop {worst_loop:.2e}"
+    )
+    assert worst_p < 1e-9 and worst_r < 1e-9 and worst_loop < 1e-9
+
+
+def test_reference_has_zero_momentum_and_consistent_base(ref, model):
+    """Total momentum of the planned configuration and velocity (base twist = J_bm
+    theta_dot) is zero; the planned base pose integrates the planned base twist."""
+    worst = 0.0
+    for k in range(0, ref.t.size, 50):
+        worst = max(worst, np.abs(momentum(model, ref.configuration(k), ref.velocity(k))).max())
+        Jbm = gjm(model, ref.configuration(k))["Jbm"]
+        np.testing.assert_allclose(ref.base_twist[k], Jbm @ ref.qd[k], atol=1e-14)
+    assert worst < 1e-10
+    assert np.abs(ref.base_twist).max() > 1e-5  # the base does move
+    # base position: central difference of the planned pose vs the planned twist
+    v_fd = np.gradient(ref.base[:, :3], ref.t, axis=0)
+    np.testing.assert_allclose(v_fd[1:-1], ref.base_twist[1:-1, :3], atol=1e-7)  # h^2 v''/6
+    # joint angles integrate the joint rates (trapezoid, O(h^2))
+    dq = np.diff(ref.q, axis=0)
+    np.testing.assert_allclose(dq, 0.5 * DT * (ref.qd[1:] + ref.qd[:-1]), atol=1e-8)
+
+
+def test_initial_state_zero_momentum_on_another_plant(ref):
+    """initial_state gives the plant's own base reaction: zero momentum on the uncertain
+    plant for a reference planned on the nominal model."""
+    plant = Plant(load_preset("paper_uncertain"))
+    x0 = initial_state(plant.model, ref)
+    nq = plant.model.nq
+    assert np.abs(momentum(plant.model, x0[:nq], x0[nq:])).max() < 1e-12
+    np.testing.assert_array_equal(x0[nq + 6 :], ref.qd[0])
+    assert np.abs(x0[nq : nq + 6] - ref.base_twist[0]).max() > 1e-7  # a different reaction
+
+
+def _plan(system, h: float, T: float):
+    return plan_joint_reference(system, np.arange(int(round(T / h)) + 1) * h)
+
+
+def test_theta_ddot_central_difference_h2(system):
+    """theta_ddot_d is the central difference of theta_dot_d, error h^2 theta^(4) / 6.
+
+    Compared with a reference planned on a 4x finer grid (whose own error is 1/16 of it),
+    the interior error at 2, 1 and 0.5 ms falls by ~4 per halving and matches
+    h^2 theta^(4) / 6 (theta^(4) by differences of the fine reference). Its size at 1 ms
+    on the paper's motion is ~2e-5 rad/s^2 (largest near t = 1 s, wrist joints), far above
+    the 1e-7 the planner's docstring promises: see the xfail below.
+    """
+    T = 1.2
+    fine = _plan(system, 0.25e-3, T)
+    errs = {}
+    for h, step in ((2e-3, 8), (1e-3, 4), (0.5e-3, 2)):
+        r = _plan(system, h, T)
+        np.testing.assert_allclose(r.t, fine.t[::step], atol=1e-12)
+        np.testing.assert_allclose(r.qd, fine.qd[::step], atol=1e-7)  # the same motion
+        errs[h] = np.abs(r.qdd - fine.qdd[::step])[1:-1]
+    m = {h: e.max() for h, e in errs.items()}
+    print(f"\ntheta_ddot_d error vs 4x finer grid: {m}")
+    # with the fine grid's own error e_f = e(h)/16 * ..., e(h) - e_f scales as 63 : 15 : 3
+    assert 3.6 < m[2e-3] / m[1e-3] < 4.8
+    assert 4.2 < m[1e-3] / m[0.5e-3] < 5.8
+    # size: h^2 theta^(4) / 6 from the fine reference (its 4th derivative by differences)
+    q4 = np.gradient(np.gradient(fine.qdd, fine.t, axis=0), fine.t, axis=0)[::4][1:-1]
+    predicted = (1e-3) ** 2 / 6 * np.abs(q4) * (1 - 1 / 16)
+    j = np.unravel_index(errs[1e-3].argmax(), errs[1e-3].shape)
+    assert abs(errs[1e-3][j] - predicted[j]) < 0.1 * predicted[j]
+    assert 5e-6 < m[1e-3] < 5e-5
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src: theta_ddot_d by second-order central differences has ~2e-5 rad/s^2 error at "
+    "1 ms on the paper's motion (plan_joint_reference's docstring claims < 1e-7); a fourth-"
+    "order difference or the analytic J_g^-1 (J_te V_t,d' - J_g' theta_dot) would meet it",
+)
+def test_theta_ddot_within_1e6(system):
+    T = 1.2
+    coarse = _plan(system, 1e-3, T)
+    fine = _plan(system, 0.25e-3, T)
+    assert np.abs(coarse.qdd - fine.qdd[::4])[1:-1].max() < 1e-6
+
+
+def test_planned_on_matters(system):
+    """Planning on the nominal and on the uncertain model: same target path, different base
+    motions and joint references (NOTES.md: the planned-on model decides cases B/C)."""
+    t = np.arange(1001) * DT
+    a = plan_joint_reference(system, t)
+    b = plan_joint_reference(load_preset("paper_uncertain"), t)
+    assert (a.planned_on, b.planned_on) == ("paper", "paper_uncertain")
+    np.testing.assert_allclose(a.target_position, b.target_position, atol=1e-15)
+    dbase = np.abs(a.base[:, :3] - b.base[:, :3]).max()
+    dq = np.abs(a.q - b.q).max()
+    print(f"\nplanned on paper vs paper_uncertain: base {dbase:.2e} m, joints {dq:.2e} rad")
+    assert dbase > 1e-5 and dq > 1e-4
+    np.testing.assert_array_equal(a.q[0], b.q[0])  # same start
+
+
+def test_bad_sample_times_refused(system):
+    with pytest.raises(ValueError, match="increasing"):
+        plan_joint_reference(system, np.array([0.0, 0.002, 0.001]))
+    with pytest.raises(ValueError, match="clik_gain"):
+        plan_joint_reference(system, np.arange(3) * DT, clik_gain=-1.0)
+
+
+# ----------------------------------------------------------------------------- singular
+
+
+def _heavy_base(system):
+    """The paper system on an (almost) immovable base: J_g -> J_m, whose singularities are
+    the kinematic ones (on the 500 kg base the straight elbow leaves J_g at a singular-value
+    ratio of ~1e-6, right at the planner's threshold)."""
+    big = 1e12
+    return system.replace(name="heavy", base=system.base.replace(mass=big, inertia=np.eye(3) * big))
+
+
+def test_stretched_arm_raises_singular_reference(system):
+    """Arm 1 with its elbow straight (theta_4 = 0: axes 3 and 5 in line, full stretch):
+    SingularReference at t = 0 naming the system, the time and the (finite) joint angles."""
+    heavy = _heavy_base(system)
+    arm = heavy.arms[0]
+    q0 = np.array(arm.q0, dtype=float)
+    q0[3] = 0.0
+    stretched = heavy.replace(arms=(arm.replace(q0=q0), heavy.arms[1]))
+    cm = compile_system(stretched)
+    sv = np.linalg.svd(gjm(cm, cm.initial_configuration())["Jg"])[1]
+    assert sv[-1] / sv[0] < 1e-12  # singular indeed
+    with pytest.raises(SingularReference) as info:
+        plan_joint_reference(stretched, np.arange(100) * DT)
+    msg = str(info.value)
+    print(f"\n{msg}")
+    assert "singular" in msg and "'heavy'" in msg and "t = 0 s" in msg
+    assert f"{np.round(q0[1], 4)}" in msg and "nan" not in msg.lower()
+
+
+@pytest.mark.parametrize("amplitude", [0.2, 0.3, 1.0, 2.0, 5.0])
+def test_large_helix_never_nan(system, amplitude):
+    """Whatever the amplitude (up to arms at full stretch and beyond), planning either raises
+    SingularReference or returns finite arrays."""
+    t = np.arange(1001) * DT
+    try:
+        r = plan_joint_reference(system, t, PaperHelix(amplitude=amplitude))
+    except SingularReference:
+        return
+    for name in ("q", "qd", "qdd", "base", "base_twist"):
+        assert np.all(np.isfinite(getattr(r, name))), name
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: plan_joint_reference only refuses J_g singular-value ratios below 1e-6 (and "
+    "checks every 10th sample), but the resolved-rate integration loses the trajectory at "
+    "ratios of ~1e-4-1e-3: helix amplitude 0.2 (0.3) leaves x_d at t = 0.69 s (0.25 s) and "
+    "returns, without raising, a reference whose target is centimetres to a metre off (how far "
+    "depends on round-off: the integration is chaotic once off)",
+)
+@pytest.mark.parametrize("amplitude", [0.2, 0.3])
+def test_planner_never_returns_reference_off_trajectory(system, model, amplitude):
+    """Either SingularReference, or a reference whose target is on x_d(t) (1e-6 m). (J_g's
+    ratio stays above 1e-6 all along these two, so the outcome is not a matter of which
+    samples are checked.)"""
+    t = np.arange(1201) * DT
+    try:
+        r = plan_joint_reference(system, t, PaperHelix(amplitude=amplitude))
+    except SingularReference:
+        return
+    err = max(
+        np.abs(target_pose(model, r.configuration(k))[:3, 3] - r.target_position[k]).max()
+        for k in range(0, t.size, 10)
+    )
+    assert err < 1e-6
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: plan_joint_reference accepts two sample times (its check says 'at least "
+    "two') but np.gradient(edge_order=2) needs three: numpy's ValueError leaks",
+)
+def test_two_samples_plan(system):
+    r = plan_joint_reference(system, np.array([0.0, DT]))
+    assert r.qdd.shape == (2, 12)
