@@ -23,7 +23,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import spacecoop.control.packed as packed_mod
 from spacecoop.control import kernels as K
 from spacecoop.control.afismc import TDEAFISMC, FuzzySets
 from spacecoop.control.baselines import ComputedTorque
@@ -327,13 +326,6 @@ def test_sliding_surface_zero_at_start_to_roundoff(system, plant, ref):
     assert worst <= 1e-15
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: tde_law computes s = e_dot + K1 e + K2 z - K1 e(0) - e_dot(0) left to right, "
-    "so s(0) = (e_dot + K1 e) - K1 e - e_dot is ~1e-17, not 0, for generic states (Eq. 29); "
-    "with sgn switching that gives +-G at kg = 0. Fix: s = (e_dot - e_dot(0)) + K1 (e - e(0)) "
-    "+ K2 z.",
-)
 def test_sliding_surface_exactly_zero_at_start(system, plant, ref):
     """Eq. 29: s(0) = 0 exactly for any initial error (so sgn(s(0)) = 0)."""
     ctrl = TDEISMC(model=system, reference=ref)
@@ -936,52 +928,12 @@ def _causal(system, ref, cls=TDEAFISMC):
 FIELDS = ("q", "qd", "tau", "internal_force", "target_position", "base_twist")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: PackedController.step (Python path) decomposes the previous sample's "
-    "wrenches into f_I with the current sample's end-effector/target positions, while the "
-    "compiled loop uses the f_I computed at the sample the wrenches belong to; the paths "
-    "differ by ~1e-7 N m in tau over 0.3 s.",
-)
 def test_compiled_matches_python_path(system, plant, ref, x0):
     """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI)."""
     r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
     r2 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
     for f in FIELDS:
         np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
-
-
-class _PrevGeometry(TDEAFISMC):
-    """Python path that decomposes the measured wrenches at the sample they were taken."""
-
-    def reset(self, model, dt):
-        super().reset(model, dt)
-        self._x_prev = None
-
-    def step(self, meas):
-        x = np.concatenate(
-            [meas.base_position, meas.base_quaternion, meas.q, meas.base_twist, meas.qd]
-        )
-        xp = x if self._x_prev is None else self._x_prev
-        orig = packed_mod._ee_and_target
-        packed_mod._ee_and_target = lambda cm, q: orig(cm, xp[: cm.nq])
-        try:
-            tau = super().step(meas)
-        finally:
-            packed_mod._ee_and_target = orig
-        self._x_prev = x
-        return tau
-
-
-def test_python_path_matches_with_wrenches_at_their_sample(system, plant, ref, x0):
-    """Pins the cause of the xfail above: with the wrench decomposition done at the sample
-    the wrenches were measured, the Python path equals the compiled one to 1e-9."""
-    r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
-    r2 = simulate(plant, _causal(system, ref, _PrevGeometry), duration=0.3, x0=x0, compiled=False)
-    for f in FIELDS:
-        np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
-    r3 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
-    assert np.abs(r3.tau - r1.tau).max() < 1e-5  # the unpatched path: close, not equal
 
 
 def test_hbar_paper_is_table3():

@@ -133,42 +133,29 @@ def _plan(system, h: float, T: float):
     return plan_joint_reference(system, np.arange(int(round(T / h)) + 1) * h)
 
 
-def test_theta_ddot_central_difference_h2(system):
-    """theta_ddot_d is the central difference of theta_dot_d, error h^2 theta^(4) / 6.
-
-    Compared with a reference planned on a 4x finer grid (whose own error is 1/16 of it),
-    the interior error at 2, 1 and 0.5 ms falls by ~4 per halving and matches
-    h^2 theta^(4) / 6 (theta^(4) by differences of the fine reference). Its size at 1 ms
-    on the paper's motion is ~2e-5 rad/s^2 (largest near t = 1 s, wrist joints), far above
-    the 1e-7 the planner's docstring promises: see the xfail below.
-    """
+def test_theta_ddot_is_the_derivative_along_the_flow(system):
+    """theta_ddot_d is d/dt theta_dot_d along the planned flow (a +-1e-6 s central
+    difference inside the planner), not a difference over the samples: it agrees with a
+    reference planned on a 4x finer grid to far better than the O(h^2) ~2e-5 rad/s^2 error of
+    a sample-wise central difference at 1 ms, whatever the step; and the sample-wise
+    central difference of theta_dot_d converges to it as h^2."""
     T = 1.2
     fine = _plan(system, 0.25e-3, T)
     errs = {}
+    cd_errs = {}
     for h, step in ((2e-3, 8), (1e-3, 4), (0.5e-3, 2)):
         r = _plan(system, h, T)
         np.testing.assert_allclose(r.t, fine.t[::step], atol=1e-12)
         np.testing.assert_allclose(r.qd, fine.qd[::step], atol=1e-7)  # the same motion
-        errs[h] = np.abs(r.qdd - fine.qdd[::step])[1:-1]
-    m = {h: e.max() for h, e in errs.items()}
-    print(f"\ntheta_ddot_d error vs 4x finer grid: {m}")
-    # with the fine grid's own error e_f = e(h)/16 * ..., e(h) - e_f scales as 63 : 15 : 3
-    assert 3.6 < m[2e-3] / m[1e-3] < 4.8
-    assert 4.2 < m[1e-3] / m[0.5e-3] < 5.8
-    # size: h^2 theta^(4) / 6 from the fine reference (its 4th derivative by differences)
-    q4 = np.gradient(np.gradient(fine.qdd, fine.t, axis=0), fine.t, axis=0)[::4][1:-1]
-    predicted = (1e-3) ** 2 / 6 * np.abs(q4) * (1 - 1 / 16)
-    j = np.unravel_index(errs[1e-3].argmax(), errs[1e-3].shape)
-    assert abs(errs[1e-3][j] - predicted[j]) < 0.1 * predicted[j]
-    assert 5e-6 < m[1e-3] < 5e-5
+        errs[h] = np.abs(r.qdd - fine.qdd[::step]).max()
+        cd = (r.qd[2:] - r.qd[:-2]) / (2 * h)
+        cd_errs[h] = np.abs(cd - r.qdd[1:-1]).max()
+    print(f"\ntheta_ddot_d vs 4x finer grid: {errs}; sample-wise difference: {cd_errs}")
+    assert max(errs.values()) < 1e-6
+    assert 3.6 < cd_errs[2e-3] / cd_errs[1e-3] < 4.4
+    assert 3.6 < cd_errs[1e-3] / cd_errs[0.5e-3] < 4.4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src: theta_ddot_d by second-order central differences has ~2e-5 rad/s^2 error at "
-    "1 ms on the paper's motion (plan_joint_reference's docstring claims < 1e-7); a fourth-"
-    "order difference or the analytic J_g^-1 (J_te V_t,d' - J_g' theta_dot) would meet it",
-)
 def test_theta_ddot_within_1e6(system):
     T = 1.2
     coarse = _plan(system, 1e-3, T)
@@ -241,14 +228,6 @@ def test_large_helix_never_nan(system, amplitude):
         assert np.all(np.isfinite(getattr(r, name))), name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: plan_joint_reference only refuses J_g singular-value ratios below 1e-6 (and "
-    "checks every 10th sample), but the resolved-rate integration loses the trajectory at "
-    "ratios of ~1e-4-1e-3: helix amplitude 0.2 (0.3) leaves x_d at t = 0.69 s (0.25 s) and "
-    "returns, without raising, a reference whose target is centimetres to a metre off (how far "
-    "depends on round-off: the integration is chaotic once off)",
-)
 @pytest.mark.parametrize("amplitude", [0.2, 0.3])
 def test_planner_never_returns_reference_off_trajectory(system, model, amplitude):
     """Either SingularReference, or a reference whose target is on x_d(t) (1e-6 m). (J_g's
@@ -266,11 +245,6 @@ def test_planner_never_returns_reference_off_trajectory(system, model, amplitude
     assert err < 1e-6
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: plan_joint_reference accepts two sample times (its check says 'at least "
-    "two') but np.gradient(edge_order=2) needs three: numpy's ValueError leaks",
-)
 def test_two_samples_plan(system):
     r = plan_joint_reference(system, np.array([0.0, DT]))
     assert r.qdd.shape == (2, 12)

@@ -136,7 +136,8 @@ def tde_law(cp, cs, kg, dt, x, ref, tau, log):
         hbar = cp[oh + j]
         k1 = cp[oh + n + j]
         k2 = cp[oh + 2 * n + j]
-        s = ed + k1 * e + k2 * cs[j] - k1 * cs[n + j] - cs[2 * n + j]
+        # grouped so that s(0) = 0 exactly, not to round-off (Eq. 29)
+        s = (ed - cs[2 * n + j]) + k1 * (e - cs[n + j]) + k2 * cs[j]
         if have:
             if est == 0:
                 # forward difference over the period the torque acted (zero-order hold)

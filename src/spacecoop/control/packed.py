@@ -52,6 +52,7 @@ class PackedController:
     internal: InternalForcePI = field(default_factory=InternalForcePI)
     _law: CompiledLaw | None = field(default=None, init=False, repr=False)
     _k: int = field(default=0, init=False, repr=False)
+    _geom: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
     def _pack(self, n: int, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
         raise NotImplementedError
@@ -89,6 +90,7 @@ class PackedController:
         self._t = self.reference.t
         self.compiled(model, dt, self.reference.t)
         self._k = 0
+        self._geom = None
 
     def step(self, meas: Measurement) -> np.ndarray:
         law = self._law
@@ -111,7 +113,11 @@ class PackedController:
         if int(law.params[5]) == K.PI_CAUSAL:
             from ..dynamics.closed_chain_kernels import internal_force
 
-            pe, pt = _ee_and_target(cm, x[: cm.nq])
+            # the wrenches were measured at the previous sample: split them with that
+            # sample's geometry, as the compiled loop does
+            geom = _ee_and_target(cm, x[: cm.nq])
+            pe, pt = self._geom if self._geom is not None else geom
+            self._geom = geom
             wi = np.zeros((m, 6))
             internal_force(np.ascontiguousarray(meas.wrenches), pe, pt, wi)
             u = np.zeros(6 * m)

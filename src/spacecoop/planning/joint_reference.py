@@ -18,8 +18,12 @@ from .trajectory import PaperHelix
 #: planned end effectors on the grasp-consistent poses over long horizons without
 #: changing the rates by more than that drift times the gain.
 CLIK_GAIN = 20.0
-#: J_g is declared singular below this ratio of smallest to largest singular value.
-SINGULAR_RATIO = 1e-6
+#: J_g is declared singular below this ratio of smallest to largest singular value
+#: (the paper's motion stays above 1e-2; the planner loses the trajectory near 1e-4).
+SINGULAR_RATIO = 1e-3
+#: Largest end-effector position error [m] the planned motion may show before it is
+#: declared lost (a singularity the rates cannot pass).
+POSE_TOLERANCE = 1e-6
 
 
 class SingularReference(RuntimeError):
@@ -88,22 +92,23 @@ def plan_joint_reference(
     ``theta_dot_d = J_g^-1 (J_te V_t,d + K e)`` (Eq. 8-9, all arms stacked; ``e`` is the
     end-effector pose error w.r.t. the grasp-consistent pose, gain ``clik_gain``), integrated
     by RK4 together with the base pose it implies (``nu_b = J_bm theta_dot``), so the
-    reference is consistent with zero total momentum. ``theta_ddot_d`` is the second-order
-    central difference of ``theta_dot_d`` over the samples (one-sided second order at the
-    ends): its error is ``h^2 theta^(4) / 6``, below 1e-7 rad/s^2 for the paper's motion at
-    1 ms (checked against a finer grid in the tests).
+    reference is consistent with zero total momentum. ``theta_ddot_d`` is the derivative of
+    the rates along the planned flow, ``d/dt theta_dot(q(t), t)``, by a central difference
+    of +-1e-6 s (error ~1e-9 rad/s^2, checked against a finer grid in the tests).
 
     Raises
     ------
     SingularReference
         If J_g is singular or near singular (ratio of singular values below
-        ``SINGULAR_RATIO``) along the way; the message names the time and joint angles.
+        ``SINGULAR_RATIO``, checked every 10 samples) or the planned end effectors leave
+        their trajectory by more than ``POSE_TOLERANCE``; the message names the time and
+        joint angles.
     """
     model = system if isinstance(system, CompiledModel) else compile_system(system)
     traj = trajectory or PaperHelix()
     t = np.ascontiguousarray(t, dtype=float)
-    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
-        raise ValueError("t must be an increasing 1-D array of at least two sample times")
+    if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must be an increasing 1-D array of sample times")
     if not (np.isfinite(clik_gain) and clik_gain >= 0):
         raise ValueError(f"clik_gain must be >= 0; got {clik_gain!r}")
     q0 = model.initial_configuration()
@@ -111,28 +116,28 @@ def plan_joint_reference(
     K_ = t.size
     Q = np.zeros((K_, model.nq))
     QD = np.zeros((K_, model.n_joints))
+    QDD = np.zeros((K_, model.n_joints))
     VB = np.zeros((K_, 6))
     smin = np.ones(K_)
     done, status = K.plan(
         model.mf, model.mi, q0, t, traj.params(), T0[:3, 3].copy(), T0[:3, :3].copy(),
         np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps),
-        model.new_workspace(), Q, QD, VB, smin, 10,
+        model.new_workspace(), Q, QD, QDD, VB, smin, 10, POSE_TOLERANCE,
     )  # fmt: skip
-    bad = np.flatnonzero(smin[:done] < SINGULAR_RATIO)
+    bad = np.flatnonzero(smin[: done + 1] < SINGULAR_RATIO)
     if status != K.OK or bad.size:
-        k = int(bad[0]) if bad.size else done
+        k = min(int(bad[0]) if bad.size else done, K_ - 1)
         raise SingularReference(
             f"the GJM of {model.system.name!r} is singular at t = {t[k]:.4g} s "
             f"(joint angles {np.round(Q[k, 7:], 4).tolist()} rad); the reference cannot be "
             "planned through it"
         )
-    qdd = np.asarray(np.gradient(QD, t, axis=0, edge_order=2))
     disp = traj.displacement(t)
     return JointReference(
         t=t,
         q=Q[:, 7:].copy(),
         qd=QD,
-        qdd=qdd,
+        qdd=QDD,
         base=Q[:, :7].copy(),
         base_twist=VB,
         target_position=T0[:3, 3] + disp,

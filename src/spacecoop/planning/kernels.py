@@ -20,7 +20,7 @@ OK, SINGULAR, NOT_FINITE = 0, 1, 2
 
 
 @kernel
-def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb):
+def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err):
     """Joint rates ``qd`` and base twist ``vb`` of the reference at configuration ``q``.
 
     ``hp`` = (A, w, c, z0) of the helix; ``p0``/``R0`` the target's start pose; ``G`` (m, 4, 4)
@@ -44,6 +44,7 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb):
     Rd = np.empty((3, 3))
     pe = np.empty(3)
     ped = np.empty(3)
+    err[0] = 0.0
     for a in range(na):
         last = mi[5 + nb + a]
         o = 13 + 37 * nb + 12 * a
@@ -92,6 +93,8 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb):
                 else:
                     e21 = acc
         r0 = 6 * a
+        ex, ey, ez = ped[0] - pe[0], ped[1] - pe[1], ped[2] - pe[2]
+        err[0] = max(err[0], math.sqrt(ex * ex + ey * ey + ez * ez))
         # feedforward EE twist: target angular velocity is zero, so v_e = v_t,d
         rhs[r0] = vd0 + clik * (ped[0] - pe[0])
         rhs[r0 + 1] = vd1 + clik * (ped[1] - pe[1])
@@ -129,11 +132,16 @@ def _qdot(q, qd, vb, out):
 
 
 @kernel
-def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_every):
+def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, check_every, tol):
     """Integrate the reference over the sample times ``t``; fill Q (K, nq), QD, VB.
 
     Every ``check_every`` samples the smallest singular value of J_g relative to its largest
-    is stored in SMIN (others are left at 1). Returns (samples done, status).
+    is stored in SMIN (others are left at 1). ``QDD`` receives the joint accelerations as the
+    derivative of the rates along the planned flow, by a central difference over +-eps in
+    time and configuration (eps = 1e-6 s: truncation ~eps^2, round-off ~1e-16/eps).
+    The run stops with NOT_FINITE when an end effector strays more than ``tol`` [m] from its
+    grasp-consistent pose (the rates no longer follow the trajectory: a singularity).
+    Returns (samples done, status).
     """
     nb = mi[0]
     na = mi[1]
@@ -152,11 +160,37 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_e
     k4 = np.empty(nq)
     qt = np.empty(nq)
     q = q0.copy()
+    err = np.zeros(1)
+    qa = np.empty(nb)
+    va = np.empty(6)
+    qb = np.empty(nb)
+    vbb = np.empty(6)
+    eps = 1e-6
     K = t.shape[0]
     for k in range(K):
-        s = rates(mf, mi, q, t[k], hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+        s = rates(mf, mi, q, t[k], hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err)
         if s != OK:
             return k, s
+        if not err[0] <= tol:
+            return k, NOT_FINITE
+        # theta_ddot = d/dt theta_dot(q(t), t) along the flow: central difference
+        _qdot(q, qd, vb, k1)
+        for i in range(nq):
+            qt[i] = q[i] + eps * k1[i]
+        s = rates(
+            mf, mi, qt, t[k] + eps, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qa, va, err
+        )
+        if s != OK:
+            return k, s
+        for i in range(nq):
+            qt[i] = q[i] - eps * k1[i]
+        s = rates(
+            mf, mi, qt, t[k] - eps, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qb, vbb, err
+        )
+        if s != OK:
+            return k, s
+        for j in range(nb):
+            QDD[k, j] = (qa[j] - qb[j]) / (2.0 * eps)
         if k % check_every == 0:
             sv = np.linalg.svd(Jg)[1]
             SMIN[k] = sv[-1] / sv[0]
@@ -173,14 +207,14 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_e
         for sub in range(n_sub):
             ts = tk + sub * h
             if sub > 0:
-                s = rates(mf, mi, q, ts, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+                s = rates(mf, mi, q, ts, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err)
                 if s != OK:
                     return k, s
             _qdot(q, qd, vb, k1)
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k1[i]
             s = rates(
-                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb
+                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
             )
             if s != OK:
                 return k, s
@@ -188,14 +222,16 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, VB, SMIN, check_e
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k2[i]
             s = rates(
-                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb
+                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
             )
             if s != OK:
                 return k, s
             _qdot(qt, qd, vb, k3)
             for i in range(nq):
                 qt[i] = q[i] + h * k3[i]
-            s = rates(mf, mi, qt, ts + h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb)
+            s = rates(
+                mf, mi, qt, ts + h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
+            )
             if s != OK:
                 return k, s
             _qdot(qt, qd, vb, k4)
