@@ -70,6 +70,7 @@ class PackedController:
                 f"has {plant.n_joints} / {plant.n_arms}"
             )
         cp, cs, warm = self._pack(n, m, dt)
+        cp[11] = 1.0 if same_kinematics(plant, cm) else 0.0
         p = int(cp[6])
         ref = reference_table(self.reference, t, cm, warm)
         law = CompiledLaw(
@@ -126,6 +127,26 @@ class PackedController:
             tau = tau + Jg.T @ u
         self._k += 1
         return tau
+
+
+def same_kinematics(a: CompiledModel, b: CompiledModel) -> bool:
+    """True if two compiled models have the same joint frames, end effectors and grasps
+    (they may differ in masses and inertias)."""
+    from ..dynamics import layout as L
+
+    if (a.n_joints, a.n_arms) != (b.n_joints, b.n_arms) or not np.array_equal(a.mi, b.mi):
+        return False
+    for k in range(a.n_joints):
+        o = L.link_offset(k)
+        for lo, hi in ((L.L_RTREE, L.L_MASS), (L.L_RLINK, L.LINK_SIZE)):
+            if not np.allclose(a.mf[o + lo : o + hi], b.mf[o + lo : o + hi], rtol=0, atol=1e-12):
+                return False
+    o, e = L.arm_offset(a.n_joints, 0), L.target_offset(a.n_joints, a.n_arms)
+    return bool(
+        np.allclose(a.mf[o:e], b.mf[o:e], rtol=0, atol=1e-12)
+        and np.allclose(a.clf, b.clf, rtol=0, atol=1e-12)
+        and np.allclose(a.grasps, b.grasps, rtol=0, atol=1e-12)
+    )
 
 
 def _views(cm: CompiledModel) -> Any:

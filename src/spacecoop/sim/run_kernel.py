@@ -74,12 +74,14 @@ def run(
         for j in range(nb):
             if not math.isfinite(tau[j]):
                 return k, BAD_TORQUE
+        reuse = False
         if packed and int(cp[5]) != PI_OFF:
             if int(cp[5]) == PI_ALGEBRAIC:
                 # the internal force tau_p alone would produce at this instant
                 s = derivative(
-                    mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, Kst[0]
-                )
+                    mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam,
+                    Kst[0],
+                )  # fmt: skip
                 if s != OK:
                     return k, s
                 grasp_wrenches(mf, mi, x[: 7 + nb], vw[15], lam, vw, Wg, pe, pt, Vt)
@@ -91,22 +93,41 @@ def run(
                 for c in range(nm):
                     g[c] = wi_prev[c]
             pi_update(cp, cs, g, dt, u, ef)
-            n = nb
-            for j in range(n):
-                LOG[k, 3 * n + j] = tau[j]
+            if int(cp[5]) == PI_ALGEBRAIC:
+                # keep u internal at the current geometry (pe, pt of the evaluation above):
+                # then J_g^T u moves nothing and adds exactly u to the internal force
+                for a in range(na):
+                    for i in range(6):
+                        Wg[a, i] = u[6 * a + i]
+                internal_force(Wg, pe, pt, WIg)
+                for a in range(na):
+                    for i in range(6):
+                        u[6 * a + i] = WIg[a, i]
+            for j in range(nb):
+                LOG[k, 3 * nb + j] = tau[j]
             gjm_transpose_times(Jg, u, tau, True)
-            for j in range(n):
-                LOG[k, 3 * n + j] = tau[j] - LOG[k, 3 * n + j]
+            for j in range(nb):
+                LOG[k, 3 * nb + j] = tau[j] - LOG[k, 3 * nb + j]
             for c in range(nm):
-                LOG[k, 4 * n + c] = ef[c]
-        if packed:
+                LOG[k, 4 * nb + c] = ef[c]
+            # with the controller's kinematics equal to the plant's, J_g^T u = J_m^T u is an
+            # internal load: accelerations and the other wrenches are those under tau_p, so
+            # the evaluation above is the first RK4 stage (saves one derivative per period)
+            reuse = int(cp[5]) == PI_ALGEBRAIC and cp[11] == 1.0 and cp[9] == 0.0
+        if packed and not reuse:
             limit_torques(cp, cs, tau)
-        s = derivative(
-            mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, Kst[0]
-        )
-        if s != OK:
-            return k, s
+        if not reuse:
+            s = derivative(
+                mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, Kst[0]
+            )
+            if s != OK:
+                return k, s
         err = record(mf, mi, clf, x, lam, vw, W[k], WI[k], PT[k], QT[k], VT[k], H[k], pe)
+        if reuse:
+            for a in range(na):
+                for i in range(6):
+                    W[k, a, i] += u[6 * a + i]
+                    WI[k, a, i] += u[6 * a + i]
         for a in range(na):
             for i in range(6):
                 wi_prev[6 * a + i] = WI[k, a, i]
