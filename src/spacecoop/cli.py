@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -37,13 +38,75 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    print(f"spacecoop {__version__}: the paper's system (Li et al., Sensors 2024, Tables 1-2)\n")
-    _cmd_show(argparse.Namespace(system="paper"))
-    print(
-        "\nThe experiments of Section 4 (cases A, B, C) are not built yet: this command will "
-        f"run them into {args.out} once the controllers and cases exist."
+def _cmd_cases(args: argparse.Namespace) -> int:
+    from .experiments.cases import case_names, load_case
+
+    names = case_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:<{width}}  {load_case(name).description}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
     )
+
+    from .experiments.cases import load_case
+    from .experiments.runner import move_aside, run_case
+
+    case = load_case(args.case)
+    if args.duration is not None:
+        case.check_duration(args.duration)
+    run_dir = Path(args.out) / case.name
+    if os.path.lexists(run_dir) and not (run_dir.is_dir() and not any(run_dir.iterdir())):
+        if not args.force:
+            raise FileExistsError(
+                f"{run_dir} already exists; pass --force to run again (the old folder is then "
+                f"moved aside to {run_dir.name}.old-<timestamp>)"
+            )
+        print(f"previous run moved to {move_aside(run_dir)}")
+    console = Console()
+    with Progress(TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(),
+                  TimeElapsedColumn(), console=console) as bar:  # fmt: skip
+        task = bar.add_task(case.name, total=1.0)
+        outcome = run_case(case, args.out, duration=args.duration,
+                           progress=lambda f: bar.update(task, completed=f))  # fmt: skip
+        bar.update(task, completed=1.0)
+    print(f"{case.name}: {outcome.status} (wall time: simulation {outcome.wall_time_s:.2f} s, "
+          f"total {outcome.total_time_s:.2f} s) -> {outcome.directory}")  # fmt: skip
+    for row in outcome.rows:
+        values = ", ".join(f"{k} {row[k]:.3g}" for k in ("x", "y", "z", "rx", "ry", "rz"))
+        print(f"  {row['stat']:>4}: {values}")
+    if outcome.message:
+        print(f"  {outcome.message}")
+    return 0 if outcome.status == "ok" else 1
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .experiments.reproduce import reproduce
+    from .experiments.runner import ERROR_FILE
+
+    out = reproduce(
+        args.out, jobs=args.jobs, force=args.force, duration=args.duration,
+        executor=args.executor, scheduler=args.scheduler,
+    )  # fmt: skip
+    failed = sorted(p.parent.relative_to(out).as_posix() for p in out.rglob(ERROR_FILE))
+    if failed:
+        print(f"spacecoop: {len(failed)} run(s) failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .experiments.reproduce import rebuild_report
+
+    print(f"report: {rebuild_report(args.dir)}")
     return 0
 
 
@@ -56,15 +119,52 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("show", help="summarise a preset or a system TOML file")
     p.add_argument("system", help="preset name or path to a system .toml")
     p.set_defaults(func=_cmd_show)
-    p = sub.add_parser("reproduce", help="run the paper's experiments")
+    sub.add_parser("cases", help="list the registered cases").set_defaults(func=_cmd_cases)
+    p = sub.add_parser("run", help="run one case into OUT/<case name>")
+    p.add_argument("case", metavar="CASE_OR_TOML", help="registered case name or a case .toml")
+    p.add_argument("--out", required=True, help="parent folder of the run folder")
+    p.add_argument("--duration", type=float, help="simulated time [s] instead of the case's")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run again over an existing run folder (moved aside, not deleted)",
+    )
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("reproduce", help="run the paper's experiments (all registered cases)")
     p.add_argument("--out", default="results/paper", help="output folder")
-    p.add_argument("--force", action="store_true", help="regenerate an existing output folder")
-    p.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="regenerate an existing output folder (moved aside, not deleted)",
+    )
+    p.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
+    p.add_argument("--duration", type=float, help="simulated time [s] of every run")
+    p.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local process pool or dask.distributed",
+    )
+    p.add_argument("--scheduler", metavar="ADDR", help="dask scheduler address (--executor dask)")
     p.set_defaults(func=_cmd_reproduce)
+    p = sub.add_parser("report", help="rebuild DIR/report.md from the run folders in DIR")
+    p.add_argument("dir", metavar="DIR", help="a folder written by reproduce")
+    p.set_defaults(func=_cmd_report)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, FileNotFoundError) as exc:
+    except BrokenPipeError:  # e.g. `spacecoop cases | head`: stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+    except (ValueError, OSError) as exc:
+        print(f"spacecoop: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        from .planning.joint_reference import SingularReference
+
+        if not isinstance(exc, SingularReference):
+            raise
         print(f"spacecoop: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,495 @@
+"""Experiment cases: one validated TOML file per simulation run (data, not scripts).
+
+Registered cases live in ``spacecoop/experiments/cases/<name>.toml`` (a user may copy one,
+edit it and run it by path). Tables and keys, defaults in brackets::
+
+    name, description [""]
+    [paper]      case [name], method [controller.kind], friction [plant.friction]
+    [plant]      system (preset or .toml relative to the case file), friction ["none"]:
+                 none | linear (Eq. 52a) | stribeck (Eq. 52b), disturbance ["none"]: none | paper
+    [controller] kind, model [plant.system], and the kind's own keys, checked by
+                 spacecoop.control.registry.build_controller (lists in [controller.gains]:
+                 one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm)
+    [reference]  trajectory ["paper_helix"] (Eq. 50), plan_on ["plant"]: plant | controller
+    [run]        duration_s, control_period_s [0.001], integrator ["rk4"]: rk4 | heun,
+                 integrator_step_s [control_period_s]
+
+Every error names the file, the key, the expected form and the value given.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import math
+import numbers
+import re
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from ..control.base import Controller
+from ..control.registry import build_controller
+from ..model.io import load_system
+from ..model.presets import load_preset, preset_names
+from ..model.system import System
+from ..planning import JointReference, PaperHelix, initial_state, plan_joint_reference
+from ..sim.forces import LinearFriction, NoFriction, SinusoidalDisturbance, StribeckFriction
+from ..sim.loop import INTEGRATORS
+from ..sim.plant import Plant
+
+__all__ = ["Case", "case_code", "case_names", "case_path", "load_case", "planned_reference"]
+
+_REQUIRED = object()
+#: Allowed keys per table and their defaults (None: derived from other tables).
+_SCHEMA: dict[str, dict[str, Any]] = {
+    "": {"name": _REQUIRED, "description": "", "paper": {}, "plant": _REQUIRED,
+         "controller": _REQUIRED, "reference": {}, "run": _REQUIRED},
+    "paper": {"case": None, "method": None, "friction": None},
+    "plant": {"system": _REQUIRED, "friction": "none", "disturbance": "none"},
+    "reference": {"trajectory": "paper_helix", "plan_on": "plant"},
+    "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
+            "integrator_step_s": None},
+}  # fmt: skip
+FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
+DISTURBANCES = ("none", "paper")
+TRAJECTORIES = {"paper_helix": PaperHelix}
+PLAN_ON = ("plant", "controller")
+#: Controller sub-tables whose lists have one entry per joint (n) or per internal-force
+#: component (6m); other lists are left to the controller's builder.
+_PER_JOINT = ("gains",)
+_PER_WRENCH = {"internal_force": ("Kp", "Ki", "f_Id")}
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def _case_dir() -> Path:
+    return Path(str(resources.files(__package__ or "spacecoop.experiments").joinpath("cases")))
+
+
+def case_names() -> list[str]:
+    """Names of the registered cases, sorted.
+
+    Returns
+    -------
+    list of str
+    """
+    return sorted(p.stem for p in _case_dir().glob("*.toml"))
+
+
+def case_path(name: str) -> Path:
+    """File of the registered case ``name`` (ValueError listing the names if unknown)."""
+    if name not in case_names():
+        raise ValueError(
+            f"unknown case {name!r}; registered cases: {', '.join(case_names())} "
+            "(or give the path of a case .toml file)"
+        )
+    return _case_dir() / f"{name}.toml"
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _thaw(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Case:
+    """One simulation run described by a case file (see the module docstring).
+
+    Built by :func:`load_case`; the tables are read-only and fully resolved (defaults filled
+    in). Pickles by value (re-validated on unpickling), so it can be sent to workers.
+
+    Attributes
+    ----------
+    name, description : str
+    paper, plant, controller, reference, run : mapping
+        The file's tables.
+    source : Path
+        The case file; relative system paths are resolved against its folder.
+    plant_system, controller_system : System
+        The loaded ``plant.system`` and ``controller.model``.
+    """
+
+    name: str
+    description: str
+    paper: Mapping[str, Any]
+    plant: Mapping[str, Any]
+    controller: Mapping[str, Any]
+    reference: Mapping[str, Any]
+    run: Mapping[str, Any]
+    source: Path
+    plant_system: System = dataclasses.field(repr=False)
+    controller_system: System = dataclasses.field(repr=False)
+
+    def __repr__(self) -> str:
+        return f"Case({self.name!r}, kind={self.controller['kind']!r}, source={str(self.source)!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _parse, (self.to_dict(), str(self.source))
+
+    @property
+    def code(self) -> str:
+        """Case code of the metrics and figures, see :func:`case_code` ("B" -> "BN")."""
+        return case_code(self.paper["case"], self.reference["plan_on"])
+
+    @property
+    def method(self) -> str:
+        """``paper.method``."""
+        return str(self.paper["method"])
+
+    @property
+    def friction(self) -> str:
+        """``paper.friction``."""
+        return str(self.paper["friction"])
+
+    @property
+    def phi(self) -> float | None:
+        """``controller.gains.Phi`` (the sat boundary layer) if the case sets one."""
+        gains = self.controller.get("gains", {})
+        phi = gains.get("Phi") if isinstance(gains, Mapping) else None
+        return float(phi) if isinstance(phi, numbers.Real) else None
+
+    @property
+    def f_Id(self) -> np.ndarray:
+        """Internal-force reference (6m,) [N, N m]: ``controller.internal_force.f_Id``, or zeros
+        when the controller has no internal-force loop."""
+        table = self.controller.get("internal_force", {})
+        f = table.get("f_Id") if isinstance(table, Mapping) else None
+        if f is None:
+            return np.zeros(6 * self.plant_system.n_arms)
+        return np.broadcast_to(np.asarray(f, dtype=float), (6 * self.plant_system.n_arms,)).copy()
+
+    def to_dict(self, *, absolute_paths: bool = False) -> dict[str, Any]:
+        """The case as plain nested dicts and lists (what the file would hold).
+
+        Parameters
+        ----------
+        absolute_paths : bool, default False
+            Write system paths as absolute paths (for a copy stored elsewhere).
+        """
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        for table in ("paper", "plant", "controller", "reference", "run"):
+            out[table] = _thaw(getattr(self, table))
+        if absolute_paths:
+            for table, key in (("plant", "system"), ("controller", "model")):
+                if out[table][key] not in preset_names():
+                    out[table][key] = str((self.source.parent / out[table][key]).resolve())
+        return out
+
+    def dumps(self) -> str:
+        """The case as TOML text, system paths absolute (loadable from any folder)."""
+        head = f"# spacecoop case {self.name}, resolved from {self.source}\n\n"
+        return head + tomli_w.dumps(self.to_dict(absolute_paths=True))
+
+    def derive(self, changes: Mapping[str, Any], *, name: str | None = None) -> Case:
+        """A validated copy with ``changes`` applied, keys dotted (``"controller.gains.Phi"``).
+
+        The copy keeps ``source`` (relative paths still resolve); ``name`` renames it.
+        """
+        data = self.to_dict()
+        for dotted, value in changes.items():
+            *path, last = dotted.split(".")
+            node = data
+            for part in path:
+                node = node.setdefault(part, {})
+            node[last] = copy.deepcopy(value)
+        if name is not None:
+            data["name"] = name
+        return _parse(data, str(self.source))
+
+    def check_duration(self, duration: Any) -> float:
+        """``duration`` [s] as a float if this case can run for it (ValueError otherwise)."""
+        return _duration(duration, self.run["control_period_s"], "duration", "")
+
+    def build(
+        self, duration: float | None = None
+    ) -> tuple[Plant, Controller, JointReference, np.ndarray, dict[str, Any]]:
+        """Everything :func:`~spacecoop.sim.simulate` needs for this run.
+
+        Parameters
+        ----------
+        duration : float, optional
+            Override ``run.duration_s`` [s] (a whole number of control periods, at least 3).
+
+        Returns
+        -------
+        plant : Plant
+        controller : Controller
+            From :func:`~spacecoop.control.registry.build_controller`.
+        reference : JointReference
+            Planned on the plant's system or the controller's model (``reference.plan_on``),
+            at ``arange(K) * control_period_s``; planning is cached in-process.
+        x0 : ndarray
+            :func:`~spacecoop.planning.initial_state` of the plant on the reference.
+        run_kwargs : dict
+            ``duration, dt_control, dt_integrator, integrator, x0, config`` for ``simulate``;
+            ``config = {"case": ...}`` puts this case (with the duration run) in the result.
+        """
+        run = dict(self.run)
+        dt = run["control_period_s"]
+        if duration is not None:
+            run["duration_s"] = self.check_duration(duration)
+        n_samples = int(round(run["duration_s"] / dt))
+        plant = Plant(
+            self.plant_system,
+            friction=FRICTIONS[self.plant["friction"]](),
+            disturbance=_disturbance(self.plant["disturbance"], self.plant_system.n_arms),
+        )
+        on = self.plant_system if self.reference["plan_on"] == "plant" else self.controller_system
+        reference = planned_reference(on, n_samples, dt, self.reference["trajectory"])
+        spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
+        try:
+            controller = build_controller(spec, self.controller_system, reference)
+        except ValueError as exc:
+            raise ValueError(f"{self.source}: {exc}") from None
+        x0 = initial_state(plant.model, reference)
+        config = self.to_dict()
+        config["run"] = run
+        config.update(source=str(self.source.resolve()), code=self.code)
+        kwargs = {
+            "duration": run["duration_s"], "dt_control": dt,
+            "dt_integrator": run["integrator_step_s"], "integrator": run["integrator"],
+            "x0": x0, "config": {"case": config},
+        }  # fmt: skip
+        return plant, controller, reference, x0, kwargs
+
+
+def case_code(paper_case: str, plan_on: str) -> str:
+    """``paper_case``, plus "N" when the references are planned on the controller's (nominal)
+    model: the code of metrics rows and figures ("B", "controller" -> "BN")."""
+    return f"{paper_case}N" if plan_on == "controller" else paper_case
+
+
+def load_case(name_or_path: str | Path) -> Case:
+    """Load and validate a case by registered name or from a ``.toml`` file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        One of :func:`case_names`, or a path (anything ending in ``.toml`` or naming an
+        existing file).
+
+    Raises
+    ------
+    ValueError
+        Unknown case name, invalid TOML, unknown or missing keys, bad values; the message
+        names the file and the key.
+    FileNotFoundError
+        If a path is given and does not exist.
+    """
+    p = Path(name_or_path)
+    if isinstance(name_or_path, Path) or p.suffix == ".toml" or p.is_file():
+        path = p
+    else:
+        path = case_path(str(name_or_path))
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return _parse(data, str(path))
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
+    prefix = f"{src}: " if src else ""
+    return ValueError(f"{prefix}{key} must be {expected}; got {value!r}")
+
+
+def _table(data: Any, where: str, src: str) -> dict[str, Any]:
+    """Check keys against the schema, fill defaults (required ones must be present)."""
+    schema = _SCHEMA[where]
+    label = f"[{where}]" if where else "the top level"
+    if not isinstance(data, Mapping):
+        raise _bad(src, where, "a table", data)
+    unknown = sorted(set(data) - set(schema))
+    if unknown:
+        key = f"{where}.{unknown[0]}" if where else unknown[0]
+        raise ValueError(
+            f"{src}: unknown key {key!r}; allowed keys in {label}: {', '.join(sorted(schema))}"
+        )
+    out: dict[str, Any] = {}
+    for key, default in schema.items():
+        if key in data:
+            out[key] = data[key]
+        elif default is _REQUIRED:
+            full = f"{where}.{key}" if where else key
+            raise ValueError(f"{src}: missing required key {full!r} in {label}")
+        else:
+            out[key] = copy.deepcopy(default)
+    return out
+
+
+def _choice(src: str, key: str, value: Any, allowed: Any) -> str:
+    if value not in allowed:
+        raise _bad(src, key, f"one of {', '.join(map(repr, allowed))}", value)
+    return str(value)
+
+
+def _string(src: str, key: str, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise _bad(src, key, "a non-empty string", value)
+    return value
+
+
+def _seconds(src: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _bad(src, key, "a positive number of seconds", value)
+    x = float(value)
+    if not (math.isfinite(x) and x > 0):
+        raise _bad(src, key, "a positive number of seconds", value)
+    return x
+
+
+def _multiple(total: float, step: float) -> int | None:
+    n = total / step
+    return int(round(n)) if abs(n - round(n)) < 1e-9 * max(1.0, n) else None
+
+
+def _duration(value: Any, dt: float, key: str, src: str) -> float:
+    expected = f"a positive number of seconds, a whole number (>= 3) of control periods of {dt} s"
+    d = _seconds(src, key, value)
+    n = _multiple(d, dt)
+    if n is None or n < 3:  # the planner's second-order differences need three samples
+        raise _bad(src, key, expected, value)
+    return d
+
+
+def _system(src: str, key: str, value: Any) -> System:
+    expected = f"a preset name ({', '.join(preset_names())}) or a system .toml path"
+    if not isinstance(value, str) or not value:
+        raise _bad(src, key, expected, value)
+    if value in preset_names():
+        return load_preset(value)
+    if not (value.endswith(".toml") or "/" in value or "\\" in value):
+        raise _bad(src, key, expected + " relative to the case file", value)
+    path = Path(src).parent / value
+    if not path.is_file():
+        raise ValueError(f"{src}: {key} = {value!r}: no such system file {path}")
+    try:
+        return load_system(path)
+    except ValueError as exc:
+        raise ValueError(f"{src}: {key} = {value!r}: {exc}") from None
+
+
+def _disturbance(kind: str, n_arms: int) -> SinusoidalDisturbance:
+    return SinusoidalDisturbance.paper(n_arms) if kind == "paper" else SinusoidalDisturbance()
+
+
+def _check_numbers(src: str, key: str, value: Any, size: int, what: str) -> None:
+    if not isinstance(value, list):
+        return
+    ok = all(isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+             for v in value)  # fmt: skip
+    if len(value) != size or not ok:
+        raise _bad(src, key, f"a list of {size} finite numbers ({what})", value)
+
+
+def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise _bad(src, "controller", "a table", data)
+    out = dict(data)
+    if "kind" not in out:
+        raise ValueError(f"{src}: missing required key 'controller.kind' in [controller]")
+    _string(src, "controller.kind", out["kind"])
+    out.setdefault("model", default_model)
+    for table in (*_PER_JOINT, *_PER_WRENCH):
+        sub = out.get(table)
+        if sub is None:
+            continue
+        if not isinstance(sub, Mapping):
+            raise _bad(src, f"controller.{table}", "a table", sub)
+        for key, value in sub.items():
+            if table in _PER_JOINT:
+                _check_numbers(src, f"controller.{table}.{key}", value, n, "one per joint")
+            elif key in _PER_WRENCH[table]:
+                _check_numbers(src, f"controller.{table}.{key}", value, 6 * m,
+                               "one per internal-force component, 6 per arm")  # fmt: skip
+    return out
+
+
+def _parse(data: Mapping[str, Any], source: str) -> Case:
+    src = str(source)
+    top = _table(data, "", src)
+    name = _string(src, "name", top["name"])
+    if not _NAME.fullmatch(name):
+        raise _bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
+    if not isinstance(top["description"], str):
+        raise _bad(src, "description", "a string", top["description"])
+    plant = _table(top["plant"], "plant", src)
+    plant_system = _system(src, "plant.system", plant["system"])
+    _choice(src, "plant.friction", plant["friction"], tuple(FRICTIONS))
+    _choice(src, "plant.disturbance", plant["disturbance"], DISTURBANCES)
+    n, m = plant_system.n_joints, plant_system.n_arms
+    if plant["disturbance"] == "paper" and n != 6 * m:
+        raise _bad(src, "plant.disturbance", "'none' for arms without 6 joints (Eq. 53)", "paper")
+    ctl = _controller(src, top["controller"], plant["system"], n, m)
+    controller_system = _system(src, "controller.model", ctl["model"])
+    if (controller_system.n_joints, controller_system.n_arms) != (n, m):
+        raise _bad(src, "controller.model", f"a system with {n} joints on {m} arms like "
+                   "plant.system", ctl["model"])  # fmt: skip
+    ref = _table(top["reference"], "reference", src)
+    _choice(src, "reference.trajectory", ref["trajectory"], tuple(TRAJECTORIES))
+    _choice(src, "reference.plan_on", ref["plan_on"], PLAN_ON)
+    run = _table(top["run"], "run", src)
+    dt = run["control_period_s"] = _seconds(src, "run.control_period_s", run["control_period_s"])
+    run["duration_s"] = _duration(run["duration_s"], dt, "run.duration_s", src)
+    if run["integrator_step_s"] is None:
+        run["integrator_step_s"] = dt
+    h = run["integrator_step_s"] = _seconds(src, "run.integrator_step_s", run["integrator_step_s"])
+    if _multiple(dt, h) is None or h > dt:
+        raise _bad(src, "run.integrator_step_s", f"run.control_period_s ({dt} s) divided by a "
+                   "whole number", h)  # fmt: skip
+    _choice(src, "run.integrator", run["integrator"], tuple(INTEGRATORS))
+    paper = _table(top["paper"], "paper", src)
+    for key, default in (("case", name), ("method", ctl["kind"]), ("friction", plant["friction"])):
+        paper[key] = _string(src, f"paper.{key}", default if paper[key] is None else paper[key])
+    _choice(src, "paper.friction", paper["friction"], tuple(FRICTIONS))
+    return Case(
+        name=name, description=top["description"], paper=_freeze(paper), plant=_freeze(plant),
+        controller=_freeze(ctl), reference=_freeze(ref), run=_freeze(run), source=Path(src),
+        plant_system=plant_system, controller_system=controller_system,
+    )  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- references
+
+
+@functools.lru_cache(maxsize=4)
+def _planned(system: System, trajectory: str, n_samples: int, dt: float) -> JointReference:
+    t = np.arange(n_samples) * dt
+    return plan_joint_reference(system, t, TRAJECTORIES[trajectory]())
+
+
+def planned_reference(
+    system: System, n_samples: int, dt: float, trajectory: str = "paper_helix"
+) -> JointReference:
+    """The joint reference of ``trajectory`` on ``system`` at ``arange(n_samples) * dt``.
+
+    Planned once per process for each (system, trajectory, samples, period): the cache is
+    keyed by the system itself (hashed and compared by content, name included). Every call
+    returns fresh copies of the arrays, so a caller may modify its reference.
+    """
+    ref = _planned(system, trajectory, int(n_samples), float(dt))
+    arrays = {f.name: getattr(ref, f.name).copy() for f in dataclasses.fields(ref)
+              if isinstance(getattr(ref, f.name), np.ndarray)}  # fmt: skip
+    return dataclasses.replace(ref, **arrays)

@@ -1,0 +1,414 @@
+"""Reproduce Section 4: every registered case in parallel, then figures, metrics and report.
+
+``reproduce(DIR)`` writes
+
+``DIR/<case name>/``
+    One run folder per registered case (:mod:`.runner`).
+``DIR/phi_sweep/<A-ismc_sat-none-phi...>/``
+    Case A with the sat law over the boundary layers :data:`PHI_SWEEP` (the paper gives no
+    Φ); their RMS errors form an extra section of the report.
+``DIR/figures/<code>_*.png``
+    :func:`~spacecoop.experiments.figures.case_figures` over the methods of each case code.
+``DIR/metrics.csv``
+    Every registered run's two Eq. 51 rows, columns ``case,stat,method,friction,x,...,rz``.
+``DIR/report.md``
+    :func:`~spacecoop.experiments.report.write_report`.
+
+Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
+numba kernels from the on-disk cache) or on a ``dask.distributed`` cluster; they report
+progress through a queue to one rich progress display. A failing run never stops the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing
+import os
+import queue as queue_mod
+import time
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from ..sim.result import SimulationResult
+from . import figures, metrics, report
+from .cases import Case, case_names, load_case
+from .paper import AXES
+from .runner import RESULT_FILE, RunOutcome, move_aside, read_outcome, run_case, write_failure
+
+__all__ = ["EXECUTORS", "PHI_BASE", "PHI_SWEEP", "phi_variants", "rebuild_report", "reproduce"]
+
+#: Boundary layers Φ [rad/s] of the sat-law sweep, and the case it varies.
+PHI_SWEEP = (0.005, 0.01, 0.05, 0.1)
+PHI_BASE = "A-ismc_sat-none"
+PHI_DIR = "phi_sweep"
+FIGURE_DIR = "figures"
+EXECUTORS = ("local", "dask")
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One run to execute: ``case`` into ``parent/<case.name>``."""
+
+    key: str
+    case: Case
+    parent: Path
+    duration: float | None
+
+
+def phi_variants(base: Case) -> list[Case]:
+    """``base`` with ``controller.gains.Phi`` set to each of :data:`PHI_SWEEP`."""
+    return [
+        base.derive(
+            {
+                "controller.gains.Phi": phi,
+                "description": f"{base.description}; sweep of the boundary layer, Phi = {phi:g}",
+            },
+            name=f"{base.name}-phi{phi:g}",
+        )  # fmt: skip
+        for phi in PHI_SWEEP
+    ]
+
+
+def execute_job(job: Job, queue: Any = None) -> RunOutcome:
+    """Run one job (in a worker); progress goes to ``queue`` as ``(key, fraction)``."""
+    t0 = time.perf_counter()
+
+    def progress(fraction: float) -> None:
+        if queue is not None:
+            queue.put((job.key, fraction))
+
+    try:
+        outcome = run_case(
+            job.case, job.parent, duration=job.duration, overwrite=True, progress=progress
+        )
+    except Exception as exc:  # any error is this run's failure, never the whole reproduction
+        outcome = write_failure(job.case, job.parent, exc, time.perf_counter() - t0)
+    progress(1.0)
+    return outcome
+
+
+def _init_worker() -> None:
+    """Worker start-up: import the stack once (numba kernels then load from the disk cache)."""
+    from . import runner  # noqa: F401
+
+
+class _Display:
+    """Overall bar plus one row per running run."""
+
+    def __init__(self, jobs: Sequence[Job], console: Console) -> None:
+        self.progress = Progress(
+            TextColumn("{task.description:<32}"), BarColumn(), TaskProgressColumn(),
+            TimeElapsedColumn(), console=console,
+        )  # fmt: skip
+        self.overall = self.progress.add_task(f"all {len(jobs)} runs", total=len(jobs))
+        self.rows = {j.key: self.progress.add_task(j.key, total=1.0, start=False, visible=False)
+                     for j in jobs}  # fmt: skip
+        self.done: dict[str, float] = {j.key: 0.0 for j in jobs}
+
+    def update(self, key: str, fraction: float) -> None:
+        task = self.rows.get(key)
+        if task is None or (self.done[key] >= 1.0 and fraction < 1.0):
+            return
+        if not self.progress.tasks[task].started:
+            self.progress.start_task(task)
+        self.progress.update(task, completed=fraction, visible=True)
+        self.done[key] = max(self.done[key], fraction)
+        self.progress.update(self.overall, completed=sum(self.done.values()))
+
+    def finish(self, key: str, outcome: RunOutcome) -> None:
+        self.update(key, 1.0)
+        self.done[key] = 1.0
+        self.progress.update(self.rows[key], visible=False)
+        self.progress.update(self.overall, completed=sum(self.done.values()))
+
+
+def _watch(
+    futures: Mapping[Any, Job], drain: Callable[[], Iterable[Any]], display: _Display
+) -> dict[str, RunOutcome]:
+    """Poll the futures and the progress queue until every job has an outcome."""
+    out: dict[str, RunOutcome] = {}
+    while len(out) < len(futures):
+        for item in drain():
+            key, fraction = item
+            display.update(str(key), float(fraction))
+        for fut, job in futures.items():
+            if job.key in out or not fut.done():
+                continue
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # the worker itself died
+                outcome = write_failure(job.case, job.parent, exc, math.nan)
+            out[job.key] = outcome
+            display.finish(job.key, outcome)
+        time.sleep(0.05)
+    return out
+
+
+def _run_local(jobs: Sequence[Job], workers: int, display: _Display) -> dict[str, RunOutcome]:
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Manager() as manager:
+        q = manager.Queue()
+
+        def drain() -> list[Any]:
+            items = []
+            while True:
+                try:
+                    items.append(q.get_nowait())
+                except queue_mod.Empty:
+                    return items
+
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+            futures = {pool.submit(execute_job, job, q): job for job in jobs}
+            try:
+                return _watch(futures, drain, display)
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+
+
+def _run_dask(
+    jobs: Sequence[Job], workers: int, scheduler: str | None, display: _Display
+) -> dict[str, RunOutcome]:
+    try:
+        from distributed import Client, LocalCluster, Queue
+    except ImportError as exc:
+        raise ValueError(
+            "executor 'dask' needs dask.distributed (pip install 'spacecoop[dask]')"
+        ) from exc
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)  # fmt: skip
+        client = Client(cluster)
+    try:
+        q = Queue(f"spacecoop-progress-{uuid.uuid4().hex}", client=client)
+
+        def drain() -> list[Any]:
+            return list(q.get(batch=True)) if q.qsize() else []
+
+        futures = {client.submit(execute_job, job, q, key=f"{job.key}-{uuid.uuid4().hex}",
+                                 pure=False): job for job in jobs}  # fmt: skip
+        return _watch(futures, drain, display)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _rms_section(outcomes: Sequence[RunOutcome], duration: float | None) -> str:
+    head = "| Φ (rad/s) | run | " + " | ".join(
+        f"{a} ({'m' if len(a) == 1 else 'rad'})" for a in AXES
+    )
+    lines = [
+        "## Case A, TDE + ISMC (sat): boundary layer Φ",
+        "",
+        "The paper does not give Φ, the width of sat(s/Φ); the case files use 0.05 rad/s. "
+        f"RMS pose errors (Eq. 51b) of `{PHI_BASE}` over Φ"
+        + ("" if duration is None else f", {duration:g} s runs")
+        + ":",
+        "",
+        head + " |",
+        "|---:|---|" + "---:|" * len(AXES),
+    ]
+    for o in sorted(outcomes, key=lambda o: (o.phi is None, o.phi or 0.0)):
+        rms = next((r for r in o.rows if r.get("stat") == "rms"), None)
+        cells = [f"{float(rms[a]):.2e}" for a in AXES] if rms else ["–"] * len(AXES)
+        mark = report.MARKS.get(o.status, o.status)
+        phi = "?" if o.phi is None else f"{o.phi:g}"
+        run = f"`{o.name}` {mark}".strip()
+        lines.append(f"| {phi} | {run} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _method_key(outcome: RunOutcome) -> str:
+    """Legend key of a run among its case's runs: the method, plus the friction model when it
+    is not the case's usual one ("afismc", "afismc-stribeck")."""
+    if outcome.friction in ("none", "linear"):
+        return outcome.method
+    return f"{outcome.method}-{outcome.friction}"
+
+
+def _case_figures(main: Sequence[RunOutcome], out: Path, console: Console) -> dict[str, list[Path]]:
+    by_code: dict[str, dict[str, SimulationResult]] = {}
+    for o in main:
+        h5 = o.directory / RESULT_FILE
+        if h5.is_file():
+            by_code.setdefault(o.case, {})[_method_key(o)] = SimulationResult.load(h5)
+    written: dict[str, list[Path]] = {}
+    for code, results in by_code.items():
+        try:
+            paths = figures.case_figures(results, out / FIGURE_DIR, case_code=code)
+        except Exception as exc:  # keep the report even if one figure cannot be drawn
+            console.print(f"[red]case {code}: figures failed: {exc!r}")
+            continue
+        written[code] = [Path(os.path.relpath(p, out)) for p in paths]
+    return written
+
+
+def _summary(outcomes: Sequence[RunOutcome], total: float, console: Console) -> None:
+    table = Table(title="spacecoop reproduce")
+    for col, kw in (
+        ("run", {}),
+        ("status", {}),
+        ("simulation [s]", {"justify": "right"}),
+        ("total [s]", {"justify": "right"}),
+        ("message", {"overflow": "fold"}),
+    ):
+        table.add_column(col, **kw)  # type: ignore[arg-type]  # fmt: skip
+    style = {"ok": "green", "diverged": "yellow", "failed": "red"}
+    for o in outcomes:
+        table.add_row(o.name, f"[{style.get(o.status, 'red')}]{o.status}",
+                      f"{o.wall_time_s:.2f}", f"{o.total_time_s:.2f}", o.message[:200])  # fmt: skip
+    console.print(table)
+    console.print(f"total wall time {total:.1f} s for {len(outcomes)} runs")
+
+
+def _write_outputs(
+    out: Path,
+    main: Sequence[RunOutcome],
+    sweep: Sequence[RunOutcome],
+    duration: float | None,
+    case_figs: Mapping[str, Sequence[Path]],
+) -> Path:
+    rows = [row for o in main for row in o.rows]
+    metrics.write_metrics_csv(rows, out / "metrics.csv", overwrite=True)
+    extra = [_rms_section(sweep, duration)] if sweep else []
+    return report.write_report(
+        out, [o.record(out) for o in main], overwrite=True, extra_sections=extra,
+        case_figures=case_figs,
+    )  # fmt: skip
+
+
+def reproduce(
+    out_dir: str | os.PathLike[str],
+    *,
+    jobs: int = 2,
+    force: bool = False,
+    duration: float | None = None,
+    names: Sequence[str] | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
+    console: Console | None = None,
+) -> Path:
+    """Run the registered cases (and the Φ sweep) into ``out_dir``; see the module docstring.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Output folder. If it exists it is left untouched unless ``force``, in which case its
+        previous contents are moved aside to ``<out_dir>.old-<timestamp>`` (nothing deleted).
+    jobs : int, default 2
+        Parallel worker processes (local pool, or the LocalCluster's workers).
+    force : bool, default False
+    duration : float, optional
+        Override every case's duration [s] (e.g. 0.05 for a smoke test).
+    names : sequence of str, optional
+        Registered case names to run (default all); the Φ sweep runs with ``PHI_BASE``.
+    executor : {"local", "dask"}
+        ``concurrent.futures`` process pool, or a ``dask.distributed`` client (needs the
+        ``dask`` extra; the out folder must be reachable by the workers).
+    scheduler : str, optional
+        Address of a running dask scheduler (``executor="dask"``); default a LocalCluster.
+    console : rich.console.Console, optional
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+
+    Raises
+    ------
+    FileExistsError
+        ``out_dir`` exists and ``force`` is False.
+    ValueError
+        Unknown case name, bad ``jobs``, ``duration`` or ``executor``.
+    """
+    console = console or Console()
+    out = Path(out_dir)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a whole number >= 1; got {jobs!r}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
+    if scheduler and executor != "dask":
+        raise ValueError(f"a scheduler address ({scheduler}) needs executor 'dask'")
+    cases = [load_case(n) for n in (case_names() if names is None else names)]
+    sweep_cases = next((phi_variants(c) for c in cases if c.name == PHI_BASE), [])
+    if duration is not None:
+        for c in cases:
+            duration = c.check_duration(duration)
+    if os.path.lexists(out):
+        if not force:
+            raise FileExistsError(
+                f"{out} already exists; pass --force (force=True) to regenerate it (its "
+                f"contents are then moved aside to {out.name}.old-<timestamp>)"
+            )
+        moved = move_aside(out)
+        if moved is not None:
+            console.print(f"previous contents of {out} moved to {moved}")
+    out.mkdir(parents=True)
+    root = out.resolve()
+    job_list = [Job(c.name, c, root, duration) for c in cases]
+    job_list += [Job(f"{PHI_DIR}/{c.name}", c, root / PHI_DIR, duration) for c in sweep_cases]
+    t0 = time.perf_counter()
+    display = _Display(job_list, console)
+    with display.progress:
+        if executor == "dask":
+            done = _run_dask(job_list, jobs, scheduler, display)
+        else:
+            done = _run_local(job_list, jobs, display)
+    total = time.perf_counter() - t0
+    ordered = [done[j.key] for j in job_list]
+    _summary(ordered, total, console)
+    main, sweep = ordered[: len(cases)], ordered[len(cases) :]
+    case_figs = _case_figures(main, root, console)
+    path = _write_outputs(root, main, sweep, duration, case_figs)
+    console.print(f"report: {path}")
+    return out
+
+
+_FIGURE_ORDER = ("trajectory", "pose_errors", "internal_force", "internal_force_fft", "torques")
+
+
+def _figure_order(path: Path) -> tuple[int, str]:
+    """Case figures in the order ``case_figures`` writes them (others after, by name)."""
+    kind = path.stem.split("_", 1)[-1]
+    return (_FIGURE_ORDER.index(kind) if kind in _FIGURE_ORDER else len(_FIGURE_ORDER), path.name)
+
+
+def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
+    """Rewrite ``out_dir/report.md`` from the run folders (``result.h5``, ``metrics.csv``)
+    of a previous :func:`reproduce` (or of ``spacecoop run`` into one folder).
+
+    Case figures already in ``out_dir/figures`` are linked, not redrawn; ``metrics.csv`` of
+    the folder is left as it is.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise FileNotFoundError(f"{out} is not a folder")
+    main = [o for d in sorted(out.iterdir()) if d.is_dir() and ".old-" not in d.name
+            and (o := read_outcome(d)) is not None]  # fmt: skip
+    sweep_dir = out / PHI_DIR
+    sweep = [o for d in sorted(sweep_dir.iterdir()) if d.is_dir()
+             and (o := read_outcome(d)) is not None] if sweep_dir.is_dir() else []  # fmt: skip
+    if not main:
+        raise ValueError(f"{out} holds no run folders (<name>/{RESULT_FILE})")
+    case_figs: dict[str, list[Path]] = {}
+    for code in sorted({o.case for o in main}):
+        paths = sorted((out / FIGURE_DIR).glob(f"{code}_*.png"), key=_figure_order)
+        if paths:
+            case_figs[code] = [Path(os.path.relpath(p, out)) for p in paths]
+    extra = [_rms_section(sweep, None)] if sweep else []
+    return report.write_report(
+        out, [o.record(out) for o in main], overwrite=True, extra_sections=extra,
+        case_figures=case_figs,
+    )  # fmt: skip

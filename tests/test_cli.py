@@ -1,0 +1,236 @@
+"""The ``spacecoop`` command end to end, on short runs into ``tmp_path``.
+
+* ``cases`` lists the registry; ``run`` writes a run folder (result with its reference,
+  metrics, figures, the case as run) and refuses to overwrite one without ``--force``,
+  which moves the old folder aside instead of deleting it.
+* A run that diverges keeps its partial result and metrics; a failing run is recorded and
+  never raises out of the worker function.
+* ``reproduce`` runs every registered case and the Φ sweep, writes ``metrics.csv`` with
+  exactly the paper's columns (27 runs x 2 rows), the case figures and ``report.md``;
+  ``report`` rebuilds the report from the folder. Errors print ``spacecoop: error:`` and
+  exit 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spacecoop.cli import main
+from spacecoop.experiments.cases import case_names, load_case
+from spacecoop.experiments.reproduce import PHI_SWEEP, Job, execute_job, reproduce
+from spacecoop.experiments.runner import move_aside
+from spacecoop.sim import SimulationResult
+
+COLUMNS = ["case", "stat", "method", "friction", "x", "y", "z", "rx", "ry", "rz"]
+
+PD_CASE = """\
+name = "{name}"
+description = "joint PD about the initial posture (a test case)"
+[plant]
+system = "paper"
+[controller]
+kind = "pd"
+gains = {{ Kp = {kp}, Kd = {kd} }}
+[run]
+duration_s = 0.05
+"""
+
+
+def pd_case(folder: Path, name: str = "pd-hold", kp: float = 50.0, kd: float = 10.0) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(PD_CASE.format(name=name, kp=kp, kd=kd), encoding="utf-8")
+    return path
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    with path.open(encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def test_cases_lists_every_registered_case(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["cases"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(case_names()) == 27
+    for name, line in zip(case_names(), lines, strict=True):
+        assert line.split()[0] == name
+        assert load_case(name).description in line
+
+
+def test_run_writes_the_run_folder_and_refuses_to_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, out = pd_case(tmp_path), tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    run = out / "pd-hold"
+    result = SimulationResult.load(run / "result.h5")
+    assert result.status == "ok" and result.n_samples == 50
+    shapes = {k: v.shape for k, v in result.reference.items()}
+    assert shapes == {"target_position": (50, 3), "target_quaternion": (50, 4), "q": (50, 12),
+                      "qd": (50, 12), "internal_force": (50, 12)}  # fmt: skip
+    assert result.units["reference/q"] == "rad"
+    assert result.units["reference/internal_force"] == "N, N m"
+    np.testing.assert_allclose(result.target_position[0], result.reference["target_position"][0],
+                               atol=1e-9)  # fmt: skip
+    assert result.config_dict()["case"]["name"] == "pd-hold"
+    header, rows = read_csv(run / "metrics.csv")
+    assert header == COLUMNS and [r["stat"] for r in rows] == ["mean", "rms"]
+    assert {(r["case"], r["method"], r["friction"]) for r in rows} == {("pd-hold", "pd", "none")}
+    assert list(run.glob("*.png"))
+    # the stored case.toml repeats the run
+    assert load_case(run / "case.toml").to_dict() == load_case(path).to_dict()
+
+    stamp = (run / "result.h5").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacecoop: error:") and str(run) in err and "--force" in err
+    assert (run / "result.h5").stat().st_mtime_ns == stamp
+
+    assert main(["run", str(path), "--out", str(out), "--force", "--duration", "0.02"]) == 0
+    (old,) = out.glob("pd-hold.old-*")
+    assert (old / "result.h5").stat().st_mtime_ns == stamp  # moved aside, not deleted
+    assert SimulationResult.load(run / "result.h5").n_samples == 20
+
+
+def test_diverged_run_keeps_partial_result_and_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # explicit integration of a 1e7 N m/rad joint spring at 1 ms is unstable: the grasp
+    # loops open within a few milliseconds
+    path = pd_case(tmp_path, "pd-stiff", kp=1e7, kd=0.0)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 1
+    assert "diverged" in capsys.readouterr().out
+    run = tmp_path / "out" / "pd-stiff"
+    result = SimulationResult.load(run / "result.h5")
+    assert result.status == "diverged" and 0 < result.n_samples < 50
+    assert result.reference["q"].shape == (result.n_samples, 12)
+    _, rows = read_csv(run / "metrics.csv")
+    assert len(rows) == 2 and all(math.isfinite(float(r["x"])) for r in rows)
+
+
+def test_worker_records_failures_and_divergence_without_raising(tmp_path: Path) -> None:
+    stiff = load_case(pd_case(tmp_path, "pd-stiff", kp=1e7, kd=0.0))
+    bad = load_case(pd_case(tmp_path, "pd-bad")).derive({"controller.gains.Kx": 1.0})
+    diverged = execute_job(Job("a", stiff, tmp_path / "out", None))
+    failed = execute_job(Job("b", bad, tmp_path / "out", None))
+    assert diverged.status == "diverged" and len(diverged.rows) == 2
+    assert failed.status == "failed" and "Kx" in failed.message and failed.rows == []
+    error = (tmp_path / "out" / "pd-bad" / "error.txt").read_text()
+    assert error.startswith("ValueError") and "Traceback" in error
+    assert (tmp_path / "out" / "pd-bad" / "case.toml").is_file()
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "Z-nothing", "--out", "OUT"], "unknown case 'Z-nothing'"),
+        (["run", "A-afismc-none", "--out", "OUT", "--duration", "-1"], "duration must be"),
+        (["run", "A-afismc-none", "--out", "OUT", "--duration", "0.0105"], "whole number"),
+        (["run", "missing.toml", "--out", "OUT"], "missing.toml"),
+        (["reproduce", "--out", "OUT", "--jobs", "0"], "jobs must be"),
+        (["reproduce", "--out", "OUT", "--duration", "0"], "duration must be"),
+        (["reproduce", "--out", "OUT", "--scheduler", "tcp://h:8786"], "needs executor 'dask'"),
+        (["report", "OUT"], "is not a folder"),
+    ],
+)
+def test_errors_exit_2_with_a_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacecoop: error:") and needle in err
+    assert not (tmp_path / "out").exists()  # nothing was written
+
+
+def test_bad_case_file_error_names_file_and_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = pd_case(tmp_path)
+    path.write_text(path.read_text().replace("[run]", "[run]\nspeed = 2"), encoding="utf-8")
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "'run.speed'" in err
+
+
+def test_reproduce_refuses_an_existing_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["reproduce", "--out", str(out), "--duration", "0.05"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacecoop: error:") and str(out) in err and "--force" in err
+    assert [p.name for p in tmp_path.iterdir()] == ["paper"]
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_move_aside_never_deletes(tmp_path: Path) -> None:
+    empty, full = tmp_path / "empty", tmp_path / "full"
+    empty.mkdir()
+    assert move_aside(empty) is None and not empty.exists()
+    assert move_aside(tmp_path / "absent") is None
+    names = []
+    for i in range(3):  # several in the same second get distinct names
+        full.mkdir()
+        (full / "f").write_text(str(i))
+        moved = move_aside(full)
+        assert moved is not None and moved.name.startswith("full.old-")
+        names.append(moved.name)
+    assert len(set(names)) == 3
+    assert sorted((tmp_path / n / "f").read_text() for n in names) == ["0", "1", "2"]
+
+
+@pytest.mark.slow
+def test_reproduce_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    argv = ["reproduce", "--out", str(out), "--duration", "0.05", "--jobs", "2", "--force"]
+    assert main(argv) == 0
+    (old,) = tmp_path.glob("paper.old-*")
+    assert (old / "notes.txt").read_text() == "mine"
+    for name in case_names():
+        assert SimulationResult.load(out / name / "result.h5").n_samples == 50
+        assert (out / name / "metrics.csv").is_file()
+    sweep = sorted(p.name for p in (out / "phi_sweep").iterdir())
+    assert sweep == sorted(f"A-ismc_sat-none-phi{phi:g}" for phi in PHI_SWEEP)
+    header, rows = read_csv(out / "metrics.csv")
+    assert header == COLUMNS and len(rows) == 27 * 2
+    keys = {(r["case"], r["method"], r["friction"], r["stat"]) for r in rows}
+    assert len(keys) == 54
+    codes = {"A", "B", "C3", "C5", "BN", "C3N", "C5N"}
+    assert {r["case"] for r in rows} == codes
+    assert {p.name.split("_")[0] for p in (out / "figures").glob("*.png")} == codes
+    text = (out / "report.md").read_text()
+    assert all(name in text for name in case_names())
+    assert "boundary layer Φ" in text and "A-ismc_sat-none-phi0.005" in text
+    stdout = capsys.readouterr().out
+    assert "total wall time" in stdout
+
+    (out / "report.md").unlink()
+    assert main(["report", str(out)]) == 0
+    rebuilt = (out / "report.md").read_text()
+    assert all(name in rebuilt for name in case_names()) and "boundary layer Φ" in rebuilt
+
+
+@pytest.mark.slow
+def test_reproduce_on_dask(tmp_path: Path) -> None:
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    names = ["B-afismc-linear", "C3N-ismc_sign-linear"]
+    out = reproduce(tmp_path / "dask", jobs=2, duration=0.05, names=names, executor="dask")
+    _, rows = read_csv(out / "metrics.csv")
+    assert [(r["case"], r["method"], r["stat"]) for r in rows] == [
+        ("B", "afismc", "mean"), ("B", "afismc", "rms"),
+        ("C3N", "ismc_sign", "mean"), ("C3N", "ismc_sign", "rms"),
+    ]  # fmt: skip
+    for name in names:
+        assert SimulationResult.load(out / name / "result.h5").status == "ok"
+    assert (out / "report.md").is_file()
