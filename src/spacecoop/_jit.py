@@ -16,5 +16,7 @@ kernel = njit(cache=True, nogil=True)
 #: ``views`` tuple, each row slice -- which was ~2 us of the ~7 us plant derivative.
 #: Functions called from a ``@borrowing`` one that are compiled from there inherit the
 #: setting, so a ``@borrowing`` function must only call functions that follow the same rule.
+#: ``fastmath={"contract"}`` only lets LLVM fuse a * b + c into one FMA (no reassociation,
+#: no NaN/inf assumptions): one rounding fewer per fused pair, ~0.2 us of the derivative.
 _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}  # a private numba option, not in its stubs
-borrowing = njit(cache=True, nogil=True, **_NO_REFCOUNT)
+borrowing = njit(cache=True, nogil=True, fastmath={"contract"}, **_NO_REFCOUNT)
