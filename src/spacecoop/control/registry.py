@@ -78,7 +78,6 @@ def _tuple(v: Any) -> Any:
 
 
 def _common(spec: Mapping[str, Any], extra_gains: set[str]):
-    from .internal_force import InternalForcePI
     from .tde import TDE, SlidingSurface
 
     _check_keys(
@@ -98,13 +97,19 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
     )  # fmt: skip
     surf_kw = {k.lower(): _tuple(gains[k]) for k in ("K1", "K2") if k in gains}
     surface = SlidingSurface(**surf_kw)
+    return tde, surface, _internal(spec), gains, _tuple(spec.get("torque_limit"))
+
+
+def _internal(spec: Mapping[str, Any]) -> Any:
+    """The PI internal-force loop of a ``[controller.internal_force]`` table (Eq. 39)."""
+    from .internal_force import InternalForcePI
+
     pi = dict(spec.get("internal_force", {}))
     _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
-    internal = InternalForcePI(
+    return InternalForcePI(
         kp=_tuple(pi.get("Kp", 10.0)), ki=_tuple(pi.get("Ki", 100.0)),
         f_id=_tuple(pi["f_Id"]) if "f_Id" in pi else None, mode=pi.get("mode", "algebraic"),
     )  # fmt: skip
-    return tde, surface, internal, gains, _tuple(spec.get("torque_limit"))
 
 
 def _ismc(switching: str) -> Builder:
@@ -149,22 +154,15 @@ def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
 def _baseline(cls_name: str) -> Builder:
     def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
         from . import baselines
-        from .internal_force import InternalForcePI
 
         if ref is None:
             raise ValueError(f"controller {spec.get('kind')} needs a reference")
         _check_keys(spec, {"kind", "model", "gains", "internal_force"}, "controller")
         gains = dict(spec.get("gains", {}))
         _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
-        pi = dict(spec.get("internal_force", {}))
-        _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
-        internal = InternalForcePI(
-            kp=_tuple(pi.get("Kp", 10.0)), ki=_tuple(pi.get("Ki", 100.0)),
-            f_id=_tuple(pi["f_Id"]) if "f_Id" in pi else None, mode=pi.get("mode", "algebraic"),
-        )  # fmt: skip
         cls = getattr(baselines, cls_name)
         kw = {k.lower(): _tuple(v) for k, v in gains.items()}
-        return cls(model=model, reference=ref, internal=internal, **kw)
+        return cls(model=model, reference=ref, internal=_internal(spec), **kw)
 
     return build
 
