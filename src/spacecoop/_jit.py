@@ -1,8 +1,40 @@
-"""The numba decorators of the project: nopython, cached on disk, GIL released."""
+"""The numba decorators of the project: nopython, cached on disk, GIL released.
 
+Numba's on-disk cache checks only the source file of the function it caches: a compiled
+``run`` keeps the old code of a kernel it calls from another module after that module
+changed. So the cache lives in a folder named after a hash of the whole package's sources
+(``<cache>/spacecoop/numba-<hash>``, under ``$NUMBA_CACHE_DIR`` if set, else
+``$XDG_CACHE_HOME`` or ``~/.cache``): any source change starts a fresh, consistent cache.
+"""
+
+import hashlib
+import os
+from pathlib import Path
 from typing import Any
 
+import numba
 from numba import njit
+
+
+def _source_hash() -> str:
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "spacecoop",
+    )
+    return os.path.join(base, f"numba-{_source_hash()}")
+
+
+# set before any kernel below is decorated: numba picks the cache locator at decoration
+numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]
 
 #: ``@kernel`` compiles a function in nopython mode with an on-disk cache (``cache=True``),
 #: so a second process loads the machine code instead of recompiling; ``nogil`` lets
