@@ -17,7 +17,7 @@ origin O (Featherstone's "ground coordinates"), linear part first:
 In these coordinates velocities and accelerations propagate without transforms
 (``V_k = V_parent + s_k qd_k``), which is what makes the kernels short. The base's
 generalized velocity is ``nu_b = [v_b; w]``: the velocity of the base frame origin and the
-angular velocity, both in the inertial frame (paper Section 2, NOTES.md). Its acceleration
+angular velocity, both in the inertial frame (paper Section 2). Its acceleration
 ``[dv_b/dt; dw/dt]`` is the classical one, so the base position integrates as ``p' = v_b``.
 
 A spatial inertia is kept as ``(m, h, Ib)`` with ``h = m c`` (c the CoM) and

@@ -1,7 +1,7 @@
 """Kinematics of the free-floating system: poses, Jacobians, momentum and the GJM.
 
 Twists are ``[v; w]`` in the inertial frame, ``v`` the velocity of the frame's origin
-(paper Section 2, NOTES.md). See :mod:`.tree` for the state layout.
+(paper Section 2). See :mod:`.tree` for the state layout.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ class PaperHelix:
     """The spiral of Eq. 50, used relative to the target's start pose, constant attitude.
 
     ``x(t) = [A sin(w t), c t, A cos(w t) + z0]`` with A = 0.1 m, w = 2 rad/s, c = 0.01 m/s,
-    z0 = 0.5 m (paper Section 4). As NOTES.md reads it, the reference is
+    z0 = 0.5 m (paper Section 4). As this project reads it, the reference is
     ``x_d(t) = x_t(0) + x(t) - x(0)``: the target starts on its trajectory, whatever its
     initial position, and keeps its initial attitude.
     """
