@@ -88,6 +88,26 @@ def quat_to_rot(qw, qx, qy, qz, R):
 
 
 @borrowing
+def configuration_rate(q, vb, qd, out):
+    """``q_dot = [v_b; 0.5 [0; w] (x) quat; theta_dot]`` into ``out`` (nq).
+
+    ``vb = [v_b; w]`` is the base twist (w in the inertial frame, so the quaternion rate
+    multiplies from the left) and ``qd`` the joint rates.
+    """
+    out[0] = vb[0]
+    out[1] = vb[1]
+    out[2] = vb[2]
+    qw, qx, qy, qz = q[3], q[4], q[5], q[6]
+    wx, wy, wz = vb[3], vb[4], vb[5]
+    out[3] = 0.5 * (-wx * qx - wy * qy - wz * qz)
+    out[4] = 0.5 * (qw * wx + wy * qz - wz * qy)
+    out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
+    out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
+    for j in range(qd.shape[0]):
+        out[7 + j] = qd[j]
+
+
+@borrowing
 def fk(mf, mi, q, Rw, pw):
     """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
     nb = mi[0]

@@ -14,7 +14,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.kernels import views
+from ..dynamics.kernels import configuration_rate, views
 
 OK, SINGULAR, NOT_FINITE = 0, 1, 2
 
@@ -116,22 +116,6 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
 
 
 @kernel
-def _qdot(q, qd, vb, out):
-    nb = qd.shape[0]
-    out[0] = vb[0]
-    out[1] = vb[1]
-    out[2] = vb[2]
-    qw, qx, qy, qz = q[3], q[4], q[5], q[6]
-    wx, wy, wz = vb[3], vb[4], vb[5]
-    out[3] = 0.5 * (-wx * qx - wy * qy - wz * qz)
-    out[4] = 0.5 * (qw * wx + wy * qz - wz * qy)
-    out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
-    out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
-    for j in range(nb):
-        out[7 + j] = qd[j]
-
-
-@kernel
 def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, check_every, tol):
     """Integrate the reference over the sample times ``t``; fill Q (K, nq), QD, VB.
 
@@ -174,7 +158,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
         if not err[0] <= tol:
             return k, NOT_FINITE
         # theta_ddot = d/dt theta_dot(q(t), t) along the flow: central difference
-        _qdot(q, qd, vb, k1)
+        configuration_rate(q, vb, qd, k1)
         for i in range(nq):
             qt[i] = q[i] + eps * k1[i]
         s = rates(
@@ -210,7 +194,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
                 s = rates(mf, mi, q, ts, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err)
                 if s != OK:
                     return k, s
-            _qdot(q, qd, vb, k1)
+            configuration_rate(q, vb, qd, k1)
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k1[i]
             s = rates(
@@ -218,7 +202,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
             )
             if s != OK:
                 return k, s
-            _qdot(qt, qd, vb, k2)
+            configuration_rate(qt, vb, qd, k2)
             for i in range(nq):
                 qt[i] = q[i] + 0.5 * h * k2[i]
             s = rates(
@@ -226,7 +210,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
             )
             if s != OK:
                 return k, s
-            _qdot(qt, qd, vb, k3)
+            configuration_rate(qt, vb, qd, k3)
             for i in range(nq):
                 qt[i] = q[i] + h * k3[i]
             s = rates(
@@ -234,7 +218,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
             )
             if s != OK:
                 return k, s
-            _qdot(qt, qd, vb, k4)
+            configuration_rate(qt, vb, qd, k4)
             for i in range(nq):
                 q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
             nrm = math.sqrt(q[3] ** 2 + q[4] ** 2 + q[5] ** 2 + q[6] ** 2)

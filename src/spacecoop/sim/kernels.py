@@ -18,7 +18,7 @@ from ..dynamics.closed_chain_kernels import (
     target_rotation,
 )
 from ..dynamics.entry import prepare_views
-from ..dynamics.kernels import inertia_times
+from ..dynamics.kernels import configuration_rate, inertia_times
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
 
@@ -73,18 +73,7 @@ def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, g
         return NOT_PD
     if status == 2:
         return SINGULAR
-    dx[0] = v[0]
-    dx[1] = v[1]
-    dx[2] = v[2]
-    qw, qx, qy, qz = q[3], q[4], q[5], q[6]
-    wx, wy, wz = v[3], v[4], v[5]
-    # quaternion rate 0.5 [0; w] (x) q with w in the inertial frame
-    dx[3] = 0.5 * (-wx * qx - wy * qy - wz * qz)
-    dx[4] = 0.5 * (qw * wx + wy * qz - wz * qy)
-    dx[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
-    dx[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
-    for j in range(nb):
-        dx[7 + j] = v[6 + j]
+    configuration_rate(q, v[:6], v[6:], dx[:nq])
     return OK
 
 
