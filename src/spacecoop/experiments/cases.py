@@ -10,7 +10,8 @@ edit it and run it by path). Tables and keys, defaults in brackets::
     [controller] kind, model [plant.system], and the kind's own keys, checked by
                  spacecoop.control.registry.build_controller (lists in [controller.gains]:
                  one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm)
-    [reference]  trajectory ["paper_helix"] (Eq. 50), plan_on ["plant"]: plant | controller
+    [reference]  trajectory ["paper_helix"] (Eq. 50), plan_on ["controller"]: plant | controller
+                 (the controller's model by default: what a real robot can plan on)
     [run]        duration_s, control_period_s [0.001], integrator ["rk4"]: rk4 | heun,
                  integrator_step_s [control_period_s]
 
@@ -54,7 +55,7 @@ _SCHEMA: dict[str, dict[str, Any]] = {
          "controller": _REQUIRED, "reference": {}, "run": _REQUIRED},
     "paper": {"case": None, "method": None, "friction": None},
     "plant": {"system": _REQUIRED, "friction": "none", "disturbance": "none"},
-    "reference": {"trajectory": "paper_helix", "plan_on": "plant"},
+    "reference": {"trajectory": "paper_helix", "plan_on": "controller"},
     "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
             "integrator_step_s": None},
 }  # fmt: skip
@@ -271,10 +272,15 @@ class Case:
         return plant, controller, reference, x0, kwargs
 
 
+#: The paper's case codes; only these get the "N" suffix (a user's case keeps its own code).
+PAPER_CASES = ("A", "B", "C3", "C5")
+
+
 def case_code(paper_case: str, plan_on: str) -> str:
-    """``paper_case``, plus "N" when the references are planned on the controller's (nominal)
-    model: the code of metrics rows and figures ("B", "controller" -> "BN")."""
-    return f"{paper_case}N" if plan_on == "controller" else paper_case
+    """``paper_case``, plus "N" when a paper case's references are planned on the
+    controller's (nominal) model: the code of metrics rows and figures ("B", "controller" ->
+    "BN"). Codes other than the paper's are returned unchanged."""
+    return f"{paper_case}N" if plan_on == "controller" and paper_case in PAPER_CASES else paper_case
 
 
 def load_case(name_or_path: str | Path) -> Case:
