@@ -446,30 +446,72 @@ def ltl(mi, M):
 
     Only entries of ancestors are touched (see :func:`chain_start`). Returns False if the
     matrix is not positive definite.
+
+    Dot-product (left-looking) form, rows from the last coordinate up: ``L[i, j]`` is
+    ``(M[i, j] - sum_k L[k, i] L[k, j]) / L[i, i]`` over the descendants ``k`` of ``i``,
+    summed in decreasing ``k`` -- the order in which the right-looking rank-1 updates
+    subtract them, so the result is bit-identical to that form. A row's six base entries
+    accumulate in registers (one load of ``L[k, i]`` for six products, no stores in the
+    ``k`` loop). Indices are clamped non-negative so numba drops its wraparound checks.
     """
     n = M.shape[0]
-    for k in range(n - 1, -1, -1):
-        if not M[k, k] > 0.0:
+    nb = mi[0]
+    na = mi[1]
+    for arm in range(na - 1, -1, -1):
+        c = max(6 + mi[4 + nb + arm], 6)
+        e = max(6 + mi[5 + nb + arm], c)
+        for i in range(e - 1, c - 1, -1):
+            i = max(i, 0)
+            row = M[i]
+            d = row[i]
+            b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
+            for k in range(e - 1, i, -1):
+                rk = M[max(k, 0)]
+                lki = rk[i]
+                d -= lki * lki
+                b0 -= lki * rk[0]
+                b1 -= lki * rk[1]
+                b2 -= lki * rk[2]
+                b3 -= lki * rk[3]
+                b4 -= lki * rk[4]
+                b5 -= lki * rk[5]
+            if not d > 0.0:
+                return False
+            a = math.sqrt(d)
+            row[i] = a
+            for j in range(c, i):
+                acc = row[j]
+                for k in range(e - 1, i, -1):
+                    k = max(k, 0)
+                    acc -= M[k, i] * M[k, j]
+                row[j] = acc / a
+            row[0] = b0 / a
+            row[1] = b1 / a
+            row[2] = b2 / a
+            row[3] = b3 / a
+            row[4] = b4 / a
+            row[5] = b5 / a
+    # the base chain: every arm coordinate and the later base ones are its descendants
+    for i in range(5, -1, -1):
+        row = M[i]
+        b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
+        for k in range(n - 1, i, -1):
+            rk = M[max(k, 0)]
+            lki = rk[i]
+            b0 -= lki * rk[0]
+            b1 -= lki * rk[1]
+            b2 -= lki * rk[2]
+            b3 -= lki * rk[3]
+            b4 -= lki * rk[4]
+            b5 -= lki * rk[5]
+        r = (b0, b1, b2, b3, b4, b5)  # entries j > i are unused
+        d = r[i]
+        if not d > 0.0:
             return False
-        a = math.sqrt(M[k, k])
-        M[k, k] = a
-        c = chain_start(mi, k)
-        base_hi = 6 if k >= 6 else 0
-        for i in range(c, k):
-            M[k, i] /= a
-        for i in range(base_hi):
-            M[k, i] /= a
-        # rank-1 update of the ancestors' block: M[i, j] -= L[k, i] L[k, j], j ancestor-or-self
-        for i in range(c, k):
-            lki = M[k, i]
-            for j in range(c, i + 1):
-                M[i, j] -= lki * M[k, j]
-            for j in range(base_hi):
-                M[i, j] -= lki * M[k, j]
-        for i in range(base_hi):
-            lki = M[k, i]
-            for j in range(i + 1):
-                M[i, j] -= lki * M[k, j]
+        a = math.sqrt(d)
+        row[i] = a
+        for j in range(i):
+            row[j] = r[j] / a
     return True
 
 
