@@ -1,0 +1,204 @@
+"""Schema of the case files: allowed keys, defaults and validation (private to ``cases``).
+
+:func:`parse_tables` turns the tables of a case file into validated plain dicts (defaults
+filled in, systems loaded); :mod:`spacecoop.experiments.cases` builds the read-only
+:class:`~spacecoop.experiments.cases.Case` from them. Every error names the file, the key,
+the expected form and the value given.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..model.io import load_system
+from ..model.presets import load_preset, preset_names
+from ..model.system import System
+from ..planning import PaperHelix
+from ..sim.forces import LinearFriction, NoFriction, StribeckFriction
+from ..sim.loop import INTEGRATORS
+
+_REQUIRED = object()
+#: Allowed keys per table and their defaults (None: derived from other tables).
+_SCHEMA: dict[str, dict[str, Any]] = {
+    "": {"name": _REQUIRED, "description": "", "paper": {}, "plant": _REQUIRED,
+         "controller": _REQUIRED, "reference": {}, "run": _REQUIRED},
+    "paper": {"case": None, "method": None, "friction": None},
+    "plant": {"system": _REQUIRED, "friction": "none", "disturbance": "none"},
+    "reference": {"trajectory": "paper_helix", "plan_on": "controller"},
+    "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
+            "integrator_step_s": None},
+}  # fmt: skip
+FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
+DISTURBANCES = ("none", "paper")
+TRAJECTORIES = {"paper_helix": PaperHelix}
+PLAN_ON = ("plant", "controller")
+#: Controller sub-tables whose lists have one entry per joint (n) or per internal-force
+#: component (6m); other lists are left to the controller's builder.
+_PER_JOINT = ("gains",)
+_PER_WRENCH = {"internal_force": ("Kp", "Ki", "f_Id")}
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
+    prefix = f"{src}: " if src else ""
+    return ValueError(f"{prefix}{key} must be {expected}; got {value!r}")
+
+
+def _table(data: Any, where: str, src: str) -> dict[str, Any]:
+    """Check keys against the schema, fill defaults (required ones must be present)."""
+    schema = _SCHEMA[where]
+    label = f"[{where}]" if where else "the top level"
+    if not isinstance(data, Mapping):
+        raise _bad(src, where, "a table", data)
+    unknown = sorted(set(data) - set(schema))
+    if unknown:
+        key = f"{where}.{unknown[0]}" if where else unknown[0]
+        raise ValueError(
+            f"{src}: unknown key {key!r}; allowed keys in {label}: {', '.join(sorted(schema))}"
+        )
+    out: dict[str, Any] = {}
+    for key, default in schema.items():
+        if key in data:
+            out[key] = data[key]
+        elif default is _REQUIRED:
+            full = f"{where}.{key}" if where else key
+            raise ValueError(f"{src}: missing required key {full!r} in {label}")
+        else:
+            out[key] = copy.deepcopy(default)
+    return out
+
+
+def _choice(src: str, key: str, value: Any, allowed: Any) -> str:
+    if value not in allowed:
+        raise _bad(src, key, f"one of {', '.join(map(repr, allowed))}", value)
+    return str(value)
+
+
+def _string(src: str, key: str, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise _bad(src, key, "a non-empty string", value)
+    return value
+
+
+def _seconds(src: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _bad(src, key, "a positive number of seconds", value)
+    x = float(value)
+    if not (math.isfinite(x) and x > 0):
+        raise _bad(src, key, "a positive number of seconds", value)
+    return x
+
+
+def _multiple(total: float, step: float) -> int | None:
+    n = total / step
+    return int(round(n)) if abs(n - round(n)) < 1e-9 * max(1.0, n) else None
+
+
+def _duration(value: Any, dt: float, key: str, src: str) -> float:
+    expected = f"a positive number of seconds, a whole number (>= 3) of control periods of {dt} s"
+    d = _seconds(src, key, value)
+    n = _multiple(d, dt)
+    if n is None or n < 3:  # the planner's second-order differences need three samples
+        raise _bad(src, key, expected, value)
+    return d
+
+
+def _system(src: str, key: str, value: Any) -> System:
+    expected = f"a preset name ({', '.join(preset_names())}) or a system .toml path"
+    if not isinstance(value, str) or not value:
+        raise _bad(src, key, expected, value)
+    if value in preset_names():
+        return load_preset(value)
+    if not (value.endswith(".toml") or "/" in value or "\\" in value):
+        raise _bad(src, key, expected + " relative to the case file", value)
+    path = Path(src).parent / value
+    if not path.is_file():
+        raise ValueError(f"{src}: {key} = {value!r}: no such system file {path}")
+    try:
+        return load_system(path)
+    except ValueError as exc:
+        raise ValueError(f"{src}: {key} = {value!r}: {exc}") from None
+
+
+def _check_numbers(src: str, key: str, value: Any, size: int, what: str) -> None:
+    if not isinstance(value, list):
+        return
+    ok = all(isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+             for v in value)  # fmt: skip
+    if len(value) != size or not ok:
+        raise _bad(src, key, f"a list of {size} finite numbers ({what})", value)
+
+
+def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise _bad(src, "controller", "a table", data)
+    out = dict(data)
+    if "kind" not in out:
+        raise ValueError(f"{src}: missing required key 'controller.kind' in [controller]")
+    _string(src, "controller.kind", out["kind"])
+    out.setdefault("model", default_model)
+    for table in (*_PER_JOINT, *_PER_WRENCH):
+        sub = out.get(table)
+        if sub is None:
+            continue
+        if not isinstance(sub, Mapping):
+            raise _bad(src, f"controller.{table}", "a table", sub)
+        for key, value in sub.items():
+            if table in _PER_JOINT:
+                _check_numbers(src, f"controller.{table}.{key}", value, n, "one per joint")
+            elif key in _PER_WRENCH[table]:
+                _check_numbers(src, f"controller.{table}.{key}", value, 6 * m,
+                               "one per internal-force component, 6 per arm")  # fmt: skip
+    return out
+
+
+def parse_tables(data: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The tables of a case file, validated: plain dicts with the defaults filled in, plus
+    ``plant_system`` and ``controller_system`` (ValueError naming ``source`` and the key)."""
+    src = str(source)
+    top = _table(data, "", src)
+    name = _string(src, "name", top["name"])
+    if not _NAME.fullmatch(name):
+        raise _bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
+    if not isinstance(top["description"], str):
+        raise _bad(src, "description", "a string", top["description"])
+    plant = _table(top["plant"], "plant", src)
+    plant_system = _system(src, "plant.system", plant["system"])
+    _choice(src, "plant.friction", plant["friction"], tuple(FRICTIONS))
+    _choice(src, "plant.disturbance", plant["disturbance"], DISTURBANCES)
+    n, m = plant_system.n_joints, plant_system.n_arms
+    if plant["disturbance"] == "paper" and n != 6 * m:
+        raise _bad(src, "plant.disturbance", "'none' for arms without 6 joints (Eq. 53)", "paper")
+    ctl = _controller(src, top["controller"], plant["system"], n, m)
+    controller_system = _system(src, "controller.model", ctl["model"])
+    if (controller_system.n_joints, controller_system.n_arms) != (n, m):
+        raise _bad(src, "controller.model", f"a system with {n} joints on {m} arms like "
+                   "plant.system", ctl["model"])  # fmt: skip
+    ref = _table(top["reference"], "reference", src)
+    _choice(src, "reference.trajectory", ref["trajectory"], tuple(TRAJECTORIES))
+    _choice(src, "reference.plan_on", ref["plan_on"], PLAN_ON)
+    run = _table(top["run"], "run", src)
+    dt = run["control_period_s"] = _seconds(src, "run.control_period_s", run["control_period_s"])
+    run["duration_s"] = _duration(run["duration_s"], dt, "run.duration_s", src)
+    if run["integrator_step_s"] is None:
+        run["integrator_step_s"] = dt
+    h = run["integrator_step_s"] = _seconds(src, "run.integrator_step_s", run["integrator_step_s"])
+    if _multiple(dt, h) is None or h > dt:
+        raise _bad(src, "run.integrator_step_s", f"run.control_period_s ({dt} s) divided by a "
+                   "whole number", h)  # fmt: skip
+    _choice(src, "run.integrator", run["integrator"], tuple(INTEGRATORS))
+    paper = _table(top["paper"], "paper", src)
+    for key, default in (("case", name), ("method", ctl["kind"]), ("friction", plant["friction"])):
+        paper[key] = _string(src, f"paper.{key}", default if paper[key] is None else paper[key])
+    _choice(src, "paper.friction", paper["friction"], tuple(FRICTIONS))
+    return {
+        "name": name, "description": top["description"], "paper": paper, "plant": plant,
+        "controller": ctl, "reference": ref, "run": run,
+        "plant_system": plant_system, "controller_system": controller_system,
+    }  # fmt: skip
