@@ -23,7 +23,8 @@ import math
 
 from .._jit import borrowing
 from .entry import tree_terms
-from .kernels import accelerations, inertia_times, ltl_solve
+from .factor import ltl_solve
+from .kernels import accelerations, inertia_times
 
 
 @borrowing

@@ -8,6 +8,7 @@ scratch array ``ws``; it returns nothing or a success flag. The typed wrappers l
 from __future__ import annotations
 
 from .._jit import borrowing, kernel
+from .factor import ltl, ltl_solve
 from .kernels import (
     accelerations,
     axes_and_inertias,
@@ -17,8 +18,6 @@ from .kernels import (
     crba,
     fk,
     inertia_times,
-    ltl,
-    ltl_solve,
     project_forces,
     velocities,
     views,

@@ -1,8 +1,8 @@
-"""Compiled kernels of the free-floating tree: kinematics, momentum, GJM, RNEA, CRBA, LTL.
+"""Compiled kernels of the free-floating tree: kinematics, momentum, GJM, RNEA, CRBA.
 
 Everything here is numba ``nopython`` code on flat arrays (see :mod:`.layout`); nothing
 allocates: callers pass a scratch array ``ws`` from which :func:`views` carves the per-body
-buffers.
+buffers. The sparse ``L^T L`` factorisation of the mass matrix is in :mod:`.factor`.
 
 Conventions
 -----------
@@ -30,6 +30,16 @@ from __future__ import annotations
 import math
 
 from .._jit import borrowing, kernel
+
+# the L^T L factorisation lives in .factor; re-exported so ``kernels.ltl`` etc. keep working
+from .factor import (  # noqa: F401
+    chain_start,
+    dof_parent,
+    ltl,
+    ltl_solve,
+    ltl_solve_lower,
+    ltl_solve_upper,
+)
 
 
 @kernel
@@ -410,143 +420,3 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         M[3, j] = H1[3, j] - (py * fz - pz * fy)
         M[4, j] = H1[4, j] - (pz * fx - px * fz)
         M[5, j] = H1[5, j] - (px * fy - py * fx)
-
-
-@borrowing
-def dof_parent(mi, d):
-    """Parent of generalized coordinate ``d`` in the tree (-1 for the first base DOF)."""
-    if d < 6:
-        return d - 1
-    par = mi[4 + d - 6]
-    return 5 if par == 0 else 5 + par
-
-
-@borrowing
-def chain_start(mi, d):
-    """First generalized coordinate of the chain holding ``d``.
-
-    The tree is a base chain (coordinates 0-5) carrying one serial chain per arm, so the
-    ancestors of ``d`` are the contiguous range ``[chain_start(d), d)`` plus, for an arm
-    coordinate, all six base coordinates. Loops over contiguous ranges replace the
-    parent-pointer chase of the general algorithm (dependent loads, no vectorisation).
-    """
-    if d < 6:
-        return 0
-    nb = mi[0]
-    k = d - 6
-    for a in range(mi[1]):
-        if mi[4 + nb + a] <= k < mi[5 + nb + a]:
-            return 6 + mi[4 + nb + a]
-    return 6
-
-
-@borrowing
-def ltl(mi, M):
-    """In-place sparse factorisation ``M = L^T L`` exploiting the tree (Featherstone 2005).
-
-    Only entries of ancestors are touched (see :func:`chain_start`). Returns False if the
-    matrix is not positive definite.
-
-    Dot-product (left-looking) form, rows from the last coordinate up: ``L[i, j]`` is
-    ``(M[i, j] - sum_k L[k, i] L[k, j]) / L[i, i]`` over the descendants ``k`` of ``i``,
-    summed in decreasing ``k`` -- the order in which the right-looking rank-1 updates
-    subtract them, so the result is bit-identical to that form. A row's six base entries
-    accumulate in registers (one load of ``L[k, i]`` for six products, no stores in the
-    ``k`` loop). Indices are clamped non-negative so numba drops its wraparound checks.
-    """
-    n = M.shape[0]
-    nb = mi[0]
-    na = mi[1]
-    for arm in range(na - 1, -1, -1):
-        c = max(6 + mi[4 + nb + arm], 6)
-        e = max(6 + mi[5 + nb + arm], c)
-        for i in range(e - 1, c - 1, -1):
-            i = max(i, 0)
-            row = M[i]
-            d = row[i]
-            b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
-            for k in range(e - 1, i, -1):
-                rk = M[max(k, 0)]
-                lki = rk[i]
-                d -= lki * lki
-                b0 -= lki * rk[0]
-                b1 -= lki * rk[1]
-                b2 -= lki * rk[2]
-                b3 -= lki * rk[3]
-                b4 -= lki * rk[4]
-                b5 -= lki * rk[5]
-            if not d > 0.0:
-                return False
-            a = math.sqrt(d)
-            row[i] = a
-            for j in range(c, i):
-                acc = row[j]
-                for k in range(e - 1, i, -1):
-                    k = max(k, 0)
-                    acc -= M[k, i] * M[k, j]
-                row[j] = acc / a
-            row[0] = b0 / a
-            row[1] = b1 / a
-            row[2] = b2 / a
-            row[3] = b3 / a
-            row[4] = b4 / a
-            row[5] = b5 / a
-    # the base chain: every arm coordinate and the later base ones are its descendants
-    for i in range(5, -1, -1):
-        row = M[i]
-        b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
-        for k in range(n - 1, i, -1):
-            rk = M[max(k, 0)]
-            lki = rk[i]
-            b0 -= lki * rk[0]
-            b1 -= lki * rk[1]
-            b2 -= lki * rk[2]
-            b3 -= lki * rk[3]
-            b4 -= lki * rk[4]
-            b5 -= lki * rk[5]
-        r = (b0, b1, b2, b3, b4, b5)  # entries j > i are unused
-        d = r[i]
-        if not d > 0.0:
-            return False
-        a = math.sqrt(d)
-        row[i] = a
-        for j in range(i):
-            row[j] = r[j] / a
-    return True
-
-
-@borrowing
-def ltl_solve_upper(mi, L, x):
-    """Solve ``L^T y = x`` in place (the first half of :func:`ltl_solve`)."""
-    n = L.shape[0]
-    for i in range(n - 1, -1, -1):
-        x[i] /= L[i, i]
-        xi = x[i]
-        c = chain_start(mi, i)
-        for j in range(c, i):
-            x[j] -= L[i, j] * xi
-        if i >= 6:
-            for j in range(6):
-                x[j] -= L[i, j] * xi
-
-
-@borrowing
-def ltl_solve_lower(mi, L, x):
-    """Solve ``L y = x`` in place (the second half of :func:`ltl_solve`)."""
-    n = L.shape[0]
-    for i in range(n):
-        c = chain_start(mi, i)
-        acc = x[i]
-        for j in range(c, i):
-            acc -= L[i, j] * x[j]
-        if i >= 6:
-            for j in range(6):
-                acc -= L[i, j] * x[j]
-        x[i] = acc / L[i, i]
-
-
-@borrowing
-def ltl_solve(mi, L, x):
-    """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
-    ltl_solve_upper(mi, L, x)
-    ltl_solve_lower(mi, L, x)
