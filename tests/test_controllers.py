@@ -48,16 +48,6 @@ N = 12  # joints of the paper system
 
 
 @pytest.fixture(scope="module")
-def system():
-    return load_preset("paper")
-
-
-@pytest.fixture(scope="module")
-def plant(system):
-    return Plant(system)
-
-
-@pytest.fixture(scope="module")
 def ref(system):
     """The Eq. 50 reference planned on the nominal model over 10 s."""
     return plan_joint_reference(system, np.arange(N_SAMPLES) * DT)

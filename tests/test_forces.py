@@ -23,7 +23,6 @@ from test_plant import (
 
 from spacecoop.control import JointPD, ZeroTorque
 from spacecoop.dynamics.closed_chain import closed_chain_dynamics
-from spacecoop.model.presets import load_preset
 from spacecoop.model.system import System
 from spacecoop.sim import (
     LinearFriction,
@@ -57,11 +56,6 @@ def disturbance(d: SinusoidalDisturbance, t: float, n: int = N) -> np.ndarray:
     out = np.full(n, np.nan)
     disturbance_torque(t, amp, w, ph, out)
     return out
-
-
-@pytest.fixture(scope="module")
-def system() -> System:
-    return load_preset("paper")
 
 
 # ----------------------------------------------------------------------------- friction

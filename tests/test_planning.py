@@ -24,11 +24,6 @@ DT = 1e-3
 
 
 @pytest.fixture(scope="module")
-def system():
-    return load_preset("paper")
-
-
-@pytest.fixture(scope="module")
 def model(system):
     return compile_system(system)
 

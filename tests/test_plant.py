@@ -23,7 +23,6 @@ from spacecoop.control import JointPD, Measurement, ZeroTorque
 from spacecoop.dynamics import end_effector_poses, gjm, jacobians, mass_matrix, momentum
 from spacecoop.dynamics.closed_chain import BAUMGARTE
 from spacecoop.dynamics.compiled import CompiledModel
-from spacecoop.model.presets import load_preset
 from spacecoop.model.system import System
 from spacecoop.sim import Plant, SimulationDiverged, SimulationResult, simulate
 
@@ -180,16 +179,6 @@ def assert_same_arrays(a: SimulationResult, b: SimulationResult, atol: float = 0
 
 
 # ----------------------------------------------------------------------------- fixtures
-
-
-@pytest.fixture(scope="module")
-def system() -> System:
-    return load_preset("paper")
-
-
-@pytest.fixture(scope="module")
-def plant(system: System) -> Plant:
-    return Plant(system)
 
 
 @pytest.fixture(scope="module")
