@@ -108,6 +108,20 @@ def _dense_chol_solve(A, b):
 
 
 @borrowing
+def _store6(zi, y, i, b, d, a0, a1, a2, a3, a4, a5, ay):
+    """Scale the six accumulated columns (and, in the first block, ``y``) by ``d`` and store
+    them in row ``i`` (the last step of one row of the L^-T multi-solve)."""
+    zi[b] = a0 * d
+    zi[b + 1] = a1 * d
+    zi[b + 2] = a2 * d
+    zi[b + 3] = a3 * d
+    zi[b + 4] = a4 * d
+    zi[b + 5] = a5 * d
+    if b == 0:
+        y[i] = ay * d
+
+
+@borrowing
 def _dot6(L, Z, y, i, b, k0, k1, a0, a1, a2, a3, a4, a5, ay):
     """Accumulators minus ``sum_{k0 <= k < k1} L[k, i] (Z[k, b:b+6], y[k])``."""
     for k in range(max(k0, 0), k1):
@@ -147,15 +161,7 @@ def _upper_solve_multi(mi, L, rinv, y, Z):
                     L, Z, y, i, b, i + 1, e,
                     zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i],
                 )  # fmt: skip
-                d = rinv[i]
-                zi[b] = a0 * d
-                zi[b + 1] = a1 * d
-                zi[b + 2] = a2 * d
-                zi[b + 3] = a3 * d
-                zi[b + 4] = a4 * d
-                zi[b + 5] = a5 * d
-                if b == 0:
-                    y[i] = ay * d
+                _store6(zi, y, i, b, rinv[i], a0, a1, a2, a3, a4, a5, ay)
         for i in range(5, -1, -1):
             zi = Z[i]
             a0, a1, a2, a3, a4, a5, ay = _dot6(
@@ -167,15 +173,7 @@ def _upper_solve_multi(mi, L, rinv, y, Z):
                     L, Z, y, i, b, 6 + mi[4 + nb + arm], 6 + mi[5 + nb + arm],
                     a0, a1, a2, a3, a4, a5, ay,
                 )  # fmt: skip
-            d = rinv[i]
-            zi[b] = a0 * d
-            zi[b + 1] = a1 * d
-            zi[b + 2] = a2 * d
-            zi[b + 3] = a3 * d
-            zi[b + 4] = a4 * d
-            zi[b + 5] = a5 * d
-            if b == 0:
-                y[i] = ay * d
+            _store6(zi, y, i, b, rinv[i], a0, a1, a2, a3, a4, a5, ay)
 
 
 @borrowing
