@@ -265,7 +265,7 @@ _CORRUPTIONS = st.one_of(
 )  # fmt: skip
 
 
-@settings(max_examples=60, deadline=None)
+@settings(derandomize=True, max_examples=60, deadline=None)
 @given(name=st.sampled_from(NAMES), corruption=_CORRUPTIONS)
 def test_any_corrupted_registered_case_names_key_and_file(
     name: str, corruption: tuple[str, Any]

@@ -28,6 +28,7 @@ import _pinocchio as P
 import numpy as np
 import pinocchio as pin
 import pytest
+from _helpers import rel_err
 from _systems import random_system
 
 from spacecoop.dynamics import (
@@ -49,13 +50,6 @@ from spacecoop.model.system import System
 N_PIN = 50  # states compared with Pinocchio per system
 N_STATES = 12  # states for the other checks
 THETA = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
-
-
-def rel_err(ours: np.ndarray, ref: np.ndarray) -> float:
-    """``max|ours - ref| / max(max|ref|, 1)``."""
-    ours, ref = np.asarray(ours), np.asarray(ref)
-    assert ours.shape == ref.shape, (ours.shape, ref.shape)
-    return float(np.max(np.abs(ours - ref)) / max(float(np.max(np.abs(ref))), 1.0))
 
 
 # ----------------------------------------------------------------------------- states

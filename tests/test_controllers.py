@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import pytest
+from _helpers import quat_to_rot, rotvec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -65,25 +66,6 @@ def nominal_run(system, plant, ref, x0):
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def rotvec(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle) of a rotation matrix."""
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = np.linalg.norm(v)
-    angle = math.atan2(s, 0.5 * (np.trace(R) - 1.0))
-    return v if s < 1e-300 else v * (angle / s)
 
 
 def pose_errors(res, ref) -> tuple[np.ndarray, np.ndarray]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _helpers import rel_err
 from _systems import random_state, random_system
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -31,11 +32,6 @@ from spacecoop.dynamics import (
     momentum_matrices,
 )
 from spacecoop.model.presets import load_preset
-
-
-def rel_err(ours: np.ndarray, ref: np.ndarray) -> float:
-    """``max|ours - ref| / max(max|ref|, 1)`` (a floor of 1 for tiny references)."""
-    return float(np.max(np.abs(ours - ref)) / max(float(np.max(np.abs(ref))), 1.0))
 
 
 def quat_rate(quat: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ import _pinocchio as P
 import numpy as np
 import pinocchio as pin
 import pytest
+from _helpers import rel_err
 from _systems import random_state, random_system
 
 from spacecoop.dynamics import (
@@ -51,13 +52,6 @@ from spacecoop.model.presets import load_preset
 RTOL = 1e-9
 N_STATES = 50
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def rel_err(ours: np.ndarray, ref: np.ndarray) -> float:
-    """``max|ours - ref| / max(max|ref|, 1)``."""
-    ours, ref = np.asarray(ours), np.asarray(ref)
-    assert ours.shape == ref.shape, (ours.shape, ref.shape)
-    return float(np.max(np.abs(ours - ref)) / max(float(np.max(np.abs(ref))), 1.0))
 
 
 @dataclass

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from _helpers import quat_to_rot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -31,17 +32,6 @@ REF = {"target_position": (3,), "target_quaternion": (4,), "internal_force": (12
 def quat_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
     return np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis]
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -98,7 +88,7 @@ def test_attitude_error_large_angle_and_quaternion_sign() -> None:
         np.testing.assert_allclose(got, want, rtol=1e-12)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(derandomize=True, max_examples=50, deadline=None)
 @given(
     st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(
         lambda v: np.linalg.norm(v) > 1e-3

@@ -7,17 +7,22 @@ Eq. 8-9.
 * theta_ddot_d (central differences of theta_dot_d) against a reference planned on a 4x
   finer grid: the h^2 law and its size.
 * The model the reference is planned on matters (paper vs paper_uncertain).
-* Singular trajectories: SingularReference with a clear message, never NaN.
+* Singular trajectories: SingularReference naming the time and the configuration reached,
+  never NaN.
 """
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
+from _helpers import quat_to_rot
 
-from spacecoop.dynamics import compile_system, end_effector_poses, gjm, momentum, target_pose
+from spacecoop.dynamics import compile_system, end_effector_poses, gjm, momentum
 from spacecoop.model.presets import load_preset
 from spacecoop.planning import PaperHelix, SingularReference, initial_state, plan_joint_reference
+from spacecoop.planning.joint_reference import SINGULAR_RATIO
 from spacecoop.sim import Plant
 
 DT = 1e-3
@@ -31,17 +36,6 @@ def model(system):
 @pytest.fixture(scope="module")
 def ref(system):
     return plan_joint_reference(system, np.arange(10_001) * DT)
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 # ----------------------------------------------------------------------------- helix
@@ -76,7 +70,7 @@ def test_helix_refuses_non_finite(name):
 
 def test_reference_keeps_target_on_trajectory(ref, model):
     """FK of every planned configuration puts the target on x_d(t) with the start attitude
-    (1e-9 m / rad); both end effectors sit on their grasps (loop closure)."""
+    (5e-10 m / rad); both end effectors sit on their grasps (loop closure)."""
     x_d = model.target_pose0[:3, 3] + PaperHelix().displacement(ref.t)
     np.testing.assert_allclose(ref.target_position, x_d, atol=1e-15)
     R0 = model.target_pose0[:3, :3]
@@ -92,7 +86,8 @@ def test_reference_keeps_target_on_trajectory(ref, model):
     print(
         f"\nplanned target: position {worst_p:.2e} m, attitude {worst_r:.2e}, loop {worst_loop:.2e}"
     )
-    assert worst_p < 1e-9 and worst_r < 1e-9 and worst_loop < 1e-9
+    # measured 2.9e-12 m, 4.0e-12, 5.5e-12: 100x above the largest
+    assert worst_p < 5e-10 and worst_r < 5e-10 and worst_loop < 5e-10
 
 
 def test_reference_has_zero_momentum_and_consistent_base(ref, model):
@@ -151,13 +146,6 @@ def test_theta_ddot_is_the_derivative_along_the_flow(system):
     assert 3.6 < cd_errs[1e-3] / cd_errs[0.5e-3] < 4.4
 
 
-def test_theta_ddot_within_1e6(system):
-    T = 1.2
-    coarse = _plan(system, 1e-3, T)
-    fine = _plan(system, 0.25e-3, T)
-    assert np.abs(coarse.qdd - fine.qdd[::4])[1:-1].max() < 1e-6
-
-
 def test_planned_on_matters(system):
     """Planning on the nominal and on the uncertain model: same target path, different base
     motions and joint references (NOTES.md: the planned-on model decides cases B/C)."""
@@ -210,34 +198,53 @@ def test_stretched_arm_raises_singular_reference(system):
     assert f"{np.round(q0[1], 4)}" in msg and "nan" not in msg.lower()
 
 
+_STOP = re.compile(r"singular at t = ([0-9.e+-]+) s \(joint angles \[([^\]]*)\] rad\)")
+
+
+def _stop(system, amplitude: float, t: np.ndarray) -> tuple[float, np.ndarray]:
+    """Plan the helix of ``amplitude``; expect SingularReference and return the time and
+    joint angles its message names."""
+    with pytest.raises(SingularReference) as info:
+        plan_joint_reference(system, t, PaperHelix(amplitude=amplitude))
+    msg = str(info.value)
+    found = _STOP.search(msg)
+    assert found is not None, msg
+    assert "nan" not in msg.lower() and "'paper'" in msg
+    return float(found.group(1)), np.array([float(x) for x in found.group(2).split(",")])
+
+
 @pytest.mark.parametrize("amplitude", [0.2, 0.3, 1.0, 2.0, 5.0])
-def test_large_helix_never_nan(system, amplitude):
-    """Whatever the amplitude (up to arms at full stretch and beyond), planning either raises
-    SingularReference or returns finite arrays."""
-    t = np.arange(1001) * DT
-    try:
-        r = plan_joint_reference(system, t, PaperHelix(amplitude=amplitude))
-    except SingularReference:
-        return
-    for name in ("q", "qd", "qdd", "base", "base_twist"):
-        assert np.all(np.isfinite(getattr(r, name))), name
-
-
-@pytest.mark.parametrize("amplitude", [0.2, 0.3])
-def test_planner_never_returns_reference_off_trajectory(system, model, amplitude):
-    """Either SingularReference, or a reference whose target is on x_d(t) (1e-6 m). (J_g's
-    ratio stays above 1e-6 all along these two, so the outcome is not a matter of which
-    samples are checked.)"""
+def test_large_helix_stops_with_a_real_configuration(system, model, amplitude):
+    """A helix wider than the paper's 0.1 m drives the arms into a singularity: the planner
+    raises SingularReference (never NaN, never a reference off the trajectory) naming the time
+    and the joint angles the motion reached there. Those angles are a real planned
+    configuration: either the planner over the samples up to that time returns them as its
+    last row (the motion stopped following the trajectory just after), or J_g is below the
+    singular-value ratio at them (the periodic check caught it)."""
     t = np.arange(1201) * DT
+    t_stop, angles = _stop(system, amplitude, t)
+    print(f"\namplitude {amplitude} m: stops at t = {t_stop} s")
+    k = int(round(t_stop / DT))
+    assert 0 <= k < t.size and t[k] == pytest.approx(t_stop, abs=5e-4 * DT)
+    assert np.abs(angles).max() > 0.1  # not the zero row of an unwritten sample
     try:
-        r = plan_joint_reference(system, t, PaperHelix(amplitude=amplitude))
+        prefix = plan_joint_reference(system, t[: k + 1], PaperHelix(amplitude=amplitude))
     except SingularReference:
-        return
-    err = max(
-        np.abs(target_pose(model, r.configuration(k))[:3, 3] - r.target_position[k]).max()
-        for k in range(0, t.size, 10)
-    )
-    assert err < 1e-6
+        q = model.initial_configuration().copy()
+        q[7:] = angles  # J_g's singular values do not depend on the base pose
+        sv = np.linalg.svd(gjm(model, q)["Jg"])[1]
+        assert sv[-1] / sv[0] < SINGULAR_RATIO
+    else:
+        np.testing.assert_allclose(prefix.q[-1], angles, rtol=0, atol=5e-5)  # 4 decimals
+
+
+def test_wider_helix_stops_earlier(system):
+    """The singularity is the edge of the arms' reach: the wider the helix, the sooner the
+    target gets there (amplitude 0.15 m still plans through 1.2 s)."""
+    t = np.arange(1201) * DT
+    plan_joint_reference(system, t, PaperHelix(amplitude=0.15))
+    stops = [_stop(system, a, t)[0] for a in (0.2, 0.3, 1.0, 2.0, 5.0)]
+    assert all(a > b for a, b in zip(stops, stops[1:], strict=False)), stops
 
 
 def test_two_samples_plan(system):

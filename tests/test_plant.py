@@ -18,6 +18,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from _helpers import quat_to_rot, rotation_angle, skew
 
 from spacecoop.control import JointPD, Measurement, ZeroTorque
 from spacecoop.dynamics import end_effector_poses, gjm, jacobians, mass_matrix, momentum
@@ -27,28 +28,6 @@ from spacecoop.model.system import System
 from spacecoop.sim import Plant, SimulationDiverged, SimulationResult, simulate
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-
-
-def quat_to_rot(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = quat / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Angle of a rotation, accurate near zero (atan2 of the skew and symmetric parts)."""
-    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return float(np.arctan2(s, 0.5 * (np.trace(R) - 1.0)))
 
 
 def loop_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:

@@ -114,7 +114,9 @@ def plan_joint_reference(
     q0 = model.initial_configuration()
     T0 = target_pose(model, q0)
     K_ = t.size
-    Q = np.zeros((K_, model.nq))
+    # NaN until the kernel writes a row: an early stop leaves rows unwritten, and the error
+    # message must name a configuration the motion really reached.
+    Q = np.full((K_, model.nq), np.nan)
     QD = np.zeros((K_, model.n_joints))
     QDD = np.zeros((K_, model.n_joints))
     VB = np.zeros((K_, 6))
@@ -126,10 +128,15 @@ def plan_joint_reference(
     )  # fmt: skip
     bad = np.flatnonzero(smin[: done + 1] < SINGULAR_RATIO)
     if status != K.OK or bad.size:
-        k = min(int(bad[0]) if bad.size else done, K_ - 1)
+        if bad.size:  # a checked sample, always written
+            k, q_k = int(bad[0]), Q[int(bad[0])]
+        else:  # the last sample written before the stop (q0 if none was)
+            written = np.flatnonzero(np.isfinite(Q[: min(done, K_ - 1) + 1, 0]))
+            k = int(written[-1]) if written.size else 0
+            q_k = Q[k] if written.size else q0
         raise SingularReference(
             f"the GJM of {model.system.name!r} is singular at t = {t[k]:.4g} s "
-            f"(joint angles {np.round(Q[k, 7:], 4).tolist()} rad); the reference cannot be "
+            f"(joint angles {np.round(q_k[7:], 4).tolist()} rad); the reference cannot be "
             "planned through it"
         )
     disp = traj.displacement(t)
