@@ -45,3 +45,22 @@ def rel_err(ours: np.ndarray, ref: np.ndarray) -> float:
     ours, ref = np.asarray(ours), np.asarray(ref)
     assert ours.shape == ref.shape, (ours.shape, ref.shape)
     return float(np.max(np.abs(ours - ref)) / max(float(np.max(np.abs(ref))), 1.0))
+
+
+def case_rms(name: str, duration: float) -> tuple[str, str, np.ndarray]:
+    """Run the registered case ``name`` for ``duration`` s through the public API (no files)
+    and return its status, message and Eq. 51b RMS pose errors (x, y, z, rx, ry, rz). A
+    module-level function so that a spawned worker process can import it."""
+    from spacecoop.experiments.cases import load_case
+    from spacecoop.experiments.metrics import pose_errors, summary
+    from spacecoop.experiments.runner import with_reference
+    from spacecoop.sim import SimulationDiverged, simulate
+
+    case = load_case(name)
+    plant, controller, reference, _, kwargs = case.build(duration)
+    try:
+        result = simulate(plant, controller, **kwargs)
+    except SimulationDiverged as exc:
+        result = exc.result
+    result = with_reference(result, reference, case.f_Id)
+    return result.status, result.message, summary(pose_errors(result))["rms"]

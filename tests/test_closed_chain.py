@@ -232,8 +232,9 @@ def test_matches_pinocchio_constraint_dynamics(rig: Rig):
             ref[a - 1] = np.r_[-R @ lam[a - 1, :3], -R @ lam[a - 1, 3:]]
         worst_f = max(worst_f, rel_err(s.wrenches[1:], ref))
     print(f"\n{rig.name}: vs Pinocchio, accelerations {worst_a:.2e}, wrenches {worst_f:.2e}")
-    assert worst_a <= 1e-8
-    assert worst_f <= 1e-8
+    # measured 1.2e-13 (paper), 6.9e-14 (random3): 100x above the worst
+    assert worst_a <= 1e-11
+    assert worst_f <= 1e-11
 
 
 def test_wrenches_balance_the_open_tree(rig: Rig):
@@ -246,7 +247,8 @@ def test_wrenches_balance_the_open_tree(rig: Rig):
         s = closed_chain_dynamics(rig.model, q, v, tau, baumgarte=(0.0, 0.0))
         Jo, Jm = jacobians(rig.open_model, q)
         load = sum(np.hstack([Jo[a], Jm[a]]).T @ s.wrenches[a] for a in range(rig.model.n_arms))
-        assert rel_err(inverse_dynamics(rig.open_model, q, v, s.nu_dot) + load, tau) < 1e-9
+        # measured 1.2e-13 at worst (random3)
+        assert rel_err(inverse_dynamics(rig.open_model, q, v, s.nu_dot) + load, tau) < 1e-11
 
 
 # ----------------------------------------------------------------------------- 1 (b)
@@ -291,7 +293,7 @@ def test_internal_torque_shifts_internal_force(rig: Rig):
         assert np.max(np.abs(Jg.T @ u - Jm.T @ u)) < 1e-10
         s1 = closed_chain_dynamics(rig.model, q, v, tau + np.r_[np.zeros(6), Jg.T @ u])
         assert np.max(np.abs(s1.internal.ravel() - s0.internal.ravel() - u)) < 1e-9
-        assert rel_err(s1.nu_dot, s0.nu_dot) < 1e-9
+        assert rel_err(s1.nu_dot, s0.nu_dot) < 4e-12  # measured 3.8e-14 (paper)
 
 
 # ----------------------------------------------------------------------------- 1 (d)
@@ -350,39 +352,41 @@ def test_target_newton_euler(rig: Rig):
 def test_reduced_building_blocks(rig: Rig):
     """Pieces of the derivation in :func:`reduced_model`, checked one by one."""
     model, om = rig.model, rig.open_model
+    tol = 1e-11  # the relative errors below measure 7.4e-14 at worst (paper)
     for q, v, _ in rig.states(4, 6, zero_momentum=True):
         red = reduced_model(om, model, q, v)
         Mo, Mw = mass_matrix(om, q), mass_matrix(model, q)
         # the base rows are the momentum: M_bb^-1 M_bt = H1^-1 H2, with and without target
-        assert rel_err(-np.linalg.solve(Mo[:6, :6], Mo[:6, 6:]), gjm(om, q)["Jbm"]) < 1e-10
-        assert rel_err(-np.linalg.solve(Mw[:6, :6], Mw[:6, 6:]), gjm(model, q)["Jbm"]) < 1e-10
+        assert rel_err(-np.linalg.solve(Mo[:6, :6], Mo[:6, 6:]), gjm(om, q)["Jbm"]) < tol
+        assert rel_err(-np.linalg.solve(Mw[:6, :6], Mw[:6, 6:]), gjm(model, q)["Jbm"]) < tol
         # M_t at the target origin: the merged tree is the open tree plus J_t^T M_t J_t
         Jo, Jm = jacobians(model, q)
         pe = end_effector_poses(model, q)[0, :3, 3]
         Jt = x_shift(red["target_position"] - pe) @ np.hstack([Jo[0], Jm[0]])
-        assert rel_err(Jt.T @ red["Mt"] @ Jt, Mw - Mo) < 1e-10
+        assert rel_err(Jt.T @ red["Mt"] @ Jt, Mw - Mo) < tol
         # at zero momentum the EE twists are J_g theta_dot = J_te V_t (Eq. 8)
         V = red["Jg"] @ v[6:]
-        assert rel_err(V, red["Jte"] @ red["target_twist"]) < 1e-10
+        assert rel_err(V, red["Jte"] @ red["target_twist"]) < tol
         # internal basis: orthonormal, J_te^T B = 0, and J_g^T, J_g°^T agree on it
         B = red["internal_basis"]
         assert np.max(np.abs(B.T @ B - np.eye(B.shape[1]))) < 1e-12
         assert np.max(np.abs(red["Jte"].T @ B)) < 1e-12
-        assert rel_err(red["Jg_open"].T @ B, red["Jg"].T @ B) < 1e-10
+        assert rel_err(red["Jg_open"].T @ B, red["Jg"].T @ B) < tol
 
 
 @pytest.mark.parametrize("zero_momentum", [True, False], ids=["P=0", "P!=0"])
 def test_reduced_exact_identity(rig: Rig, zero_momentum: bool):
     """The exact form reproduces the full solve's joint accelerations and internal force."""
+    tol = 2e-11  # measured 1.5e-13 at worst (paper, P = 0)
     for q, v, tau in rig.states(N_STATES, 7, zero_momentum):
         s = closed_chain_dynamics(rig.model, q, v, tau, baumgarte=(0.0, 0.0))
         red = reduced_model(rig.open_model, rig.model, q, v)
         th, fI = s.nu_dot[6:], s.internal
         lhs = red["H_exact"] @ th + red["N_exact"]
-        assert rel_err(lhs, tau[6:] - red["Jg_open"].T @ fI.ravel()) < 1e-9
+        assert rel_err(lhs, tau[6:] - red["Jg_open"].T @ fI.ravel()) < tol
         th_r, fI_r = solve_reduced(red, tau[6:], exact=True)
-        assert rel_err(th_r, th) < 1e-9
-        assert rel_err(fI_r, fI) < 1e-9
+        assert rel_err(th_r, th) < tol
+        assert rel_err(fI_r, fI) < tol
 
 
 def test_paper_form_deviation(rig: Rig):

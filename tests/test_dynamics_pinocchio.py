@@ -49,7 +49,8 @@ from spacecoop.dynamics import (
 )
 from spacecoop.model.presets import load_preset
 
-RTOL = 1e-9
+#: Worst measured over all systems and quantities: 1.9e-13 (forward dynamics, paper system);
+RTOL = 2e-11
 N_STATES = 50
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

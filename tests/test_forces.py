@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from test_plant import (
+    LOOP_M,
     ConstantTorque,
     joint_momentum_scale,
     kinetic_energy,
@@ -253,12 +254,17 @@ def test_friction_dissipates_energy(system: System, fr) -> None:
 
 
 @pytest.mark.parametrize(
-    "friction_, dt_integrator",
-    [(NoFriction(), 1e-3), (LinearFriction(), 1e-3), (StribeckFriction(), 2.5e-4)],
+    "friction_, dt_integrator, max_drift",
+    [
+        # momentum drift measured 2.9e-13, 2.6e-13 and 1.2e-11 (RK4 truncation, above): 100x
+        (NoFriction(), 1e-3, 3e-11),
+        (LinearFriction(), 1e-3, 3e-11),
+        (StribeckFriction(), 2.5e-4, 1.2e-9),
+    ],
     ids=["none", "linear", "stribeck"],
 )
 def test_disturbance_and_friction_conserve_momentum(
-    system: System, friction_, dt_integrator: float
+    system: System, friction_, dt_integrator: float, max_drift: float
 ) -> None:
     # Friction and disturbance are joint torques (Eq. 20): internal, in equal and opposite
     # pairs on the two bodies of each joint, so the momentum stays zero (see test_plant).
@@ -277,5 +283,7 @@ def test_disturbance_and_friction_conserve_momentum(
     assert np.abs(r.q - base.q).max() > 1e-4  # the forces did act
     scale = joint_momentum_scale(plant.model, r)
     assert scale > 1e-2
-    assert momentum_drift(r) <= 1e-9 * scale
-    assert r.loop_closure.max() <= 1e-9
+    rel = momentum_drift(r) / scale
+    print(f"\nmomentum drift {rel:.2e} of {scale:.3g}, loops {r.loop_closure.max():.2e} m")
+    assert rel <= max_drift
+    assert r.loop_closure.max() <= LOOP_M

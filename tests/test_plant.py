@@ -86,7 +86,7 @@ def joint_momentum_scale(model: CompiledModel, r: SimulationResult, every: int =
     Momentum is ``H1 nu_b + H2 theta_dot`` (Eq. 7). From rest it stays zero, so its drift
     needs a scale other than itself: the base's momentum ``H1 nu_b`` and the arms' (joint
     motion) momentum ``H2 theta_dot`` cancel, and their size is the momentum the bodies
-    actually exchange, so "1e-9 relative" means 1e-9 of that.
+    actually exchange, and a relative drift is a fraction of that.
     """
     Q, V = states(r)
     scale = 0.0
@@ -157,6 +157,17 @@ def assert_same_arrays(a: SimulationResult, b: SimulationResult, atol: float = 0
         assert err <= atol, f"{name}: max difference {err:.3g} > {atol:g}"
 
 
+# ----------------------------------------------------------------------------- bounds
+
+#: Per run: momentum drift over 10 s relative to the momentum the bodies exchange, and the
+#: largest loop-closure error [m] (also the bound on the grasp frames' angle [rad]); about
+#: 100x what the run measures (printed by each test). PD: 3.0e-13 and 4.0e-14 m; sine (joint
+#: swings of 1.5 rad): 4.6e-12 and 2.5e-12 m (grasp frames 1.3e-12 m, 3.3e-12 rad).
+BOUNDS = {"pd_run": (3e-11, 4e-12), "sine_run": (5e-10, 3e-10)}
+#: Largest loop-closure error [m] of a PD run from another start (measured 6.1e-14 m) and in
+#: the friction runs of test_forces (4.0e-14 m): 100x.
+LOOP_M = 6e-12
+
 # ----------------------------------------------------------------------------- fixtures
 
 
@@ -196,7 +207,9 @@ def test_momentum_from_rest_stays_zero(
     scale = joint_momentum_scale(plant.model, r)
     assert scale > 1e-2  # the arms really moved (PD: ~0.06, sine: ~1.5 kg m/s, kg m^2/s)
     assert np.abs(r.momentum[0]).max() < 1e-14
-    assert momentum_drift(r) <= 1e-9 * scale
+    rel = momentum_drift(r) / scale
+    print(f"\n{run}: momentum drift {rel:.2e} of the exchanged momentum {scale:.3g}")
+    assert rel <= BOUNDS[run][0]
 
 
 def test_momentum_nonzero_initial_is_conserved(plant: Plant, posture: tuple[float, ...]) -> None:
@@ -209,8 +222,10 @@ def test_momentum_nonzero_initial_is_conserved(plant: Plant, posture: tuple[floa
     np.testing.assert_allclose(r.momentum[0], h0, rtol=0, atol=1e-13 * np.linalg.norm(h0))
     assert np.linalg.norm(h0) > 1.0
     assert np.linalg.norm(r.base_position[-1] - r.base_position[0]) > 0.01  # the base drifted
-    assert momentum_drift(r) <= 1e-9 * np.linalg.norm(h0)
-    assert r.loop_closure.max() <= 1e-9
+    rel = momentum_drift(r) / np.linalg.norm(h0)
+    print(f"\ntumbling base: momentum drift {rel:.2e} of |h0|, loops {r.loop_closure.max():.2e} m")
+    assert rel <= 5e-13  # measured 4.8e-15
+    assert r.loop_closure.max() <= LOOP_M
 
 
 # ----------------------------------------------------------------------------- 2. loops
@@ -223,18 +238,26 @@ def test_loops_stay_closed(run: str, plant: Plant, request: pytest.FixtureReques
     # the same target frame for every arm a (G_a = model.grasps[a], fixed at the grasp).
     r: SimulationResult = request.getfixturevalue(run)
     model = plant.model
-    assert r.loop_closure.max() <= 1e-9
+    worst_angle = worst_position = 0.0
+    print(f"\n{run}: loop closure {r.loop_closure.max():.2e} m", end="")
+    loop_bound = BOUNDS[run][1]
+    assert r.loop_closure.max() <= loop_bound
     Q, _ = states(r)
     for k in (0, r.n_samples // 2, r.n_samples - 1):
         ee = end_effector_poses(model, Q[k])
         frames = [ee[a] @ model.grasps[a] for a in range(model.n_arms)]
         for a in range(1, model.n_arms):
-            assert rotation_angle(frames[0][:3, :3].T @ frames[a][:3, :3]) <= 1e-9
-            assert np.linalg.norm(frames[a][:3, 3] - frames[0][:3, 3]) <= 1e-9
+            angle = rotation_angle(frames[0][:3, :3].T @ frames[a][:3, :3])
+            worst_angle = max(worst_angle, angle)
+            worst_position = max(
+                worst_position, np.linalg.norm(frames[a][:3, 3] - frames[0][:3, 3])
+            )
         # The recorded target pose is that frame.
         np.testing.assert_allclose(r.target_position[k], frames[0][:3, 3], rtol=0, atol=1e-12)
         R_rec = quat_to_rot(r.target_quaternion[k])
         assert rotation_angle(R_rec.T @ frames[0][:3, :3]) <= 1e-12
+    print(f", grasp frames {worst_position:.2e} m, {worst_angle:.2e} rad")
+    assert worst_position <= loop_bound and worst_angle <= loop_bound
     # The target moved: the check is not trivially at the initial pose.
     assert np.linalg.norm(r.target_position[-1] - r.target_position[0]) > 1e-3
 
@@ -446,7 +469,8 @@ def test_single_arm_carries_target_as_payload(system: System) -> None:
     assert np.all(r.loop_closure == 0.0)  # no loops to close
     assert np.abs(r.internal_force).max() < 1e-12  # one grasp: nothing is internal (Eq. 17)
     scale = joint_momentum_scale(model, r)
-    assert scale > 1e-2 and momentum_drift(r) <= 1e-9 * scale
+    print(f"\none arm: momentum drift {momentum_drift(r) / scale:.2e} of {scale:.3g}")
+    assert scale > 1e-2 and momentum_drift(r) <= 1e-12 * scale  # measured 6.5e-15
 
     tgt = one.target
     assert tgt is not None
