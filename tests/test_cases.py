@@ -42,13 +42,10 @@ K2 = [25, 35, 25, 25, 25, 25] * 2
 LAMBDA1_A = [360, 400, 360, 360, 360, 360] * 2
 
 
-def by_kind(names: list[str]) -> list[Any]:
-    return list(names)
-
-
 def test_registry_holds_the_27_runs() -> None:
     assert NAMES == sorted(EXPECTED)
     assert len(NAMES) == 27
+    assert set(MAX_ERROR_0_2S) == set(NAMES)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -96,7 +93,42 @@ def test_sat_files_say_the_paper_gives_no_phi() -> None:
             assert "does not give it" in case_path(name).read_text()
 
 
-@pytest.mark.parametrize("name", by_kind(NAMES))
+#: Largest target position error [m] over the first 0.2 s per registered case, as measured
+#: (spacecoop 0.1.0). These are results of the control laws, not round-off: the test allows
+#: 3x, so that a change of behaviour shows while bit-level changes of the kernels pass.
+#: Plant-planned sat runs sit near 1e-7 m, nominal-planned (N) runs near 1.5e-4 m.
+MAX_ERROR_0_2S = {
+    "A-afismc-none": 7.73e-07,
+    "A-ismc_sat-none": 1.41e-07,
+    "A-ismc_sign-none": 3.18e-06,
+    "B-afismc-linear": 1.76e-06,
+    "B-afismc-stribeck": 7.81e-05,
+    "B-ismc_sat-linear": 2.69e-07,
+    "B-ismc_sign-linear": 2.14e-05,
+    "BN-afismc-linear": 1.51e-04,
+    "BN-afismc-stribeck": 1.75e-04,
+    "BN-ismc_sat-linear": 1.51e-04,
+    "BN-ismc_sign-linear": 1.72e-04,
+    "C3-afismc-linear": 4.98e-06,
+    "C3-afismc-stribeck": 2.19e-04,
+    "C3-ismc_sat-linear": 7.38e-07,
+    "C3-ismc_sign-linear": 1.08e-05,
+    "C3N-afismc-linear": 1.55e-04,
+    "C3N-afismc-stribeck": 1.93e-04,
+    "C3N-ismc_sat-linear": 1.51e-04,
+    "C3N-ismc_sign-linear": 1.50e-04,
+    "C5-afismc-linear": 8.67e-06,
+    "C5-afismc-stribeck": 3.65e-04,
+    "C5-ismc_sat-linear": 1.21e-06,
+    "C5-ismc_sign-linear": 1.55e-05,
+    "C5N-afismc-linear": 1.57e-04,
+    "C5N-afismc-stribeck": 3.38e-04,
+    "C5N-ismc_sat-linear": 1.51e-04,
+    "C5N-ismc_sign-linear": 1.47e-04,
+}
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_registered_case_builds_and_runs(name: str) -> None:
     case = load_case(name)
     plant, controller, reference, x0, kwargs = case.build(duration=0.2)
@@ -107,8 +139,9 @@ def test_registered_case_builds_and_runs(name: str) -> None:
     result = simulate(plant, controller, **kwargs)
     assert result.status == "ok" and result.n_samples == 200
     np.testing.assert_allclose(result.target_position[0], reference.target_position[0], atol=1e-9)
-    # every controller tracks the helix to well under a millimetre over the first 0.2 s
-    assert np.abs(result.target_position - reference.target_position).max() < 1e-3
+    err = np.abs(result.target_position - reference.target_position).max()
+    print(f"\n{name}: largest position error {err:.2e} m over 0.2 s")
+    assert err < 3 * MAX_ERROR_0_2S[name]
     stored = result.config_dict()["case"]
     assert stored["name"] == name and stored["run"]["duration_s"] == 0.2
     assert stored["code"] == case.code
@@ -286,9 +319,8 @@ def test_any_corrupted_registered_case_names_key_and_file(
 # ----------------------------------------------------------------------------- user files
 
 
-@pytest.mark.parametrize("kind", ["afismc"])
 def test_copied_and_edited_case_file_runs_by_path(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # a user copies a registered file, points the plant at their own model (a path relative
     # to the case file) and shortens the run

@@ -39,6 +39,7 @@ from spacecoop.dynamics.kernels import views
 from spacecoop.model.presets import load_preset
 from spacecoop.planning import initial_state, plan_joint_reference
 from spacecoop.sim import Plant, SimulationDiverged, simulate
+from spacecoop.sim.loop import _REASONS
 
 DT = 1e-3
 N_SAMPLES = 10_000  # 10 s at 1 kHz (Section 4)
@@ -506,8 +507,9 @@ def test_fuzzy_basis_properties(sets):
 
 def test_nominal_afismc_tracks_reference(nominal_run, ref):
     """Case A (nominal plant = controller model, delta = 1 ms, no friction): 10 s of Eq. 50
-    with target pose RMS errors below 1e-4 m / 1e-4 rad and internal-force error RMS below
-    1 N after the first second (f_Id of Section 4)."""
+    with target pose RMS errors within 3x of those measured (x, y, z: 1.3e-6, 1.6e-6,
+    5.6e-6 m; rx, ry, rz: 2.6e-5, 4.9e-6, 5.0e-6 rad; the README's table) and internal-force
+    error RMS below 1 N after the first second (f_Id of Section 4)."""
     res = nominal_run
     assert res.status == "ok" and res.t.size == N_SAMPLES
     ep, er = pose_errors(res, ref)
@@ -515,7 +517,8 @@ def test_nominal_afismc_tracks_reference(nominal_run, ref):
     ef = res.internal_force[1000:] - F_ID
     rf = rms(ef)
     print(f"\ncase A AFISMC: position RMS {rp} m, rotation RMS {rr} rad, f_I RMS {rf:.3g} N")
-    assert np.all(rp < 1e-4) and np.all(rr < 1e-4)
+    assert np.all(rp < 3 * np.array([1.3e-6, 1.6e-6, 5.6e-6]))
+    assert np.all(rr < 3 * np.array([2.6e-5, 4.9e-6, 5.0e-6]))
     assert rf < 1.0
     assert res.loop_closure.max() < 1e-9
 
@@ -774,39 +777,63 @@ def _gain(lo, hi):
     )
 
 
-@settings(
-    derandomize=True, max_examples=30, deadline=None, database=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)  # fmt: skip
-@given(
-    kind=st.sampled_from(["afismc", "ismc_sign", "ismc_sat"]),
-    hbar=_gain(0.01, 1.0), k1=_gain(1.0, 60.0), k2=_gain(1.0, 100.0),
-    lambda1=_gain(1.0, 500.0), lambda2=_gain(0.1, 5.0), g=_gain(0.1, 5.0),
-    phi=st.floats(0.005, 0.5), sets=st.integers(1, 9), delay=st.integers(1, 5),
-)  # fmt: skip
-def test_random_valid_gains_never_nan(kind, hbar, k1, k2, lambda1, lambda2, g, phi, sets, delay):
-    """0.2 s on the paper system with random valid gains: it may diverge (SimulationDiverged
-    is acceptable) but every sample reported is finite."""
-    c = _short_setup()
-    gains = {"Hbar": hbar, "K1": k1, "K2": k2}
-    spec: dict = {"kind": kind, "delay_steps": delay}
-    if kind == "afismc":
-        gains.update(Lambda1=lambda1, Lambda2=lambda2)
-        spec["fuzzy"] = {"sets": sets}
-    else:
-        gains["G"] = g
-        if kind == "ismc_sat":
-            gains["Phi"] = phi
-    spec["gains"] = {k: list(v) if isinstance(v, tuple) else v for k, v in gains.items()}
-    ctrl = build_controller(spec, c["system"], c["ref"])
-    try:
-        res = simulate(c["plant"], ctrl, duration=0.2, x0=c["x0"])
-    except SimulationDiverged as exc:
-        res = exc.result
-    for name in ("q", "qd", "tau", "target_position", "internal_force", "base_twist"):
-        assert np.all(np.isfinite(getattr(res, name))), name
-    for name, arr in res.controller.items():
-        assert np.all(np.isfinite(arr)), name
+#: Of the 30 derandomised random-gain runs below none diverges within 0.2 s; 3 are allowed,
+#: so that the finiteness check holds on full runs and a law that stops working shows. (With
+#: H-bar drawn on its own in [0.01, 1], 22 of 30 diverged: a loop opened within 0.15 s.)
+MAX_DIVERGED = 3
+
+
+def test_random_valid_gains_never_nan():
+    """0.2 s on the paper system with random valid gains: a run may diverge
+    (SimulationDiverged, with one of the loop's reasons) but every sample reported is finite,
+    and at most MAX_DIVERGED of the 30 runs do."""
+    outcomes: list[str] = []
+
+    @settings(
+        derandomize=True, max_examples=30, deadline=None, database=None,
+        suppress_health_check=[HealthCheck.too_slow],
+    )  # fmt: skip
+    @given(
+        kind=st.sampled_from(["afismc", "ismc_sign", "ismc_sat"]),
+        hbar=_gain(0.3, 1.5), k1=_gain(1.0, 60.0), k2=_gain(1.0, 100.0),
+        lambda1=_gain(1.0, 500.0), lambda2=_gain(0.1, 5.0), g=_gain(0.1, 5.0),
+        phi=st.floats(0.005, 0.5), sets=st.integers(1, 9), delay=st.integers(1, 5),
+    )  # fmt: skip
+    def one_run(kind, hbar, k1, k2, lambda1, lambda2, g, phi, sets, delay):
+        c = _short_setup()
+        # H-bar as a factor on Table 3's: the TDE needs ||I - M^-1 H-bar|| < 1, and Table 3
+        # puts 0.02 on the wrist joints; an H-bar drawn on its own up to 1 mostly measures
+        # that instability rather than the laws
+        scale = np.broadcast_to(np.asarray(hbar, dtype=float), (N,))
+        gains = {"Hbar": tuple(float(v) for v in scale * np.array(HBAR_PAPER)), "K1": k1, "K2": k2}
+        spec: dict = {"kind": kind, "delay_steps": delay}
+        if kind == "afismc":
+            gains.update(Lambda1=lambda1, Lambda2=lambda2)
+            spec["fuzzy"] = {"sets": sets}
+        else:
+            gains["G"] = g
+            if kind == "ismc_sat":
+                gains["Phi"] = phi
+        spec["gains"] = {k: list(v) if isinstance(v, tuple) else v for k, v in gains.items()}
+        ctrl = build_controller(spec, c["system"], c["ref"])
+        try:
+            res = simulate(c["plant"], ctrl, duration=0.2, x0=c["x0"])
+        except SimulationDiverged as exc:
+            res = exc.result
+            assert any(exc.args[0].startswith(r) for r in _REASONS.values()), exc.args[0]
+        else:
+            assert res.n_samples == 200
+        outcomes.append(res.status)
+        for name in ("q", "qd", "tau", "target_position", "internal_force", "base_twist"):
+            assert np.all(np.isfinite(getattr(res, name))), name
+        for name, arr in res.controller.items():
+            assert np.all(np.isfinite(arr)), name
+
+    one_run()
+    diverged = outcomes.count("diverged")
+    print(f"\nrandom gains: {diverged} of {len(outcomes)} runs diverged")
+    assert len(outcomes) == 30 and set(outcomes) <= {"ok", "diverged"}
+    assert diverged <= MAX_DIVERGED
 
 
 BAD = [

@@ -13,7 +13,6 @@ from hypothesis import strategies as st
 
 from spacecoop.experiments.metrics import (
     METRIC_COLUMNS,
-    chattering_index,
     fft_amplitude,
     internal_force_errors,
     metrics_rows,
@@ -148,18 +147,6 @@ def test_fft_amplitude_nyquist_bin_is_not_doubled() -> None:
     freq, amp = fft_amplitude(x, DT)
     assert freq[-1] == pytest.approx(0.5 / DT)
     assert amp[-1] == pytest.approx(1.0)
-
-
-def test_chattering_index_of_square_waves() -> None:
-    G = 3.0
-    K = 1000
-    every_step = G * (-1.0) ** np.arange(K)  # a sign law switching every control step
-    slow = G * np.where((np.arange(K) // 50) % 2 == 0, 1.0, -1.0)  # switches every 50 steps
-    tau = np.c_[every_step, slow, np.full(K, 7.0)]
-    got = chattering_index(tau)
-    switches = K // 50 - 1
-    np.testing.assert_allclose(got, [2 * G, 2 * G * switches / (K - 1), 0.0])
-    assert np.isnan(chattering_index(np.zeros((1, 2)))).all()
 
 
 def test_internal_force_errors_after_t_from() -> None:

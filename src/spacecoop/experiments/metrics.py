@@ -19,7 +19,6 @@ from .paper import AXES
 
 __all__ = [
     "METRIC_COLUMNS",
-    "chattering_index",
     "fft_amplitude",
     "internal_force_errors",
     "metrics_rows",
@@ -236,27 +235,3 @@ def fft_amplitude(signal: ArrayLike, dt: float) -> tuple[_FloatArray, _FloatArra
     amplitude[1:stop] *= 2.0
     freq: _FloatArray = np.fft.rfftfreq(N, d=dt).astype(np.float64)
     return freq, amplitude
-
-
-def chattering_index(tau: ArrayLike) -> _FloatArray:
-    """Mean absolute torque change per control step, per joint: ``mean_k |tau_k+1 - tau_k|``.
-
-    A smooth law scores about ``|d tau/dt| h``; a sign-function law switching between
-    ``+-G`` every step scores ``2G``. NaN per joint for fewer than two samples.
-
-    Parameters
-    ----------
-    tau : array_like, shape (K, n)
-        Joint torques at the control samples [N m].
-
-    Returns
-    -------
-    ndarray, shape (n,)
-        [N m per step].
-    """
-    a = np.asarray(tau, dtype=np.float64)
-    if a.ndim != 2:
-        raise ValueError(f"tau must have shape (K, n), got {a.shape}")
-    if a.shape[0] < 2:
-        return np.full(a.shape[1], np.nan)
-    return np.mean(np.abs(np.diff(a, axis=0)), axis=0)

@@ -182,7 +182,15 @@ def simulate(
         "units": {f"controller/{k}": u for k, (_, _, u) in log.items()},
     }
     if status != K.OK:
-        msg = f"{_REASONS.get(status, 'failed')} at t = {done * dt_control:.6g} s"
+        # a loop is found open at the last recorded sample; any other failure happens in the
+        # step that would have produced sample ``done``
+        k_fail = done - 1 if status == K.LOOP_OPEN else done
+        msg = f"{_REASONS.get(status, 'failed')} at t = {k_fail * dt_control:.6g} s"
+        if status == K.LOOP_OPEN:
+            msg += (
+                f"; grasp position error {res.loop_closure[k_fail]:.3g} m > "
+                f"{plant.loop_tolerance:g} m"
+            )
         if status == K.SINGULAR:
             msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
         part = dataclasses.replace(res.truncated(done), status="diverged", message=msg, **fields)
