@@ -24,9 +24,10 @@ from _helpers import quat_to_rot, rotvec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from spacecoop.control import ZeroTorque
 from spacecoop.control import kernels as K
 from spacecoop.control.afismc import TDEAFISMC, FuzzySets
-from spacecoop.control.baselines import ComputedTorque
+from spacecoop.control.baselines import ComputedTorque, TrackingPD
 from spacecoop.control.internal_force import InternalForcePI, paper_f_id
 from spacecoop.control.ismc import TDEISMC
 from spacecoop.control.packing import pack
@@ -521,6 +522,29 @@ def test_nominal_afismc_tracks_reference(nominal_run, ref):
     assert np.all(rr < 3 * np.array([2.6e-5, 4.9e-6, 5.0e-6]))
     assert rf < 1.0
     assert res.loop_closure.max() < 1e-9
+
+
+def test_tracking_pd_is_the_joint_pd_law(system, plant, ref, x0):
+    """``pd_track`` (TrackingPD, Kp = 200, Kd = 20): the applied torque is exactly
+    Kp (theta_d - theta) + Kd (theta_dot_d - theta_dot) at every sample with the internal-force
+    loop off; it keeps the target within a few mm of the helix over 1 s (zero torque drifts
+    13 cm); with the algebraic PI loop tau_p is the same law and f_I,x reaches f_Id = 20 N."""
+    zero = simulate(plant, ZeroTorque(), duration=1.0, x0=x0)
+    drift = np.abs(ref.target_position[:1000] - zero.target_position).max()
+    for mode in ("off", "algebraic"):
+        ctrl = build_controller({"kind": "pd_track", "internal_force": {"mode": mode}}, system, ref)
+        assert isinstance(ctrl, TrackingPD)
+        res = simulate(plant, ctrl, duration=1.0, x0=x0)
+        assert res.status == "ok"
+        law = 200.0 * (ref.q[:1000] - res.q) + 20.0 * (ref.qd[:1000] - res.qd)
+        np.testing.assert_allclose(res.controller["tau_p"], law, rtol=1e-12, atol=1e-12)
+        err = np.abs(ref.target_position[:1000] - res.target_position).max()
+        print(f"\npd_track ({mode}): target error {err:.2e} m, zero torque {drift:.2e} m")
+        assert err < drift / 50  # measured 1.1e-3 m against 0.13 m
+        if mode == "off":
+            np.testing.assert_array_equal(res.tau, res.controller["tau_p"])
+        else:
+            assert abs(res.internal_force[-1, 0] - F_ID[0]) < 0.1  # measured 19.998 N
 
 
 # ----------------------------------------------------------------------------- 4. PI loop

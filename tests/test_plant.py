@@ -21,10 +21,20 @@ import pytest
 from _helpers import quat_to_rot, rotation_angle, skew
 
 from spacecoop.control import JointPD, Measurement, ZeroTorque
-from spacecoop.dynamics import end_effector_poses, gjm, jacobians, mass_matrix, momentum
+from spacecoop.control.baselines import ComputedTorque
+from spacecoop.dynamics import (
+    compile_system,
+    end_effector_poses,
+    gjm,
+    jacobians,
+    mass_matrix,
+    momentum,
+    target_pose,
+)
 from spacecoop.dynamics.closed_chain import BAUMGARTE
 from spacecoop.dynamics.compiled import CompiledModel
-from spacecoop.model.system import System
+from spacecoop.model.system import Arm, Base, DHRow, Link, System, Target, rigid_transform
+from spacecoop.planning.joint_reference import JointReference
 from spacecoop.sim import Plant, SimulationDiverged, SimulationResult, simulate
 
 # ----------------------------------------------------------------------------- helpers
@@ -349,11 +359,19 @@ def test_nan_torque_stops_with_partial_result(plant: Plant) -> None:
         assert np.all(np.isfinite(getattr(part, name))), name
 
 
-def test_huge_torque_stops_with_partial_result_that_saves(plant: Plant, tmp_path) -> None:
-    with pytest.raises(SimulationDiverged, match="blew up|loop opened") as info:
-        simulate(plant, ConstantTorque(1e7), duration=1.0, compiled=False)
+def test_blow_up_stops_with_partial_result_that_saves(system: System, tmp_path) -> None:
+    # 20 N m on every joint spins the light wrist joints past the plant's blow-up bound (set
+    # to 20 here, from 1e6) within a quarter second, the loops still closed to ~2e-9 m
+    plant = Plant(system, blowup=20.0)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(plant, ConstantTorque(20.0), duration=1.0, compiled=False)
     part = info.value.result
+    msg = str(info.value)
+    assert msg.startswith("the state blew up") and "loop" not in msg
+    assert f"at t = {part.n_samples * 1e-3:.6g} s" in msg  # the step after the last sample
     assert part.status == "diverged" and 1 <= part.n_samples < 1000
+    assert np.abs(part.qd).max() < 20.0 <= np.abs(part.qd).max() * 1.1  # it was getting there
+    assert part.loop_closure.max() < plant.loop_tolerance
     assert part.message == str(info.value)
     for name in FIXED_FIELDS:
         assert np.all(np.isfinite(getattr(part, name))), name
@@ -362,6 +380,100 @@ def test_huge_torque_stops_with_partial_result_that_saves(plant: Plant, tmp_path
     assert back.status == "diverged" and back.message == part.message
     assert back.n_samples == part.n_samples
     assert_same_arrays(part, back)
+
+
+def test_loop_opening_is_told_from_a_blow_up(system: System, posture: tuple[float, ...]) -> None:
+    # The same PD run as pd_run (loops within 4e-14 m over 10 s) on a plant whose loop
+    # tolerance is 1e-14 m: it stops at the first sample whose grasp error exceeds it, keeps
+    # that sample (its state is good, only the loop is out of tolerance) and says so.
+    plant = Plant(system, loop_tolerance=1e-14)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(plant, JointPD(kp=50.0, kd=10.0, posture=posture), duration=1.0)
+    part = info.value.result
+    msg = str(info.value)
+    print(f"\n{msg}")
+    assert msg.startswith("a grasp loop opened") and "blew up" not in msg
+    assert part.loop_closure[-1] > 1e-14 and np.all(part.loop_closure[:-1] <= 1e-14)
+    assert f"at t = {part.t[-1]:.6g} s" in msg
+    assert f"grasp position error {part.loop_closure[-1]:.3g} m > 1e-14 m" in msg
+
+
+def _planar_arm(name: str, x: float, alpha: float) -> Arm:
+    """Three links whose joint axes are all vertical when ``alpha`` = 0 (a planar arm)."""
+    links = tuple(
+        Link(
+            dh=DHRow(alpha=alpha if k == 1 else 0.0, a=0.3 if k else 0.0, d=0.0, theta=0.0),
+            mass=2.0,
+            com=np.array([0.1, 0.0, 0.0]),
+            inertia=np.diag([0.01, 0.02, 0.02]),
+        )  # fmt: skip
+        for k in range(3)
+    )
+    return Arm(
+        name=name, links=links, convention="modified",
+        mount=rigid_transform(np.eye(3), np.array([x, 0.0, 0.4])),
+        ee=rigid_transform(np.eye(3), np.array([0.3, 0.0, 0.0])),
+        q0=np.array([0.5, -1.0, 0.5]) * np.sign(x),
+    )  # fmt: skip
+
+
+def _two_arm(name: str, alpha: float) -> System:
+    return System(
+        name=name,
+        base=Base(mass=200.0, inertia=np.diag([20.0, 20.0, 20.0]), com=np.zeros(3)),
+        arms=(_planar_arm("left", -0.3, alpha), _planar_arm("right", 0.3, alpha)),
+        target=Target(mass=2.0, inertia=np.diag([0.01, 0.01, 0.01]), com=np.zeros(3)),
+    )
+
+
+def test_planar_loop_has_singular_constraints() -> None:
+    # Two planar arms holding one target: the loop's out-of-plane rows (v_z, w_x, w_y) of
+    # J_c are exactly zero, so J_c M^-1 J_c^T is singular and the plant cannot solve for the
+    # grasp wrenches. The run stops at once, naming the reason and the joint angles.
+    planar = _two_arm("planar", 0.0)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(Plant(planar), JointPD(posture=tuple(planar.q0 + 0.1)), duration=0.05)
+    msg = str(info.value)
+    assert msg.startswith("the grasp constraints became singular") and "at t = 0 s" in msg
+    assert f"joint angles {np.round(planar.q0, 6).tolist()} rad" in msg
+    assert info.value.result.n_samples == 0
+    # tilting one axis of each arm by 0.3 rad makes the same loop regular
+    tilted = _two_arm("tilted", 0.3)
+    r = simulate(Plant(tilted), JointPD(posture=tuple(tilted.q0 + 0.1)), duration=0.05)
+    assert r.status == "ok" and r.loop_closure.max() < 1e-12
+
+
+def _hold(system: System, K: int, dt: float = 1e-3) -> JointReference:
+    """A reference that holds the initial configuration (three joints per arm cannot follow
+    the helix's pose)."""
+    model = compile_system(system)
+    q = model.initial_configuration()
+    n = model.n_joints
+    T0 = target_pose(model, q)
+    return JointReference(
+        t=np.arange(K) * dt, q=np.tile(q[7:], (K, 1)), qd=np.zeros((K, n)),
+        qdd=np.zeros((K, n)), base=np.tile(q[:7], (K, 1)), base_twist=np.zeros((K, 6)),
+        target_position=np.tile(T0[:3, 3], (K, 1)),
+        target_quaternion=np.tile([1.0, 0.0, 0.0, 0.0], (K, 1)),
+        target_velocity=np.zeros((K, 3)), target_acceleration=np.zeros((K, 3)),
+        planned_on=system.name,
+    )  # fmt: skip
+
+
+def test_singular_controller_model_is_its_own_status() -> None:
+    # Computed torque on the planar model drives the regular (tilted) plant: the controller's
+    # closed-chain solve fails at the first sample, and the message says it is the
+    # controller's model, not the plant.
+    planar, tilted = _two_arm("planar", 0.0), _two_arm("tilted", 0.3)
+    ref = _hold(tilted, 60)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(Plant(tilted), ComputedTorque(model=planar, reference=ref), duration=0.05)
+    msg = str(info.value)
+    assert msg == "the controller model's GJM or closed chain is singular at the measured " \
+        "state at t = 0 s"  # fmt: skip
+    assert info.value.result.n_samples == 0
+    r = simulate(Plant(tilted), ComputedTorque(model=tilted, reference=ref), duration=0.05)
+    assert r.status == "ok"
 
 
 # ----------------------------------------------------------------------------- 6. file
