@@ -15,15 +15,21 @@ from __future__ import annotations
 
 import csv
 import math
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from spacecoop.cli import main
+from spacecoop.experiments import reproduce as reproduce_module
 from spacecoop.experiments.cases import case_names, load_case
 from spacecoop.experiments.reproduce import PHI_SWEEP, Job, execute_job, reproduce
 from spacecoop.experiments.runner import move_aside
+from spacecoop.model.io import save_system
+from spacecoop.model.presets import load_preset
 from spacecoop.sim import SimulationResult
 
 COLUMNS = ["case", "stat", "method", "friction", "x", "y", "z", "rx", "ry", "rz"]
@@ -223,7 +229,7 @@ def test_reproduce_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 @pytest.mark.slow
 def test_reproduce_on_dask(tmp_path: Path) -> None:
-    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    # the test extras install dask.distributed: a missing one is a failure, not a skip
     names = ["B-afismc-linear", "C3N-ismc_sign-linear"]
     out = reproduce(tmp_path / "dask", jobs=2, duration=0.05, names=names, executor="dask")
     _, rows = read_csv(out / "metrics.csv")
@@ -234,3 +240,85 @@ def test_reproduce_on_dask(tmp_path: Path) -> None:
     for name in names:
         assert SimulationResult.load(out / name / "result.h5").status == "ok"
     assert (out / "report.md").is_file()
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.mark.slow
+def test_reproduce_on_a_dask_scheduler(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``spacecoop reproduce --executor dask --scheduler ADDR`` against a scheduler and two
+    single-threaded workers started here on the loopback (separate processes, as on a
+    cluster), two cases and the Φ sweep's base left out to keep it short."""
+    from distributed import Client
+
+    names = ["A-afismc-none", "C5N-ismc_sat-linear"]
+    monkeypatch.setattr(reproduce_module, "case_names", lambda: list(names))
+    addr = f"tcp://127.0.0.1:{_free_port()}"
+    log = (tmp_path / "dask.log").open("w")
+    dask = str(Path(sys.executable).with_name("dask"))  # the dask CLI of this environment
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", addr.rsplit(":", 1)[1],
+             "--no-dashboard"], stdout=log, stderr=log,
+        )
+    ]  # fmt: skip
+    try:
+        with Client(addr, timeout=60) as client:  # waits until the scheduler listens
+            procs.append(
+                subprocess.Popen(
+                    [dask, "worker", addr, "--nworkers", "2", "--nthreads", "1",
+                     "--no-dashboard"],
+                    stdout=log, stderr=log,
+                )
+            )  # fmt: skip
+            client.wait_for_workers(2, timeout=120)
+        out = tmp_path / "on-dask"
+        argv = ["reproduce", "--out", str(out), "--duration", "0.05", "--executor", "dask",
+                "--scheduler", addr]  # fmt: skip
+        assert main(argv) == 0
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in reversed(procs):
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        log.close()
+    _, rows = read_csv(out / "metrics.csv")
+    assert [(r["case"], r["method"], r["stat"]) for r in rows] == [
+        ("A", "afismc", "mean"), ("A", "afismc", "rms"),
+        ("C5N", "ismc_sat", "mean"), ("C5N", "ismc_sat", "rms"),
+    ]  # fmt: skip
+    for name in names:
+        assert SimulationResult.load(out / name / "result.h5").n_samples == 50
+    assert "total wall time" in capsys.readouterr().out
+
+
+def test_systems_lists_the_presets(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["systems"]) == 0
+    assert capsys.readouterr().out.split() == ["paper", "paper_uncertain"]
+
+
+def test_show_a_preset_and_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["show", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("System 'paper': 2 arm(s), 12 joints")
+    # Table 1's initial angles put the end effectors at (+-0.2991, 0.0008, 0.6024) m and the
+    # target frame at their midpoint
+    assert "end effector 1 at t = 0: [0.2991, 0.0008, 0.6024] m" in out
+    assert "end effector 2 at t = 0: [-0.2991, 0.0008, 0.6024] m" in out
+    assert "target frame at t = 0: [0.0, 0.0008, 0.6024] m" in out
+    mine = load_preset("paper_uncertain").replace(name="my_robot")
+    path = save_system(mine, tmp_path / "robot.toml")
+    assert main(["show", str(path)]) == 0
+    assert capsys.readouterr().out.startswith("System 'my_robot': 2 arm(s)")
+    assert main(["show", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacecoop: error:") and "'nope'" in err and "paper_uncertain" in err
