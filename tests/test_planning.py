@@ -225,7 +225,7 @@ def test_large_helix_stops_with_a_real_configuration(system, model, amplitude):
     t_stop, angles = _stop(system, amplitude, t)
     print(f"\namplitude {amplitude} m: stops at t = {t_stop} s")
     k = int(round(t_stop / DT))
-    assert 0 <= k < t.size and t[k] == pytest.approx(t_stop, abs=5e-4 * DT)
+    assert 0 <= k < t.size and t[k] == pytest.approx(t_stop, abs=1e-6)
     assert np.abs(angles).max() > 0.1  # not the zero row of an unwritten sample
     try:
         prefix = plan_joint_reference(system, t[: k + 1], PaperHelix(amplitude=amplitude))

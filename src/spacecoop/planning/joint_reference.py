@@ -135,7 +135,7 @@ def plan_joint_reference(
             k = int(written[-1]) if written.size else 0
             q_k = Q[k] if written.size else q0
         raise SingularReference(
-            f"the GJM of {model.system.name!r} is singular at t = {t[k]:.4g} s "
+            f"the GJM of {model.system.name!r} is singular at t = {t[k]:.6g} s "
             f"(joint angles {np.round(q_k[7:], 4).tolist()} rad); the reference cannot be "
             "planned through it"
         )
