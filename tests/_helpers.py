@@ -1,11 +1,14 @@
-"""Small numeric helpers the test modules share (written out with numpy, independent of the
-code under test)."""
+"""Helpers the test modules share: rotations and errors written out with numpy, the loop
+Jacobian from the typed kinematics, and one registered run for worker processes."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+from spacecoop.dynamics import end_effector_poses, jacobians
+from spacecoop.dynamics.compiled import CompiledModel
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -45,6 +48,25 @@ def rel_err(ours: np.ndarray, ref: np.ndarray) -> float:
     ours, ref = np.asarray(ours), np.asarray(ref)
     assert ours.shape == ref.shape, (ours.shape, ref.shape)
     return float(np.max(np.abs(ours - ref)) / max(float(np.max(np.abs(ref))), 1.0))
+
+
+def loop_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
+    """``J_c`` (6 (m-1), nv) of the loop constraints ``J_c nu = V_a - V_1 = 0``.
+
+    Each row block is the spatial velocity at the inertial origin of arm a's last body minus
+    arm 1's (the end effector is fixed on the last body, so its twist serves): the EE twist
+    ``[v_e; w] = J_o nu_b + J_m theta_dot`` (Eq. 8) moves to the origin as
+    ``v_O = v_e + p_e x w``.
+    """
+    Jo, Jm = jacobians(model, q)
+    ee = end_effector_poses(model, q)
+
+    def at_origin(a: int) -> np.ndarray:
+        X = np.eye(6)
+        X[:3, 3:] = skew(ee[a, :3, 3])
+        return X @ np.hstack([Jo[a], Jm[a]])
+
+    return np.vstack([at_origin(a) - at_origin(0) for a in range(1, model.n_arms)])
 
 
 def case_rms(name: str, duration: float) -> tuple[str, str, np.ndarray]:

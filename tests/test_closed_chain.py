@@ -28,7 +28,7 @@ import _pinocchio as P
 import numpy as np
 import pinocchio as pin
 import pytest
-from _helpers import rel_err
+from _helpers import loop_jacobian, rel_err
 from _systems import random_system
 
 from spacecoop.dynamics import (
@@ -55,26 +55,11 @@ THETA = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
 # ----------------------------------------------------------------------------- states
 
 
-def x_at_origin(p: np.ndarray) -> np.ndarray:
-    """Twist at point p -> spatial velocity at O: ``v_O = v_p + p x w``."""
-    X = np.eye(6)
-    X[:3, 3:] = skew(p)
-    return X
-
-
 def x_shift(r: np.ndarray) -> np.ndarray:
     """Twist at point p -> twist at p + r: ``v = v_p + w x r``."""
     X = np.eye(6)
     X[:3, 3:] = -skew(r)
     return X
-
-
-def loop_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """``J_c`` (6(m-1), nv): arm a's last-body velocity minus arm 1's, both at O."""
-    Jo, Jm = jacobians(model, q)
-    ee = end_effector_poses(model, q)
-    full = [x_at_origin(ee[a, :3, 3]) @ np.hstack([Jo[a], Jm[a]]) for a in range(model.n_arms)]
-    return np.vstack([full[a] - full[0] for a in range(1, model.n_arms)])
 
 
 def loop_residual(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from _helpers import quat_to_rot, rotation_angle, skew
+from _helpers import loop_jacobian, quat_to_rot, rotation_angle
 
 from spacecoop.control import JointPD, Measurement, ZeroTorque
 from spacecoop.control.baselines import ComputedTorque
@@ -26,7 +26,6 @@ from spacecoop.dynamics import (
     compile_system,
     end_effector_poses,
     gjm,
-    jacobians,
     mass_matrix,
     momentum,
     target_pose,
@@ -38,25 +37,6 @@ from spacecoop.planning.joint_reference import JointReference
 from spacecoop.sim import Plant, SimulationDiverged, SimulationResult, simulate
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def loop_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """``J_c`` (6 (m-1), nv) of the loop constraints ``J_c nu = V_a - V_1 = 0``.
-
-    Each row block is the spatial velocity at the inertial origin of arm a's last body minus
-    arm 1's (the end effector is fixed on the last body, so its twist serves): the EE twist
-    ``[v_e; w] = J_o nu_b + J_m theta_dot`` (Eq. 8) moves to the origin as
-    ``v_O = v_e + p_e x w``.
-    """
-    Jo, Jm = jacobians(model, q)
-    ee = end_effector_poses(model, q)
-
-    def at_origin(a: int) -> np.ndarray:
-        X = np.eye(6)
-        X[:3, 3:] = skew(ee[a, :3, 3])
-        return X @ np.hstack([Jo[a], Jm[a]])
-
-    return np.vstack([at_origin(a) - at_origin(0) for a in range(1, model.n_arms)])
 
 
 def moving_state(
