@@ -312,10 +312,15 @@ def test_copied_and_edited_case_file_runs_by_path(
     plant, controller, reference, x0, kwargs = case.build()
     result = simulate(plant, controller, **kwargs)
     assert result.status == "ok" and result.n_samples == 50
-    # the dumped copy (absolute paths) loads from anywhere and describes the same run
+    # the dumped copy embeds the system's parameters: it loads from anywhere, without the
+    # system file, and describes the same run
     copy = tmp_path / "copy.toml"
     copy.write_text(case.dumps(), encoding="utf-8")
-    again = load_case(copy).to_dict()
-    assert again["plant"]["system"] == str((tmp_path / "models" / "robot.toml").resolve())
-    again["plant"]["system"] = case.plant["system"]
-    assert again == case.to_dict()
+    (tmp_path / "models" / "robot.toml").unlink()
+    loaded = load_case(copy)
+    assert loaded.plant_system == case.plant_system
+    assert loaded.controller_system == case.controller_system
+    again, mine = loaded.to_dict(), case.to_dict()
+    for d in (again, mine):
+        d["plant"].pop("system")
+    assert again == mine

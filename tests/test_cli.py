@@ -77,7 +77,7 @@ def test_run_writes_the_run_folder_and_refuses_to_overwrite(
     assert result.units["reference/internal_force"] == "N, N m"
     np.testing.assert_allclose(result.target_position[0], result.reference["target_position"][0],
                                atol=1e-9)  # fmt: skip
-    assert result.config_dict()["case"]["name"] == "pd-hold"
+    assert result.config_dict()["name"] == "pd-hold"  # the config is the case file as run
     header, rows = read_csv(run / "metrics.csv")
     assert header == COLUMNS and [r["stat"] for r in rows] == ["mean", "rms"]
     assert {(r["case"], r["method"], r["friction"]) for r in rows} == {("pd-hold", "pd", "none")}

@@ -52,3 +52,15 @@ kernel = njit(cache=True, nogil=True)
 #: no NaN/inf assumptions): one rounding fewer per fused pair, ~0.2 us of the derivative.
 _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}  # a private numba option, not in its stubs
 borrowing = njit(cache=True, nogil=True, fastmath={"contract"}, **_NO_REFCOUNT)
+
+
+#: Measured on the 2-core reference machine (README "Validation and speed"): compiling every
+#: kernel of a run into an empty cache, planning included.
+COMPILE_SECONDS = 60
+
+
+def cache_ready() -> bool:
+    """Whether the disk cache holds the compiled run loop (``run_kernel.run``), so a run loads
+    the kernels instead of compiling them (about :data:`COMPILE_SECONDS`)."""
+    root = Path(numba.config.CACHE_DIR)  # type: ignore[attr-defined]
+    return root.is_dir() and any(root.rglob("run_kernel.run-*.nbi"))

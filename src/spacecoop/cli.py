@@ -49,6 +49,8 @@ def _cmd_cases(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    import time
+
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -58,29 +60,45 @@ def _cmd_run(args: argparse.Namespace) -> int:
         TimeElapsedColumn,
     )
 
+    from ._jit import COMPILE_SECONDS, cache_ready
     from .experiments.cases import load_case
-    from .experiments.runner import move_aside, run_case
+    from .experiments.runfolder import check_out
+    from .experiments.runner import check_budget, run_case, warm_up
 
+    out = check_out(args.out)  # before any work: a bad --out must not cost a simulation
     case = load_case(args.case)
-    if args.duration is not None:
-        case.check_duration(args.duration)
-    run_dir = Path(args.out) / case.name
+    duration = None if args.duration is None else case.check_duration(args.duration)
+    run_dir = out / case.run_name
     if os.path.lexists(run_dir) and not (run_dir.is_dir() and not any(run_dir.iterdir())):
         if not args.force:
             raise FileExistsError(
                 f"{run_dir} already exists; pass --force to run again (the old folder is then "
-                f"moved aside to {run_dir.name}.old-<timestamp>)"
+                f"moved aside to {run_dir.name}.old-<timestamp> once the new run is complete)"
             )
-        print(f"previous run moved to {move_aside(run_dir)}")
+    check_budget(case, duration, out)
     console = Console()
+    compiling = not cache_ready()
+    what = (f"compiling kernels, once per install, about {COMPILE_SECONDS} s" if compiling
+            else "loading compiled kernels")  # fmt: skip
+    t0 = time.perf_counter()
+    with console.status(f"{case.run_name}: planning the reference, {what}"):
+        built = case.build(duration)  # validates the controller: errors name file and key
+        warm_up(built[0], built[4]["dt_control"])
+    prepared = time.perf_counter() - t0
+    if compiling:
+        console.print(f"planned and compiled kernels in {prepared:.0f} s (once per install)")
     with Progress(TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(),
                   TimeElapsedColumn(), console=console) as bar:  # fmt: skip
-        task = bar.add_task(case.name, total=1.0)
-        outcome = run_case(case, args.out, duration=args.duration,
+        task = bar.add_task(case.run_name, total=1.0)
+        outcome = run_case(case, out, duration=duration, overwrite=args.force, built=built,
                            progress=lambda f: bar.update(task, completed=f))  # fmt: skip
         bar.update(task, completed=1.0)
-    print(f"{case.name}: {outcome.status} (wall time: simulation {outcome.wall_time_s:.2f} s, "
-          f"total {outcome.total_time_s:.2f} s) -> {outcome.directory}")  # fmt: skip
+    print(f"{outcome.name}: {outcome.status} (wall time: simulation {outcome.wall_time_s:.2f} s, "
+          f"total {outcome.total_time_s + prepared:.2f} s with {prepared:.2f} s planning and "
+          f"kernel loading) -> {outcome.directory}")  # fmt: skip
+    if args.force:
+        for old in sorted(out.glob(f"{case.run_name}.old-*"))[-1:]:
+            print(f"  the previous run folder is now {old}")
     for row in outcome.rows:
         values = ", ".join(f"{k} {row[k]:.3g}" for k in ("x", "y", "z", "rx", "ry", "rz"))
         print(f"  {row['stat']:>4}: {values}")
@@ -90,14 +108,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments.reproduce import reproduce
+    from .experiments.reproduce import Interrupted, reproduce
     from .experiments.runner import ERROR_FILE
 
-    out = reproduce(
-        args.out, jobs=args.jobs, force=args.force, duration=args.duration,
-        executor=args.executor, scheduler=args.scheduler,
-    )  # fmt: skip
-    failed = sorted(p.parent.relative_to(out).as_posix() for p in out.rglob(ERROR_FILE))
+    try:
+        out = reproduce(
+            args.out, jobs=args.jobs, force=args.force, resume=args.resume,
+            duration=args.duration, cases=args.cases, executor=args.executor,
+            scheduler=args.scheduler,
+        )  # fmt: skip
+    except Interrupted as stop:
+        print(f"\nspacecoop: interrupted; {len(stop.finished)} run(s) complete, "
+              f"{len(stop.missing)} not run", file=sys.stderr)  # fmt: skip
+        for key in stop.finished:
+            print(f"  complete: {key}", file=sys.stderr)
+        print(f"resume with: {stop.command}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:  # before any run started (loading cases, compiling)
+        print("\nspacecoop: interrupted before any run started", file=sys.stderr)
+        return 130
+    failed = sorted(p.parent.relative_to(out).as_posix() for p in out.rglob(ERROR_FILE)
+                    if ".old-" not in p.parent.name)  # fmt: skip
     if failed:
         print(f"spacecoop: {len(failed)} run(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
@@ -137,6 +168,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="regenerate an existing output folder (moved aside, not deleted)",
     )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the complete runs of an existing output folder, run only the others",
+    )
+    p.add_argument(
+        "--cases",
+        metavar="PATTERN",
+        help="registered cases to run: comma-separated shell globs, e.g. 'A-*,B-afismc-*'",
+    )
     p.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
     p.add_argument("--duration", type=float, help="simulated time [s] of every run")
     p.add_argument(
@@ -153,6 +194,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:
+        print("\nspacecoop: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # e.g. `spacecoop cases | head`: stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

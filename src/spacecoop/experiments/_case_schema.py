@@ -16,7 +16,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..model.io import load_system
+import tomli_w
+
+from ..model.io import load_system, loads_system
 from ..model.presets import load_preset, preset_names
 from ..model.system import System
 from ..planning import PaperHelix
@@ -110,7 +112,16 @@ def _duration(value: Any, dt: float, key: str, src: str) -> float:
 
 
 def _system(src: str, key: str, value: Any) -> System:
-    expected = f"a preset name ({', '.join(preset_names())}) or a system .toml path"
+    expected = (
+        f"a preset name ({', '.join(preset_names())}), a system .toml path or a system "
+        "table (the system file's content, as a result's config embeds it)"
+    )
+    if isinstance(value, Mapping):
+        try:
+            text = tomli_w.dumps(dict(value))
+        except TypeError as exc:
+            raise _bad(src, key, expected, f"a table that is not TOML ({exc})") from None
+        return loads_system(text, source=f"{src}: {key}")
     if not isinstance(value, str) or not value:
         raise _bad(src, key, expected, value)
     if value in preset_names():

@@ -34,16 +34,20 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from .. import __version__
 from ..control.base import Controller
 from ..control.registry import build_controller
+from ..dynamics import end_effector_poses
+from ..dynamics.closed_chain_kernels import internal_force as _internal_force
+from ..model.io import dumps_system
 from ..model.presets import preset_names
 from ..model.system import System
 from ..planning import JointReference, initial_state, plan_joint_reference
 from ..sim.forces import SinusoidalDisturbance
 from ..sim.plant import Plant
+from ._case_schema import _NAME, FRICTIONS, TRAJECTORIES, _duration, parse_tables
 from ._case_schema import _SCHEMA as _SCHEMA  # re-exported: the tests read the schema
 from ._case_schema import DISTURBANCES as DISTURBANCES
-from ._case_schema import FRICTIONS, TRAJECTORIES, _duration, parse_tables
 from ._case_schema import PLAN_ON as PLAN_ON
 
 __all__ = ["Case", "case_code", "case_names", "case_path", "load_case", "planned_reference"]
@@ -124,10 +128,48 @@ class Case:
     def __reduce__(self) -> tuple[Any, ...]:
         return _parse, (self.to_dict(), str(self.source))
 
+    @functools.cached_property
+    def registered(self) -> bool:
+        """Whether this is the registered case of its name, with its settings (the duration
+        may differ: a run records the duration it ran). Descriptions are not compared."""
+        if self.name not in case_names():
+            return False
+        reg = load_case(self.name)
+        mine, theirs = self.to_dict(), reg.to_dict()
+        for d in (mine, theirs):
+            d.pop("description")
+            d["run"].pop("duration_s")
+            d["plant"].pop("system")
+            d["controller"].pop("model")
+        return (
+            mine == theirs
+            and self.plant_system == reg.plant_system
+            and self.controller_system == reg.controller_system
+        )
+
+    @property
+    def run_name(self) -> str:
+        """Name of the run (its folder): ``name``, unless the case carries a registered name
+        but other settings; then the case file's name if that is free, else
+        ``<name>-modified``, so an edited copy is never taken for the paper's run."""
+        if self.name not in case_names() or self.registered:
+            return self.name
+        stem = self.source.stem
+        if stem != self.name and _NAME.fullmatch(stem) and stem not in case_names():
+            return stem
+        return f"{self.name}-modified"
+
     @property
     def code(self) -> str:
-        """Case code of the metrics and figures, see :func:`case_code` ("B" -> "BN")."""
-        return case_code(self.paper["case"], self.reference["plan_on"])
+        """Case code of the metrics and figures, see :func:`case_code` ("B" -> "BN").
+
+        Only the registered runs carry the paper's codes (and so enter the paper's tables):
+        any other case with a paper code in ``paper.case`` gets its :attr:`run_name`.
+        """
+        code = case_code(self.paper["case"], self.reference["plan_on"])
+        if code in PAPER_CODES and not self.registered:
+            return self.run_name
+        return code
 
     @property
     def method(self) -> str:
@@ -173,10 +215,24 @@ class Case:
                     out[table][key] = str((self.source.parent / out[table][key]).resolve())
         return out
 
-    def dumps(self) -> str:
-        """The case as TOML text, system paths absolute (loadable from any folder)."""
-        head = f"# spacecoop case {self.name}, resolved from {self.source}\n\n"
-        return head + tomli_w.dumps(self.to_dict(absolute_paths=True))
+    def dumps(self, duration: float | None = None) -> str:
+        """The case as run, a case file that repeats the run from any folder.
+
+        Named :attr:`run_name`, with ``duration`` [s] (if given) as ``run.duration_s``;
+        systems that are not presets are embedded as tables (their full parameters, as in
+        their system file), so the text depends on no other file.
+        """
+        data = self.to_dict()
+        data["name"] = self.run_name
+        if duration is not None:
+            data["run"]["duration_s"] = self.check_duration(duration)
+        for table, key, system in (("plant", "system", self.plant_system),
+                                   ("controller", "model", self.controller_system)):  # fmt: skip
+            if not (isinstance(data[table][key], str) and data[table][key] in preset_names()):
+                data[table][key] = tomllib.loads(dumps_system(system))
+        head = (f"# spacecoop case {self.run_name} as run (spacecoop {__version__}); "
+                "`spacecoop run` this file to repeat the run\n\n")  # fmt: skip
+        return head + tomli_w.dumps(data)
 
     def derive(self, changes: Mapping[str, Any], *, name: str | None = None) -> Case:
         """A validated copy with ``changes`` applied, keys dotted (``"controller.gains.Phi"``).
@@ -193,6 +249,27 @@ class Case:
         if name is not None:
             data["name"] = name
         return _parse(data, str(self.source))
+
+    def _check_f_Id(self, plant: Plant) -> None:
+        """Refuse an ``f_Id`` with a net wrench on the target: the controller could only hold
+        its internal part (Eq. 17-19, at the initial configuration), which the result would
+        then not match."""
+        table = self.controller.get("internal_force", {})
+        if not (isinstance(table, Mapping) and "f_Id" in table):
+            return
+        f = self.f_Id
+        model = plant.model
+        q0 = model.initial_configuration()
+        pe = np.array([T[:3, 3] for T in end_effector_poses(model, q0)])
+        internal = internal_part(f.reshape(-1, 6), pe, model.target_pose0[:3, 3]).ravel()
+        if np.max(np.abs(f - internal)) > 1e-9 * max(1.0, float(np.max(np.abs(f)))):
+            held = [round(float(v), 9) + 0.0 for v in internal]
+            raise ValueError(
+                f"{self.source}: controller.internal_force.f_Id = {list(table['f_Id'])} is not "
+                "an internal force: its net wrench on the target is not zero, and the "
+                f"controller would hold only its internal part {held} [N, N m] (Eq. 17-19, "
+                "at the initial configuration); give an internal f_Id, e.g. that part"
+            )
 
     def check_duration(self, duration: Any) -> float:
         """``duration`` [s] as a float if this case can run for it (ValueError otherwise)."""
@@ -237,8 +314,11 @@ class Case:
         spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)
+            if hasattr(controller, "compiled"):  # packing validates the gains: now, not mid-run
+                controller.compiled(plant.model, dt, reference.t[:3])
         except ValueError as exc:
-            raise ValueError(f"{self.source}: {exc}") from None
+            raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
+        self._check_f_Id(plant)
         x0 = initial_state(plant.model, reference)
         config = self.to_dict()
         config["run"] = run
@@ -253,6 +333,8 @@ class Case:
 
 #: The paper's case codes; only these get the "N" suffix (a user's case keeps its own code).
 PAPER_CASES = ("A", "B", "C3", "C5")
+#: The codes of the registered runs (the paper's cases and their nominal-planned twins).
+PAPER_CODES = (*PAPER_CASES, *(f"{c}N" for c in PAPER_CASES))
 
 
 def case_code(paper_case: str, plan_on: str) -> str:
@@ -300,11 +382,49 @@ def _parse(data: Mapping[str, Any], source: str) -> Case:
     return Case(**fields, source=Path(src))
 
 
+#: Names the controller classes give their parameters in errors, and the case-file keys.
+_CASE_KEYS = {
+    "InternalForcePI (causal)": "controller.internal_force (mode 'causal')",
+    "InternalForcePI.kp": "controller.internal_force.Kp",
+    "InternalForcePI.ki": "controller.internal_force.Ki",
+    "InternalForcePI.f_id": "controller.internal_force.f_Id",
+    "InternalForcePI.mode": "controller.internal_force.mode",
+    "TDE.delay_steps": "controller.delay_steps",
+    "TDE.estimator": "controller.estimator",
+    "TDE.hbar": "controller.gains.Hbar",
+    "TDEISMC.phi": "controller.gains.Phi",
+    "FuzzySets.": "controller.fuzzy.",
+    "JointPD.kp": "controller.gains.Kp",
+    "JointPD.kd": "controller.gains.Kd",
+    "tau_max": "controller.torque_limit",
+    **{g: f"controller.gains.{g}" for g in ("Lambda1", "Lambda2", "K1", "K2", "G", "Phi", "Kp",
+                                            "Kd")},
+}  # fmt: skip
+
+
+def _case_key(message: str) -> str:
+    """``message`` with a controller parameter name at its start replaced by the case key."""
+    for name in sorted(_CASE_KEYS, key=len, reverse=True):
+        rest = message[len(name) :]
+        whole = name.endswith(".") or not rest[:1].isalnum()  # "K1" is not "K10"
+        if message.startswith(name) and whole:
+            return _CASE_KEYS[name] + rest
+    return message
+
+
 def _disturbance(kind: str, n_arms: int) -> SinusoidalDisturbance:
     return SinusoidalDisturbance.paper(n_arms) if kind == "paper" else SinusoidalDisturbance()
 
 
 # ----------------------------------------------------------------------------- references
+
+
+def internal_part(W: np.ndarray, pe: np.ndarray, pt: np.ndarray) -> np.ndarray:
+    """Internal part (Eq. 17-19) of end-effector wrenches ``W`` (m, 6) at EE origins ``pe``
+    (m, 3) and target origin ``pt`` (3,) [N, N m]."""
+    out = np.zeros_like(W, dtype=float)
+    _internal_force(np.ascontiguousarray(W, dtype=float), pe, np.asarray(pt, dtype=float), out)
+    return out
 
 
 @functools.lru_cache(maxsize=4)

@@ -22,10 +22,14 @@ progress through a queue to one rich progress display. A failing run never stops
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import math
 import multiprocessing
 import os
 import queue as queue_mod
+import shlex
+import shutil
+import signal
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -37,13 +41,41 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from .._jit import COMPILE_SECONDS, cache_ready
+from ..sim.plant import Plant
 from ..sim.result import SimulationResult
 from . import figures, metrics, report
 from .cases import Case, case_names, load_case
 from .paper import AXES
-from .runner import RESULT_FILE, RunOutcome, move_aside, read_outcome, run_case, write_failure
+from .runfolder import (
+    RECORD_FILE,
+    check_out,
+    config_sha256,
+    describe_incomplete,
+    read_record,
+    stale_partials,
+)
+from .runner import (
+    RESULT_FILE,
+    RunOutcome,
+    check_budget,
+    move_aside,
+    read_outcome,
+    run_case,
+    warm_up,
+    write_failure,
+)
 
-__all__ = ["EXECUTORS", "PHI_BASE", "PHI_SWEEP", "phi_variants", "rebuild_report", "reproduce"]
+__all__ = [
+    "EXECUTORS",
+    "PHI_BASE",
+    "PHI_SWEEP",
+    "Interrupted",
+    "phi_variants",
+    "rebuild_report",
+    "reproduce",
+    "select_cases",
+]
 
 #: Boundary layers Φ [rad/s] of the sat-law sweep, and the case it varies.
 PHI_SWEEP = (0.005, 0.01, 0.05, 0.1)
@@ -77,11 +109,26 @@ def phi_variants(base: Case) -> list[Case]:
     ]
 
 
-def execute_job(job: Job, queue: Any = None) -> RunOutcome:
-    """Run one job (in a worker); progress goes to ``queue`` as ``(key, fraction)``."""
+class Stopped(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error of the run
+    """Raised in a worker's progress callback when the reproduction was interrupted."""
+
+
+_WORKER: dict[str, Any] = {}  # the progress queue and stop event of this worker process
+
+
+def execute_job(job: Job, queue: Any = None) -> RunOutcome | None:
+    """Run one job (in a worker); progress goes to ``queue`` as ``(key, fraction)``.
+
+    Returns None if the reproduction was interrupted meanwhile (the run then leaves no
+    folder behind).
+    """
     t0 = time.perf_counter()
+    queue = queue if queue is not None else _WORKER.get("queue")
+    stop = _WORKER.get("stop")
 
     def progress(fraction: float) -> None:
+        if stop is not None and stop.is_set():
+            raise Stopped
         if queue is not None:
             queue.put((job.key, fraction))
 
@@ -89,14 +136,19 @@ def execute_job(job: Job, queue: Any = None) -> RunOutcome:
         outcome = run_case(
             job.case, job.parent, duration=job.duration, overwrite=True, progress=progress
         )
+    except Stopped:
+        return None
     except Exception as exc:  # any error is this run's failure, never the whole reproduction
-        outcome = write_failure(job.case, job.parent, exc, time.perf_counter() - t0)
+        outcome = write_failure(job.case, job.parent, exc, time.perf_counter() - t0, job.duration)
     progress(1.0)
     return outcome
 
 
-def _init_worker() -> None:
-    """Worker start-up: import the stack once (numba kernels then load from the disk cache)."""
+def _init_worker(queue: Any = None, stop: Any = None) -> None:
+    """Worker start-up: ignore Ctrl-C (the main process stops the workers through ``stop``),
+    import the stack once (numba kernels then load from the disk cache)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER.update(queue=queue, stop=stop)
     from . import runner  # noqa: F401
 
 
@@ -131,52 +183,74 @@ class _Display:
 
 
 def _watch(
-    futures: Mapping[Any, Job], drain: Callable[[], Iterable[Any]], display: _Display
-) -> dict[str, RunOutcome]:
-    """Poll the futures and the progress queue until every job has an outcome."""
+    futures: Mapping[Any, Job],
+    drain: Callable[[], Iterable[Any]],
+    display: _Display,
+    stop: Callable[[], None],
+) -> tuple[dict[str, RunOutcome], bool]:
+    """Poll the futures and the progress queue until every job has an outcome or, after
+    Ctrl-C (``stop`` is then called once), every running job has stopped. Returns the
+    outcomes and whether the reproduction was interrupted."""
     out: dict[str, RunOutcome] = {}
-    while len(out) < len(futures):
-        for item in drain():
-            key, fraction = item
-            display.update(str(key), float(fraction))
-        for fut, job in futures.items():
-            if job.key in out or not fut.done():
-                continue
-            try:
-                outcome = fut.result()
-            except Exception as exc:  # the worker itself died
-                outcome = write_failure(job.case, job.parent, exc, math.nan)
-            out[job.key] = outcome
-            display.finish(job.key, outcome)
-        time.sleep(0.05)
-    return out
-
-
-def _run_local(jobs: Sequence[Job], workers: int, display: _Display) -> dict[str, RunOutcome]:
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Manager() as manager:
-        q = manager.Queue()
-
-        def drain() -> list[Any]:
-            items = []
-            while True:
+    finished: set[str] = set()
+    interrupted = False
+    while len(finished) < len(futures):
+        try:
+            for item in drain():
+                key, fraction = item
+                display.update(str(key), float(fraction))
+            for fut, job in futures.items():
+                if job.key in finished or not fut.done():
+                    continue
+                finished.add(job.key)
+                if fut.cancelled():
+                    continue
                 try:
-                    items.append(q.get_nowait())
-                except queue_mod.Empty:
-                    return items
+                    outcome = fut.result()
+                except Exception as exc:  # the worker itself died
+                    outcome = write_failure(job.case, job.parent, exc, math.nan, job.duration)
+                if outcome is not None:
+                    out[job.key] = outcome
+                    display.finish(job.key, outcome)
+            time.sleep(0.05)
+        except KeyboardInterrupt:
+            if interrupted:  # a second Ctrl-C: stop waiting for the running runs
+                break
+            interrupted = True
+            for fut in futures:
+                fut.cancel()
+            stop()
+    return out, interrupted
 
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
-            futures = {pool.submit(execute_job, job, q): job for job in jobs}
+
+def _run_local(
+    jobs: Sequence[Job], workers: int, display: _Display
+) -> tuple[dict[str, RunOutcome], bool]:
+    ctx = multiprocessing.get_context("spawn")
+    q, stop = ctx.Queue(), ctx.Event()
+
+    def drain() -> list[Any]:
+        items = []
+        while True:
             try:
-                return _watch(futures, drain, display)
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
+                items.append(q.get_nowait())
+            except queue_mod.Empty:
+                return items
+
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(q, stop)
+    ) as pool:
+        futures = {pool.submit(execute_job, job): job for job in jobs}
+        try:
+            return _watch(futures, drain, display, stop.set)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
 def _run_dask(
     jobs: Sequence[Job], workers: int, scheduler: str | None, display: _Display
-) -> dict[str, RunOutcome]:
+) -> tuple[dict[str, RunOutcome], bool]:
     try:
         from distributed import Client, LocalCluster, Queue
     except ImportError as exc:
@@ -198,7 +272,9 @@ def _run_dask(
 
         futures = {client.submit(execute_job, job, q, key=f"{job.key}-{uuid.uuid4().hex}",
                                  pure=False): job for job in jobs}  # fmt: skip
-        return _watch(futures, drain, display)
+        # Ctrl-C: cancelled tasks are dropped; closing a LocalCluster stops its workers (their
+        # unfinished run folders stay partial siblings, removed by the next --resume)
+        return _watch(futures, drain, display, lambda: None)
     finally:
         client.close()
         if cluster is not None:
@@ -289,13 +365,94 @@ def _write_outputs(
     )  # fmt: skip
 
 
+class Interrupted(Exception):  # noqa: N818 - the reproduction was stopped, not broken
+    """Ctrl-C stopped :func:`reproduce`; the complete runs are kept.
+
+    Attributes
+    ----------
+    finished : list of str
+        Run keys whose folders are complete (kept from before, or written in this call).
+    missing : list of str
+        Run keys without a complete folder.
+    command : str
+        The command line that resumes the reproduction.
+    """
+
+    def __init__(self, finished: list[str], missing: list[str], command: str) -> None:
+        super().__init__(
+            f"interrupted: {len(finished)} run(s) complete, {len(missing)} missing; resume with "
+            f"{command}"
+        )
+        self.finished, self.missing, self.command = finished, missing, command
+
+
+def select_cases(patterns: str | Sequence[str] | None) -> list[str]:
+    """Registered case names matching any of ``patterns`` (shell globs, or one string of
+    comma-separated globs: ``"A-*,B-afismc-*"``), in registry order; all if None.
+
+    Raises ValueError naming a pattern that matches no registered case.
+    """
+    names = case_names()
+    if patterns is None:
+        return names
+    if isinstance(patterns, str):
+        patterns = [p.strip() for p in patterns.split(",") if p.strip()]
+    if not patterns:
+        raise ValueError("--cases needs at least one pattern, e.g. 'A-*,B-afismc-*'")
+    for pat in patterns:
+        if not fnmatch.filter(names, pat):
+            raise ValueError(
+                f"--cases: pattern {pat!r} matches no registered case; registered cases: "
+                f"{', '.join(names)}"
+            )
+    return [n for n in names if any(fnmatch.fnmatchcase(n, pat) for pat in patterns)]
+
+
+def _done(job: Job) -> RunOutcome | None:
+    """The outcome of ``job``'s complete folder if it ran exactly this case (``--resume``)."""
+    run_dir = job.parent / job.case.run_name
+    record = read_record(run_dir)
+    if record is None or record.get("status") not in ("ok", "diverged"):
+        return None
+    if record.get("config_sha256") != config_sha256(job.case.dumps(job.duration)):
+        return None
+    return read_outcome(run_dir)
+
+
+def _resume_command(out: Path, patterns: Any, duration: float | None, jobs: int) -> str:
+    parts = ["spacecoop", "reproduce", "--out", shlex.quote(str(out)), "--resume"]
+    if patterns is not None:
+        text = patterns if isinstance(patterns, str) else ",".join(patterns)
+        parts += ["--cases", shlex.quote(text)]
+    if duration is not None:
+        parts += ["--duration", f"{duration:g}"]
+    if jobs != 2:
+        parts += ["--jobs", str(jobs)]
+    return " ".join(parts)
+
+
+def prepare_kernels(case: Case, console: Console) -> None:
+    """Compile the kernels once in this process (with a spinner saying so) before workers
+    start, so that each worker loads them from the disk cache."""
+    compiling = not cache_ready()
+    what = (f"compiling kernels, once per install, about {COMPILE_SECONDS} s" if compiling
+            else "loading compiled kernels")  # fmt: skip
+    t0 = time.perf_counter()
+    with console.status(what):
+        warm_up(Plant(case.plant_system), case.run["control_period_s"])
+    if compiling:
+        console.print(f"compiled kernels in {time.perf_counter() - t0:.0f} s (once per install)")
+
+
 def reproduce(
     out_dir: str | os.PathLike[str],
     *,
     jobs: int = 2,
     force: bool = False,
+    resume: bool = False,
     duration: float | None = None,
     names: Sequence[str] | None = None,
+    cases: str | Sequence[str] | None = None,
     executor: str = "local",
     scheduler: str | None = None,
     console: Console | None = None,
@@ -305,15 +462,23 @@ def reproduce(
     Parameters
     ----------
     out_dir : path-like
-        Output folder. If it exists it is left untouched unless ``force``, in which case its
-        previous contents are moved aside to ``<out_dir>.old-<timestamp>`` (nothing deleted).
+        Output folder. If it exists it is refused unless ``resume`` or ``force``.
     jobs : int, default 2
         Parallel worker processes (local pool, or the LocalCluster's workers).
     force : bool, default False
+        Regenerate an existing ``out_dir``: its previous contents are moved aside to
+        ``<out_dir>.old-<timestamp>`` (nothing deleted).
+    resume : bool, default False
+        Keep the complete run folders of ``out_dir`` that ran exactly the same case (same
+        case text, duration included, compared by SHA-256) and run only the others; their
+        incomplete or different folders are moved aside when the new run completes.
     duration : float, optional
         Override every case's duration [s] (e.g. 0.05 for a smoke test).
     names : sequence of str, optional
         Registered case names to run (default all); the Φ sweep runs with ``PHI_BASE``.
+    cases : str or sequence of str, optional
+        Glob patterns selecting registered cases (:func:`select_cases`); with ``names``,
+        the names must match too.
     executor : {"local", "dask"}
         ``concurrent.futures`` process pool, or a ``dask.distributed`` client (needs the
         ``dask`` extra; the out folder must be reachable by the workers).
@@ -329,47 +494,73 @@ def reproduce(
     Raises
     ------
     FileExistsError
-        ``out_dir`` exists and ``force`` is False.
+        ``out_dir`` exists and neither ``resume`` nor ``force``.
     ValueError
-        Unknown case name, bad ``jobs``, ``duration`` or ``executor``.
+        Unknown case name or pattern, bad ``jobs``, ``duration`` or ``executor``.
+    Interrupted
+        Ctrl-C: the workers were stopped; complete runs are kept, nothing else is written.
     """
     console = console or Console()
-    out = Path(out_dir)
+    out = check_out(out_dir)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a whole number >= 1; got {jobs!r}")
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
     if scheduler and executor != "dask":
         raise ValueError(f"a scheduler address ({scheduler}) needs executor 'dask'")
-    cases = [load_case(n) for n in (case_names() if names is None else names)]
-    sweep_cases = next((phi_variants(c) for c in cases if c.name == PHI_BASE), [])
+    if force and resume:
+        raise ValueError("force and resume exclude each other (regenerate, or keep and resume)")
+    selected = select_cases(cases)
+    pool = case_names() if names is None else list(names)
+    chosen = [n for n in pool if cases is None or n in selected]
+    case_list = [load_case(n) for n in chosen]
+    sweep_cases = next((phi_variants(c) for c in case_list if c.name == PHI_BASE), [])
     if duration is not None:
-        for c in cases:
+        for c in case_list:
             duration = c.check_duration(duration)
-    if os.path.lexists(out):
+    for c in case_list:
+        check_budget(c, duration, out)
+    if os.path.lexists(out) and not resume:
         if not force:
             raise FileExistsError(
-                f"{out} already exists; pass --force (force=True) to regenerate it (its "
-                f"contents are then moved aside to {out.name}.old-<timestamp>)"
+                f"{out} already exists; pass --resume to run only the runs it lacks, or "
+                f"--force to regenerate it (its contents are then moved aside to "
+                f"{out.name}.old-<timestamp>)"
             )
         moved = move_aside(out)
         if moved is not None:
             console.print(f"previous contents of {out} moved to {moved}")
-    out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=resume)
     root = out.resolve()
-    job_list = [Job(c.name, c, root, duration) for c in cases]
+    job_list = [Job(c.name, c, root, duration) for c in case_list]
     job_list += [Job(f"{PHI_DIR}/{c.name}", c, root / PHI_DIR, duration) for c in sweep_cases]
+    kept = {j.key: o for j in job_list if resume and (o := _done(j)) is not None}
+    for parent in {j.parent for j in job_list} if resume else ():
+        for stale in stale_partials(parent):  # left by a killed run: no complete run inside
+            shutil.rmtree(stale, ignore_errors=True)
+    todo = [j for j in job_list if j.key not in kept]
+    if kept:
+        console.print(f"resuming: {len(kept)} complete run(s) kept, {len(todo)} to run")
     t0 = time.perf_counter()
-    display = _Display(job_list, console)
-    with display.progress:
-        if executor == "dask":
-            done = _run_dask(job_list, jobs, scheduler, display)
-        else:
-            done = _run_local(job_list, jobs, display)
+    done: dict[str, RunOutcome] = dict(kept)
+    interrupted = False
+    if todo:
+        prepare_kernels(todo[0].case, console)
+        display = _Display(todo, console)
+        with display.progress:
+            if executor == "dask":
+                ran, interrupted = _run_dask(todo, jobs, scheduler, display)
+            else:
+                ran, interrupted = _run_local(todo, jobs, display)
+        done.update(ran)
     total = time.perf_counter() - t0
+    if interrupted:
+        finished = [j.key for j in job_list if j.key in done]
+        missing = [j.key for j in job_list if j.key not in done]
+        raise Interrupted(finished, missing, _resume_command(out, cases or names, duration, jobs))
     ordered = [done[j.key] for j in job_list]
     _summary(ordered, total, console)
-    main, sweep = ordered[: len(cases)], ordered[len(cases) :]
+    main, sweep = ordered[: len(case_list)], ordered[len(case_list) :]
     case_figs = _case_figures(main, root, console)
     path = _write_outputs(root, main, sweep, duration, case_figs)
     console.print(f"report: {path}")
@@ -386,8 +577,9 @@ def _figure_order(path: Path) -> tuple[int, str]:
 
 
 def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
-    """Rewrite ``out_dir/report.md`` from the run folders (``result.h5``, ``metrics.csv``)
-    of a previous :func:`reproduce` (or of ``spacecoop run`` into one folder).
+    """Rewrite ``out_dir/report.md`` from the complete run folders (``complete.toml``,
+    ``metrics.csv``) of a previous :func:`reproduce` (or of ``spacecoop run`` into one
+    folder); folders that hold no complete run are listed in a section of their own.
 
     Case figures already in ``out_dir/figures`` are linked, not redrawn; ``metrics.csv`` of
     the folder is left as it is.
@@ -395,19 +587,32 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
     out = Path(out_dir)
     if not out.is_dir():
         raise FileNotFoundError(f"{out} is not a folder")
+    skip = {PHI_DIR, FIGURE_DIR}
     main = [o for d in sorted(out.iterdir()) if d.is_dir() and ".old-" not in d.name
-            and (o := read_outcome(d)) is not None]  # fmt: skip
+            and d.name not in skip and (o := read_outcome(d)) is not None]  # fmt: skip
     sweep_dir = out / PHI_DIR
     sweep = [o for d in sorted(sweep_dir.iterdir()) if d.is_dir()
              and (o := read_outcome(d)) is not None] if sweep_dir.is_dir() else []  # fmt: skip
+    incomplete = [n for n in describe_incomplete(out) if n not in skip]
+    incomplete += [f"{PHI_DIR}/{n}" for n in describe_incomplete(sweep_dir)]
     if not main:
-        raise ValueError(f"{out} holds no run folders (<name>/{RESULT_FILE})")
+        raise ValueError(
+            f"{out} holds no complete run folders (<name>/{RECORD_FILE})"
+            + (f"; incomplete: {', '.join(incomplete)}" if incomplete else "")
+        )
     case_figs: dict[str, list[Path]] = {}
     for code in sorted({o.case for o in main}):
         paths = sorted((out / FIGURE_DIR).glob(f"{code}_*.png"), key=_figure_order)
         if paths:
             case_figs[code] = [Path(os.path.relpath(p, out)) for p in paths]
     extra = [_rms_section(sweep, None)] if sweep else []
+    if incomplete:
+        extra.append(
+            "## Incomplete run folders\n\nThese folders hold no complete run (no "
+            f"`{RECORD_FILE}`: interrupted, or written by an older spacecoop) and are left out "
+            "of this report; `spacecoop reproduce --out DIR --resume` runs them again:\n\n"
+            + "\n".join(f"- `{n}`" for n in incomplete)
+        )
     return report.write_report(
         out, [o.record(out) for o in main], overwrite=True, extra_sections=extra,
         case_figures=case_figs,

@@ -1,16 +1,22 @@
 """Run one case into its folder: ``result.h5`` (with the reference), ``metrics.csv``, figures.
 
-A run folder ``<out_dir>/<case name>/`` holds
+A run folder ``<out_dir>/<run name>/`` (the case's name, or for an edited copy of a
+registered case its file's name or ``<name>-modified``, see ``Case.run_name``) is complete
+or absent (:mod:`.runfolder`) and holds
 
 ``result.h5``
     The :class:`~spacecoop.sim.result.SimulationResult`, partial if the run diverged, with
-    ``reference/{target_position, target_quaternion, q, qd, internal_force}``.
+    ``reference/{target_position, target_quaternion, q, qd, internal_force}``. Its
+    ``config`` attribute is ``case.toml``'s text.
 ``metrics.csv``
     The two Eq. 51 rows of :func:`~spacecoop.experiments.metrics.metrics_rows`.
 ``*.png``
     :func:`~spacecoop.experiments.figures.run_figures`.
 ``case.toml``
-    The case as run (system paths absolute): ``spacecoop run <folder>/case.toml`` repeats it.
+    The case as run (duration included, custom systems embedded): ``spacecoop run
+    <folder>/case.toml`` repeats the run bit for bit.
+``complete.toml``
+    The completion record, written last (status, versions, wall times, host, files).
 ``error.txt``
     Only if the run failed with an error (first line: the message; then the traceback).
 """
@@ -19,9 +25,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import datetime
 import math
 import os
+import shutil
 import time
 import tomllib
 import traceback
@@ -31,19 +37,26 @@ from typing import Any
 
 import numpy as np
 
+from ..control.simple import JointPD
 from ..planning import JointReference
 from ..sim.loop import SimulationDiverged, simulate
+from ..sim.plant import Plant
 from ..sim.result import SimulationResult
 from . import figures, metrics
-from .cases import Case, case_code
+from .cases import Case
 from .report import RunRecord
+from .runfolder import Transaction, config_sha256, move_aside, read_record
+
+Built = tuple[Any, Any, Any, Any, dict[str, Any]]
 
 __all__ = [
     "REFERENCE_UNITS",
     "RunOutcome",
+    "check_budget",
     "move_aside",
     "read_outcome",
     "run_case",
+    "warm_up",
     "with_reference",
     "write_failure",
 ]
@@ -128,14 +141,87 @@ def with_reference(
     return dataclasses.replace(result, reference={**result.reference, **ref}, units=units)
 
 
-def _check_free(run_dir: Path) -> None:
-    if run_dir.is_dir() and any(run_dir.iterdir()):
-        raise FileExistsError(
-            f"{run_dir} already exists and is not empty; pass overwrite=True (command line: "
-            "--force) to replace it"
+def warm_up(plant: Plant, dt: float) -> float:
+    """Compile the run kernels (or load them from the disk cache) with three control periods
+    of a zero-gain joint PD on ``plant``, so that a run's reported simulation time excludes
+    compilation. Returns the wall time taken [s]."""
+    t0 = time.perf_counter()
+    simulate(plant, JointPD(kp=0.0, kd=0.0), duration=3 * dt, dt_control=dt)
+    return time.perf_counter() - t0
+
+
+#: Doubles per sample and joint / per arm / fixed that a run keeps (result datasets with
+#: controller logs of up to 10 values per joint, reference signals, the planned reference
+#: and the controller's reference table), for :func:`check_budget`.
+_FILE_DOUBLES = (3 + 10 + 2, 12 + 6, 1 + 13 + 13 + 6 + 1 + 7)
+_MEMORY_DOUBLES = (2 * (3 + 10) + 3 + 4, 2 * 12, 2 * (1 + 13 + 13 + 6 + 1) + 30)
+
+
+def _per_sample(doubles: tuple[int, int, int], n: int, m: int) -> int:
+    return 8 * (doubles[0] * n + doubles[1] * m + doubles[2])
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_budget(case: Case, duration: float | None, out_dir: str | os.PathLike[str]) -> None:
+    """Refuse a run whose result file would not fit on the disk of ``out_dir``, or whose
+    arrays would not fit in the available memory, before anything is planned.
+
+    The estimates are upper bounds from the sample count and the system's size (the file
+    is compressed, so it is usually smaller); the error gives them with what is free.
+    """
+    dt = case.run["control_period_s"]
+    d = case.run["duration_s"] if duration is None else duration
+    K = int(round(d / dt))
+    n, m = case.plant_system.n_joints, case.plant_system.n_arms
+    file_bytes = K * _per_sample(_FILE_DOUBLES, n, m)
+    probe = Path(out_dir)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if file_bytes > free:
+        raise ValueError(
+            f"duration {d:g} s ({K} samples at {dt:g} s) needs up to {_size(file_bytes)} for "
+            f"result.h5 but {probe} has {_size(free)} free; shorten the run (--duration) or "
+            "free space"
         )
+    mem = K * _per_sample(_MEMORY_DOUBLES, n, m)
+    avail = _available_memory()
+    if avail is not None and mem > avail:
+        raise ValueError(
+            f"duration {d:g} s ({K} samples at {dt:g} s) needs about {_size(mem)} of memory "
+            f"but {_size(avail)} is available; shorten the run (--duration)"
+        )
+
+
+def _size(nbytes: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if nbytes < 1000 or unit == "TB":
+            return f"{nbytes:.3g} {unit}"
+        nbytes /= 1000
+    return f"{nbytes:.3g} PB"  # pragma: no cover
+
+
+def _check_free(run_dir: Path) -> None:
     if os.path.lexists(run_dir) and not run_dir.is_dir():
         raise FileExistsError(f"{run_dir} exists and is not a folder")
+    if run_dir.is_dir() and any(run_dir.iterdir()):
+        raise FileExistsError(
+            f"{run_dir} already exists and is not empty; pass overwrite=True to move it aside "
+            "and run again"
+        )
 
 
 def run_case(
@@ -145,11 +231,15 @@ def run_case(
     duration: float | None = None,
     overwrite: bool = False,
     progress: Callable[[float], None] | None = None,
+    built: Built | None = None,
 ) -> RunOutcome:
-    """Simulate ``case`` and write its run folder ``out_dir/<case.name>/``.
+    """Simulate ``case`` and write its run folder ``out_dir/<case.run_name>/``.
 
-    A run that diverges keeps its partial result (status "diverged", metrics over the
-    samples it has). Figures that cannot be drawn do not lose the run: the message says so.
+    The folder is written as a :class:`~spacecoop.experiments.runfolder.Transaction`: it
+    appears only when the result, metrics, figures and the completion record are all
+    written. A run that diverges keeps its partial result (status "diverged", metrics over
+    the samples it has). Figures that cannot be drawn (other than for a write error) do not
+    lose the run: the message says so.
 
     Parameters
     ----------
@@ -159,9 +249,13 @@ def run_case(
     duration : float, optional
         Override the case's ``run.duration_s`` [s].
     overwrite : bool, default False
-        Replace files of a previous run; otherwise a non-empty run folder is refused.
+        Move an existing run folder aside (``<name>.old-<time>``) when the new one is
+        complete; otherwise a non-empty run folder is refused before any work.
     progress : callable, optional
         Called with the fraction of the simulation done.
+    built : tuple, optional
+        ``case.build(duration)`` if the caller already built it (to validate before a
+        progress display starts).
 
     Raises
     ------
@@ -169,56 +263,88 @@ def run_case(
         If the run folder exists, is not empty and ``overwrite`` is False.
     ValueError
         If the case cannot be built (bad controller keys, bad duration).
+    RunFolderError
+        If the run folder cannot be written (disk full, permissions): nothing is left
+        under its name.
     """
-    run_dir = Path(out_dir) / case.name
+    run_dir = Path(out_dir) / case.run_name
     if not overwrite:
         _check_free(run_dir)
+    if built is None:
+        check_budget(case, duration, out_dir)
     t0 = time.perf_counter()
-    plant, controller, reference, _, kwargs = case.build(duration)
-    try:
-        result = simulate(plant, controller, progress=progress, **kwargs)
-    except SimulationDiverged as exc:
-        result = exc.result
-    result = with_reference(result, reference, case.f_Id)
-    result.meta = {**result.meta, "case": case.name, "case_code": case.code}
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CASE_FILE).write_text(case.dumps(), encoding="utf-8")
-    result.save(run_dir / RESULT_FILE, overwrite=overwrite)
-    rows = metrics.metrics_rows(result, case=case.code, method=case.method, friction=case.friction)
-    metrics.write_metrics_csv(rows, run_dir / METRICS_FILE, overwrite=overwrite)
-    message = result.message
-    try:
-        figs = figures.run_figures(result, run_dir, title=case.name, overwrite=overwrite)
-    except Exception as exc:  # a figure must not lose the run; the message records it
-        figs = []
-        message = "; ".join(filter(None, [message, f"figures failed: {exc!r}"]))
+    plant, controller, reference, _, kwargs = built or case.build(duration)
+    text = case.dumps(duration)
+    warm_up(plant, kwargs["dt_control"])
+    with Transaction(run_dir, replace=overwrite) as tx:
+        (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
+        try:
+            result = simulate(plant, controller, progress=progress, **kwargs)
+        except SimulationDiverged as exc:
+            result = exc.result
+        result = with_reference(result, reference, case.f_Id)
+        result.meta = {
+            **result.meta, "case": case.run_name, "case_code": case.code,
+            "source": str(case.source.resolve()), "resolved_config": result.config,
+        }  # fmt: skip
+        result.config = text
+        result.save(tx.path / RESULT_FILE)
+        rows = metrics.metrics_rows(result, case=case.code, method=case.method,
+                                    friction=case.friction)  # fmt: skip
+        metrics.write_metrics_csv(rows, tx.path / METRICS_FILE)
+        message = result.message
+        try:
+            figs = figures.run_figures(result, tx.path, title=case.run_name)
+        except OSError:
+            raise
+        except Exception as exc:  # a figure must not lose the run; the message records it
+            figs = []
+            message = "; ".join(filter(None, [message, f"figures failed: {exc!r}"]))
+        wall = float(result.meta.get("wall_time_s", math.nan))
+        total = time.perf_counter() - t0
+        tx.commit({
+            "status": result.status, "message": message, "case": case.run_name,
+            "code": case.code, "registered": case.registered, "source": str(case.source),
+            "config_sha256": config_sha256(text), "samples": result.n_samples,
+            "simulation_time_s": wall, "total_time_s": total,
+        })  # fmt: skip
     return RunOutcome(
-        name=case.name, case=case.code, method=case.method, friction=case.friction,
-        status=result.status, message=message, rows=rows,
-        wall_time_s=float(result.meta.get("wall_time_s", math.nan)),
-        total_time_s=time.perf_counter() - t0, directory=run_dir, figures=list(figs),
-        config=result.config, phi=case.phi,
+        name=case.run_name, case=case.code, method=case.method, friction=case.friction,
+        status=result.status, message=message, rows=rows, wall_time_s=wall, total_time_s=total,
+        directory=run_dir, figures=[run_dir / p.name for p in figs], config=text, phi=case.phi,
     )  # fmt: skip
 
 
 def write_failure(
-    case: Case, out_dir: str | os.PathLike[str], exc: BaseException, total_time_s: float
+    case: Case,
+    out_dir: str | os.PathLike[str],
+    exc: BaseException,
+    total_time_s: float,
+    duration: float | None = None,
 ) -> RunOutcome:
-    """Record a run that raised ``exc``: ``case.toml`` and ``error.txt`` in its folder."""
-    run_dir = Path(out_dir) / case.name
+    """Record a run that raised ``exc``: a complete run folder of status "failed" holding
+    ``case.toml`` and ``error.txt`` (an existing folder is moved aside)."""
+    run_dir = Path(out_dir) / case.run_name
     message = f"{type(exc).__name__}: {exc}"
     try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / CASE_FILE).write_text(case.dumps(), encoding="utf-8")
-        tb = "".join(traceback.format_exception(exc))
-        (run_dir / ERROR_FILE).write_text(f"{message}\n\n{tb}", encoding="utf-8")
+        text = case.dumps(duration)
+    except ValueError:
+        text = case.dumps()
+    try:
+        with Transaction(run_dir, replace=True) as tx:
+            (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
+            tb = "".join(traceback.format_exception(exc))
+            (tx.path / ERROR_FILE).write_text(f"{message}\n\n{tb}", encoding="utf-8")
+            tx.commit({"status": "failed", "message": message, "case": case.run_name,
+                       "code": case.code, "registered": case.registered,
+                       "source": str(case.source), "config_sha256": config_sha256(text),
+                       "total_time_s": total_time_s})  # fmt: skip
     except OSError as err:
         message += f" (and the error could not be written: {err})"
     return RunOutcome(
-        name=case.name, case=case.code, method=case.method, friction=case.friction,
+        name=case.run_name, case=case.code, method=case.method, friction=case.friction,
         status="failed", message=message, rows=[], wall_time_s=math.nan,
-        total_time_s=total_time_s, directory=run_dir, figures=[], config=case.dumps(),
-        phi=case.phi,
+        total_time_s=total_time_s, directory=run_dir, figures=[], config=text, phi=case.phi,
     )  # fmt: skip
 
 
@@ -241,65 +367,28 @@ def _figure_order(path: Path) -> tuple[int, str]:
 
 
 def read_outcome(run_dir: str | os.PathLike[str]) -> RunOutcome | None:
-    """The outcome of a finished run folder, rebuilt from its files (None if it holds no run).
+    """The outcome of a complete run folder, rebuilt from its files; None if the folder
+    holds no complete run (no completion record: an interrupted or older run).
 
-    Metrics come from ``metrics.csv`` if present, else are recomputed from ``result.h5``;
-    ``wall_time_s`` is the simulation time stored in the result, ``total_time_s`` NaN.
+    Metrics come from ``metrics.csv``; ``wall_time_s`` and ``total_time_s`` from the
+    completion record.
     """
     run_dir = Path(run_dir)
-    h5, err = run_dir / RESULT_FILE, run_dir / ERROR_FILE
-    if h5.is_file():
-        result = SimulationResult.load(h5)
-        config = result.config
-        case = result.config_dict().get("case", {})
-    elif err.is_file() and (run_dir / CASE_FILE).is_file():
-        result = None
-        config = (run_dir / CASE_FILE).read_text(encoding="utf-8")
-        case = tomllib.loads(config)
-    else:
+    record = read_record(run_dir)
+    if record is None or not (run_dir / CASE_FILE).is_file():
         return None
+    config = (run_dir / CASE_FILE).read_text(encoding="utf-8")
+    case = tomllib.loads(config)
     paper = case.get("paper", {})
-    code = case.get("code") or case_code(
-        paper.get("case", run_dir.name), case.get("reference", {}).get("plan_on", "plant")
-    )
-    method, friction = paper.get("method", "?"), paper.get("friction", "?")
+    method, friction = str(paper.get("method", "?")), str(paper.get("friction", "?"))
     phi = case.get("controller", {}).get("gains", {}).get("Phi")
     phi = float(phi) if isinstance(phi, (int, float)) else None
-    name = str(case.get("name", run_dir.name))
-    if result is None:
-        message = err.read_text(encoding="utf-8").splitlines()[0]
-        return RunOutcome(name, code, method, friction, "failed", message, [], math.nan,
-                          math.nan, run_dir, [], config, phi)  # fmt: skip
-    csv_path = run_dir / METRICS_FILE
-    if csv_path.is_file():
-        rows = _read_rows(csv_path)
-    else:
-        rows = metrics.metrics_rows(result, case=code, method=method, friction=friction)
+    status = str(record.get("status", "failed"))
+    rows = [] if status == "failed" else _read_rows(run_dir / METRICS_FILE)
     return RunOutcome(
-        name=name, case=code, method=method, friction=friction, status=result.status,
-        message=result.message, rows=rows,
-        wall_time_s=float(result.meta.get("wall_time_s", math.nan)), total_time_s=math.nan,
-        directory=run_dir, figures=sorted(run_dir.glob("*.png"), key=_figure_order), config=config,
-        phi=phi,
+        name=str(record.get("case", run_dir.name)), case=str(record.get("code", run_dir.name)),
+        method=method, friction=friction, status=status, message=str(record.get("message", "")),
+        rows=rows, wall_time_s=float(record.get("simulation_time_s", math.nan)),
+        total_time_s=float(record.get("total_time_s", math.nan)), directory=run_dir,
+        figures=sorted(run_dir.glob("*.png"), key=_figure_order), config=config, phi=phi,
     )  # fmt: skip
-
-
-def move_aside(path: str | os.PathLike[str]) -> Path | None:
-    """Rename an existing ``path`` to ``<path>.old-<YYYYmmdd-HHMMSS>`` (never deletes data).
-
-    An empty folder is simply removed. Returns the new name, or None if nothing was moved.
-    """
-    path = Path(path)
-    if not os.path.lexists(path):
-        return None
-    if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
-        path.rmdir()
-        return None
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    target = path.with_name(f"{path.name}.old-{stamp}")
-    i = 1
-    while os.path.lexists(target):
-        target = path.with_name(f"{path.name}.old-{stamp}-{i}")
-        i += 1
-    os.rename(path, target)
-    return target

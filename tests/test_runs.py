@@ -1,0 +1,296 @@
+"""Runs you can trust (issue 10): each fault a new user met, and what must happen instead.
+
+* A run folder is complete (with ``complete.toml``) or absent: a write that fails in the
+  middle of a run (an injected failing writer; a full tmpfs) ends with one error naming
+  the path, leaves nothing under the run's name and does not block the next attempt.
+* A saved ``config`` is a case file that re-runs bit for bit, embedding a custom system.
+* An edited copy of a registered case is never labelled as the paper's case.
+* Errors name the file and the key before anything runs; a non-internal ``f_Id`` is refused.
+* ``--out`` naming a file, or a duration whose file would not fit, is refused up front.
+* ``reproduce --cases`` selects, Ctrl-C stops cleanly and ``--resume`` completes to the
+  metrics of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spacecoop.cli import main
+from spacecoop.experiments import runner
+from spacecoop.experiments.cases import case_path, load_case
+from spacecoop.experiments.reproduce import rebuild_report, select_cases
+from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
+from spacecoop.model.io import save_system
+from spacecoop.model.presets import load_preset
+from spacecoop.sim import SimulationResult
+
+SPACECOOP = [sys.executable, "-m", "spacecoop.cli"]
+
+PD_CASE = """\
+name = "{name}"
+description = "joint PD about the initial posture (a test case)"
+[plant]
+system = "{system}"
+[controller]
+kind = "pd"
+gains = {{ Kp = 50.0, Kd = 10.0 }}
+[run]
+duration_s = {duration}
+"""
+
+
+def pd_case(folder: Path, name: str = "pd-hold", system: str = "paper", duration=0.05) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(PD_CASE.format(name=name, system=system, duration=duration), "utf-8")
+    return path
+
+
+def siblings(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir()) if parent.is_dir() else []
+
+
+def edited_copy(folder: Path, file_name: str, edits: dict[str, str]) -> Path:
+    text = case_path("B-afismc-linear").read_text(encoding="utf-8")
+    for old, new in edits.items():
+        assert old in text
+        text = text.replace(old, new)
+    path = folder / file_name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# ----------------------------------------------------------------------- complete or absent
+
+
+def test_failed_write_leaves_nothing_and_does_not_block_a_rerun(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    case = load_case(pd_case(tmp_path))
+    out = tmp_path / "out"
+
+    def full_disk(self: SimulationResult, path: os.PathLike[str], **kw: object) -> Path:
+        Path(path).write_bytes(b"\0" * 1000)  # a partial file, as a filling disk leaves
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    with monkeypatch.context() as mp:
+        mp.setattr(SimulationResult, "save", full_disk)
+        with pytest.raises(RunFolderError, match="No space left on device") as info:
+            runner.run_case(case, out)
+        assert str(out / "pd-hold") in str(info.value)
+        assert siblings(out) == []  # no run folder, no partial sibling
+        mp.setattr(SimulationResult, "save", full_disk)
+        capsys.readouterr()
+        assert main(["run", str(case.source), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("spacecoop: error: could not write the run folder")
+        assert "Traceback" not in err and siblings(out) == []
+    outcome = runner.run_case(case, out)  # the next attempt is not blocked
+    assert outcome.status == "ok" and siblings(out) == ["pd-hold"]
+    record = read_record(out / "pd-hold")
+    assert record is not None and record["status"] == "ok"
+    assert set(record["versions"]) == {"spacecoop", "numpy", "numba", "h5py", "python"}
+    assert record["files"]["result.h5"] == (out / "pd-hold" / "result.h5").stat().st_size
+    assert {"host", "written", "simulation_time_s", "total_time_s"} <= set(record)
+
+
+def _mount_tmpfs(path: Path, size: str) -> bool:
+    path.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        return False
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+                          capture_output=True)  # fmt: skip
+    return done.returncode == 0
+
+
+def test_full_filesystem_gives_one_clear_error(tmp_path: Path) -> None:
+    # a real disk that fills up during the run: 200 kB pass the up-front estimate for
+    # result.h5 (103 kB) but not the result and its four figures (~300 kB)
+    disk = tmp_path / "disk"
+    if not _mount_tmpfs(disk, "200k"):
+        pytest.skip("cannot mount a tmpfs here (not root); the injected writer test covers it")
+    try:
+        case = pd_case(tmp_path)
+        done = subprocess.run([*SPACECOOP, "run", str(case), "--out", str(disk / "out")],
+                              capture_output=True, text=True, timeout=600)  # fmt: skip
+        assert done.returncode == 2, done.stderr  # not a segfault (139)
+        assert "could not write the run folder" in done.stderr
+        assert str(disk / "out" / "pd-hold") in done.stderr
+        assert "No space left on device" in done.stderr and "Traceback" not in done.stderr
+        assert siblings(disk / "out") == []
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_report_reads_only_complete_runs_and_lists_the_others(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    runner.run_case(load_case(pd_case(tmp_path)), out)
+    shutil.copytree(out / "pd-hold", out / "pd-cut")
+    (out / "pd-cut" / RECORD_FILE).unlink()  # as an interrupted run (or an old version) left it
+    text = rebuild_report(out).read_text(encoding="utf-8")
+    head, incomplete = text.split("## Incomplete run folders")
+    assert "`pd-hold`" in head and "pd-cut" not in head
+    assert "`pd-cut`" in incomplete
+
+
+# ----------------------------------------------------------------------------- provenance
+
+
+def test_saved_config_reruns_bit_for_bit_with_the_system_embedded(tmp_path: Path) -> None:
+    robot = load_preset("paper_uncertain").replace(name="my_robot")
+    save_system(robot, tmp_path / "robot.toml")
+    case = load_case(pd_case(tmp_path, "mine", system="robot.toml", duration=0.1))
+    first = runner.run_case(case, tmp_path / "a", duration=0.03)
+    a = SimulationResult.load(first.directory / "result.h5")
+    assert a.config == (first.directory / "case.toml").read_text(encoding="utf-8")
+    cfg = tomllib.loads(a.config)
+    assert cfg["run"]["duration_s"] == 0.03  # what ran, not the file's 0.1 s
+    assert cfg["plant"]["system"]["name"] == "my_robot"  # the parameters, not a path
+    saved = tmp_path / "elsewhere" / "config.toml"
+    saved.parent.mkdir()
+    saved.write_text(a.config, encoding="utf-8")
+    (tmp_path / "robot.toml").unlink()  # the re-run needs no other file
+    assert main(["run", str(saved), "--out", str(tmp_path / "b")]) == 0
+    b = SimulationResult.load(tmp_path / "b" / "mine" / "result.h5")
+    assert b.config == a.config and b.n_samples == a.n_samples == 30
+    for name in ("t", "q", "qd", "tau", "target_position", "ee_wrench", "internal_force"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    for key, value in a.controller.items():
+        np.testing.assert_array_equal(b.controller[key], value, err_msg=key)
+
+
+def test_an_edited_copy_is_not_labelled_as_the_paper_case(tmp_path: Path) -> None:
+    edits = {"delay_steps = 1": "delay_steps = 2", "duration_s = 10.0": "duration_s = 0.03"}
+    named = load_case(edited_copy(tmp_path, "my-copy.toml", edits))
+    same = load_case(edited_copy(tmp_path, "B-afismc-linear.toml", edits))
+    assert named.name == same.name == "B-afismc-linear"
+    assert not named.registered and named.run_name == named.code == "my-copy"
+    assert same.run_name == same.code == "B-afismc-linear-modified"
+    short = {"duration_s = 10.0": "duration_s = 0.03"}
+    shorter = load_case(edited_copy(tmp_path, "short.toml", short))
+    assert shorter.registered and (shorter.run_name, shorter.code) == ("B-afismc-linear", "B")
+    assert load_case("BN-afismc-linear").code == "BN"
+    text = named.dumps()
+    assert 'name = "my-copy"' in text and "delay_steps = 2" in text
+
+
+# ------------------------------------------------------------------------- errors up front
+
+
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        ("Lambda1 = [", "controller.gains.Lambda1 must be > 0"),
+        ("Kp = [", "controller.internal_force.Kp must be >= 0"),
+    ],
+)
+def test_controller_errors_name_file_and_key(tmp_path: Path, edit: str, key: str) -> None:
+    text = case_path("B-afismc-linear").read_text(encoding="utf-8")
+    lines = [line.split("=")[0] + "= -1" if line.startswith(edit) else line
+             for line in text.splitlines()]  # fmt: skip
+    path = tmp_path / "bad.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(ValueError) as info:
+        load_case(path).build(0.01)
+    assert str(info.value).startswith(f"{path}: {key}")
+
+
+def test_a_non_internal_f_Id_is_refused_naming_its_internal_part(tmp_path: Path) -> None:
+    path = edited_copy(tmp_path, "push.toml", {"f_Id = [20, 0, 0, 0, 0, 0, -20,":
+                                               "f_Id = [20, 0, 0, 0, 0, 0, 0,"})  # fmt: skip
+    with pytest.raises(ValueError) as info:
+        load_case(path).build(0.01)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: controller.internal_force.f_Id") and "not" in msg
+    # equal shares of the 20 N net force leave +-10 N along x (Eq. 17-19)
+    assert "[10.0, 0.0, 0.0, 0.0, 0.0, 0.0, -10.0," in msg
+
+
+def test_out_naming_a_file_is_refused_before_any_work(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "file").write_text("mine")
+    monkeypatch.setattr("spacecoop.experiments.cases.Case.build", lambda *a: pytest.fail())
+    assert main(["run", str(pd_case(tmp_path)), "--out", str(tmp_path / "file")]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and str(tmp_path / "file") in err and "not a folder" in err
+    assert main(["reproduce", "--out", str(tmp_path / "file" / "x")]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert (tmp_path / "file").read_text() == "mine"
+
+
+def test_a_duration_that_cannot_fit_is_refused_with_the_estimate(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["run", "A-afismc-none", "--out", str(tmp_path / "out"), "--duration", "1e9"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacecoop: error: duration 1e+09 s (1000000000000 samples")
+    assert "TB" in err and "free" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_reproduce_refusal_names_command_line_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "paper").mkdir()
+    assert main(["reproduce", "--out", str(tmp_path / "paper")]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "--force" in err and "force=True" not in err
+
+
+def test_cases_patterns_select_registered_cases() -> None:
+    assert select_cases("A-*") == ["A-afismc-none", "A-ismc_sat-none", "A-ismc_sign-none"]
+    assert select_cases("C5-afismc-*, BN-ismc_sign-linear") == [
+        "BN-ismc_sign-linear", "C5-afismc-linear", "C5-afismc-stribeck"]  # fmt: skip
+    with pytest.raises(ValueError, match="'Z\\*' matches no registered case"):
+        select_cases("A-*,Z*")
+
+
+def test_an_empty_cache_is_detected(tmp_path: Path) -> None:
+    code = "from spacecoop._jit import cache_ready; print(cache_ready())"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.stdout.strip() == "False"
+
+
+# ------------------------------------------------------------------------ Ctrl-C and resume
+
+CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
+
+
+@pytest.mark.slow
+def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Path) -> None:
+    out = tmp_path / "cut"
+    args = ["reproduce", "--out", str(out), "--cases", CASES, "--duration", "0.5", "--jobs", "1"]
+    proc = subprocess.Popen([*SPACECOOP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 600
+    while not any(out.glob(f"*/{RECORD_FILE}")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout and "Error" not in stderr
+    assert "interrupted" in stderr
+    command = stderr.split("resume with: ")[1].strip().split()
+    assert command[:2] == ["spacecoop", "reproduce"] and "--resume" in command
+    complete = sorted(p.parent.name for p in out.glob(f"*/{RECORD_FILE}"))
+    assert 1 <= len(complete) < 4
+    assert all(not p.name.startswith(".") for p in out.iterdir())  # no partial run left
+    assert main(command[2:]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:]]) == 0
+    cut = (out / "metrics.csv").read_text()
+    assert cut == (tmp_path / "whole" / "metrics.csv").read_text()
+    assert len(cut.splitlines()) == 1 + 4 * 2
