@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -34,6 +35,7 @@ from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_re
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset
 from spacecoop.sim import SimulationResult
+from spacecoop.sim.recorder import ResultWriter
 
 SPACECOOP = [sys.executable, "-m", "spacecoop.cli"]
 
@@ -76,20 +78,25 @@ def edited_copy(folder: Path, file_name: str, edits: dict[str, str]) -> Path:
 def test_failed_write_leaves_nothing_and_does_not_block_a_rerun(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    case = load_case(pd_case(tmp_path))
+    # 10 s = 10000 samples: three blocks streamed to result.h5, the disk "fills" at the second
+    case = load_case(pd_case(tmp_path, duration=10.0))
     out = tmp_path / "out"
+    append = ResultWriter.append
+    calls = []
 
-    def full_disk(self: SimulationResult, path: os.PathLike[str], **kw: object) -> Path:
-        Path(path).write_bytes(b"\0" * 1000)  # a partial file, as a filling disk leaves
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+    def full_disk(self: ResultWriter, block: SimulationResult) -> None:
+        calls.append(block.n_samples)
+        if len(calls) % 2 == 0:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self._tmp))
+        append(self, block)
 
     with monkeypatch.context() as mp:
-        mp.setattr(SimulationResult, "save", full_disk)
+        mp.setattr(ResultWriter, "append", full_disk)
         with pytest.raises(RunFolderError, match="No space left on device") as info:
             runner.run_case(case, out)
+        assert calls == [4096, 4096]  # it failed in the middle of the run
         assert str(out / "pd-hold") in str(info.value)
         assert siblings(out) == []  # no run folder, no partial sibling
-        mp.setattr(SimulationResult, "save", full_disk)
         capsys.readouterr()
         assert main(["run", str(case.source), "--out", str(out)]) == 2
         err = capsys.readouterr().err
@@ -273,8 +280,15 @@ CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
 def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Path) -> None:
     out = tmp_path / "cut"
     args = ["reproduce", "--out", str(out), "--cases", CASES, "--duration", "0.5", "--jobs", "1"]
-    proc = subprocess.Popen([*SPACECOOP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)  # fmt: skip
+
+    # a shell starts background jobs with SIGINT ignored, which Python would keep: restore it
+    def default_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        [*SPACECOOP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
     deadline = time.monotonic() + 600
     while not any(out.glob(f"*/{RECORD_FILE}")) and time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
@@ -284,13 +298,64 @@ def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Pa
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr + stdout and "Error" not in stderr
     assert "interrupted" in stderr
-    command = stderr.split("resume with: ")[1].strip().split()
+    command = shlex.split(stderr.split("resume with: ")[1].strip())
     assert command[:2] == ["spacecoop", "reproduce"] and "--resume" in command
     complete = sorted(p.parent.name for p in out.glob(f"*/{RECORD_FILE}"))
     assert 1 <= len(complete) < 4
     assert all(not p.name.startswith(".") for p in out.iterdir())  # no partial run left
-    assert main(command[2:]) == 0
+    assert main(command[1:]) == 0
     assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:]]) == 0
     cut = (out / "metrics.csv").read_text()
     assert cut == (tmp_path / "whole" / "metrics.csv").read_text()
     assert len(cut.splitlines()) == 1 + 4 * 2
+
+
+# ---------------------------------------------------------------------------- bounded memory
+
+PEAK = """
+import sys, tracemalloc
+from pathlib import Path
+from spacecoop.experiments.cases import load_case
+from spacecoop.experiments.runner import warm_up
+from spacecoop.sim import simulate
+from spacecoop.sim.recorder import ResultWriter
+
+case = load_case(sys.argv[1])
+plant, controller, reference, _, kw = case.build(float(sys.argv[2]))
+warm_up(plant, kw["dt_control"])
+n, m = plant.model.n_joints, plant.model.n_arms
+tracemalloc.start()
+if sys.argv[3] == "stream":
+    with ResultWriter(Path(sys.argv[4]), n, m) as sink:
+        end = simulate(plant, controller, sink=sink, **kw)
+        sink.finish(config=end.config, status=end.status, message="", meta={})
+else:
+    simulate(plant, controller, **kw)
+print(tracemalloc.get_traced_memory()[1])
+"""
+
+
+def _peak(case: Path, duration: float, mode: str, out: Path) -> int:
+    done = subprocess.run([sys.executable, "-c", PEAK, str(case), str(duration), mode, str(out)],
+                          capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+    return int(done.stdout.split()[-1])
+
+
+@pytest.mark.slow
+def test_streamed_run_memory_does_not_grow_with_the_samples(tmp_path: Path) -> None:
+    # Peak Python-heap memory (tracemalloc sees every numpy buffer) of simulate() at 5 s and
+    # 40 s (5000 and 40000 samples). Streamed, the sample buffers are one block; what still
+    # grows is the controller's reference table (2n doubles per sample for the joint PD) and
+    # the time vector, which the compiled kernel indexes by the global sample.
+    case = pd_case(tmp_path, duration=40.0)
+    n = 12
+    growth = {}
+    for mode in ("stream", "memory"):
+        a = _peak(case, 5.0, mode, tmp_path / f"{mode}-a.h5")
+        b = _peak(case, 40.0, mode, tmp_path / f"{mode}-b.h5")
+        growth[mode] = (b - a) / 35_000  # bytes per added sample
+    allowed = 8 * (2 * n + 1) * 1.5  # reference table + t, generous
+    assert growth["stream"] < allowed, growth
+    assert growth["memory"] > 4 * allowed, growth  # the unstreamed loop keeps every sample
+    back = SimulationResult.load(tmp_path / "stream-b.h5")
+    assert back.n_samples == 40_000 and np.all(np.isfinite(back.q))

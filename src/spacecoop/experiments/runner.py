@@ -41,6 +41,7 @@ from ..control.simple import JointPD
 from ..planning import JointReference
 from ..sim.loop import SimulationDiverged, simulate
 from ..sim.plant import Plant
+from ..sim.recorder import ResultWriter
 from ..sim.result import SimulationResult
 from . import figures, metrics
 from .cases import Case
@@ -119,6 +120,22 @@ class RunOutcome:
             status=self.status, message=self.message, rows=list(self.rows),
             wall_time_s=self.wall_time_s, figures=figs, config=self.config, phi=self.phi,
         )  # fmt: skip
+
+
+_REFERENCE_PATHS = {f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}
+
+
+def reference_signals(reference: JointReference, f_Id: np.ndarray, K: int) -> dict[str, Any]:
+    """The reference signals stored with a run of ``K`` samples (:data:`REFERENCE_UNITS`),
+    views of ``reference``; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples."""
+    f = np.asarray(f_Id, dtype=np.float64)
+    return {
+        "target_position": reference.target_position[:K],
+        "target_quaternion": reference.target_quaternion[:K],
+        "q": reference.q[:K],
+        "qd": reference.qd[:K],
+        "internal_force": np.broadcast_to(f, (K, f.size)),
+    }
 
 
 def with_reference(
@@ -278,17 +295,21 @@ def run_case(
     warm_up(plant, kwargs["dt_control"])
     with Transaction(run_dir, replace=overwrite) as tx:
         (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
-        try:
-            result = simulate(plant, controller, progress=progress, **kwargs)
-        except SimulationDiverged as exc:
-            result = exc.result
-        result = with_reference(result, reference, case.f_Id)
-        result.meta = {
-            **result.meta, "case": case.run_name, "case_code": case.code,
-            "source": str(case.source.resolve()), "resolved_config": result.config,
-        }  # fmt: skip
-        result.config = text
-        result.save(tx.path / RESULT_FILE)
+        n, m = plant.model.n_joints, plant.model.n_arms
+        K = int(round(kwargs["duration"] / kwargs["dt_control"]))
+        signals = reference_signals(reference, case.f_Id, K)
+        with ResultWriter(tx.path / RESULT_FILE, n, m, reference=signals,
+                          units=_REFERENCE_PATHS) as writer:  # fmt: skip
+            try:
+                end = simulate(plant, controller, progress=progress, sink=writer, **kwargs)
+            except SimulationDiverged as exc:
+                end = exc.result
+            meta = {
+                **end.meta, "case": case.run_name, "case_code": case.code,
+                "source": str(case.source.resolve()), "resolved_config": end.config,
+            }  # fmt: skip
+            writer.finish(config=text, status=end.status, message=end.message, meta=meta)
+        result = SimulationResult.load(tx.path / RESULT_FILE)
         rows = metrics.metrics_rows(result, case=case.code, method=case.method,
                                     friction=case.friction)  # fmt: skip
         metrics.write_metrics_csv(rows, tx.path / METRICS_FILE)

@@ -64,6 +64,7 @@ def simulate(
     config: dict[str, Any] | None = None,
     compiled: bool = True,
     progress: Callable[[float], None] | None = None,
+    sink: Any = None,
 ) -> SimulationResult:
     """Simulate ``controller`` on ``plant`` for ``duration`` seconds.
 
@@ -87,6 +88,12 @@ def simulate(
         Extra run configuration stored (as TOML) in the result.
     progress : callable, optional
         Called with the fraction done, about every 2 % of the run.
+    sink : ResultWriter, optional
+        Stream the samples: the loop keeps blocks of ``sink.block`` samples and hands each
+        finished block to ``sink.append`` (a :class:`~spacecoop.sim.recorder.ResultWriter`),
+        so its memory does not grow with the duration; the returned result (and a
+        divergence's) then holds no samples, only the configuration, status and metadata.
+        Controllers run without ``compiled`` are streamed once, at the end.
 
     Raises
     ------
@@ -112,13 +119,17 @@ def simulate(
         controller.reset(model, dt_control)
     n, m = model.n_joints, model.n_arms
     log = law.log if law is not None else {}
-    res = SimulationResult.allocate(
-        n_steps, n, m, controller_shapes={k: s for k, (_, s, _) in log.items()}
-    )
-    X = np.zeros((n_steps, x.size))
-    W = np.zeros((n_steps, m, 6))
-    WI = np.zeros((n_steps, m, 6))
-    LOG = np.zeros((n_steps, law.log_size if law is not None else 0))
+    shapes = {k: s for k, (_, s, _) in log.items()}
+    # sample buffers: the whole run, or one block of a streamed run
+    rows = n_steps if sink is None or law is None else min(n_steps, int(sink.block))
+    if sink is not None:
+        sink.declare(shapes, units={f"controller/{k}": u for k, (_, _, u) in log.items()})
+    res = SimulationResult.allocate(rows, n, m, controller_shapes=shapes)
+    X = np.zeros((rows, x.size))
+    W = np.zeros((rows, m, 6))
+    WI = np.zeros((rows, m, 6))
+    LOG = np.zeros((rows, law.log_size if law is not None else 0))
+    off = 0  # global index of the buffers' first row
     fk_, fp = plant.friction.pack(n)
     amp, dw, dph = plant.disturbance.pack(n)
     alpha, beta = plant.baumgarte
@@ -128,7 +139,7 @@ def simulate(
     wi_prev = np.zeros(6 * m)
 
     def run(k0: int, count: int, lw: CompiledLaw) -> tuple[int, int]:
-        sl = slice(k0, k0 + count)
+        sl = slice(k0 - off, k0 - off + count)
         cm = lw.model
         return run_kernel.run(
             model.mf, model.mi, model.clf, x, k0, dt_control, n_sub, count,
@@ -144,9 +155,12 @@ def simulate(
     if law is not None:
         chunk = max(1, n_steps // 50) if progress else n_steps
         while done < n_steps and status == K.OK:
-            count = min(chunk, n_steps - done)
+            count = min(chunk, n_steps - done, rows - (done - off))
             k, status = run(done, count, law)
             done += k
+            if sink is not None and (done - off == rows or done == n_steps or status != K.OK):
+                _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+                off = done
             if progress:
                 progress(done / n_steps)
     else:
@@ -166,7 +180,14 @@ def simulate(
             if progress and k0 % max(1, n_steps // 50) == 0:
                 progress(done / n_steps)
     wall = time.perf_counter() - t_wall
-    _fill(res, X[:done], W[:done], WI[:done], LOG[:done], log, model, done)
+    if sink is not None and done > off:  # the Python path: streamed once, at the end
+        _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+        off = done
+    if sink is not None:
+        done_rows = 0
+    else:
+        done_rows = done
+        _fill(res, X[:done], W[:done], WI[:done], LOG[:done], log, model, done)
     cfg = {
         "spacecoop_version": __version__,
         "plant": plant.config(),
@@ -185,8 +206,11 @@ def simulate(
         msg = f"{_REASONS.get(status, 'failed')} at t = {done * dt_control:.6g} s"
         if status == K.SINGULAR:
             msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
-        part = dataclasses.replace(res.truncated(done), status="diverged", message=msg, **fields)
+        part = dataclasses.replace(res.truncated(done_rows), status="diverged", message=msg,
+                                   **fields)  # fmt: skip
         raise SimulationDiverged(msg, part)
+    if sink is not None:
+        return dataclasses.replace(res.truncated(0), **fields)
     return dataclasses.replace(res, **fields)
 
 
@@ -202,6 +226,12 @@ def _fill(res, X, W, WI, LOG, log, model, done) -> None:
     for name, (o, shape, _) in log.items():
         size = int(np.prod(shape))
         res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
+
+
+def _flush(sink, res, X, W, WI, LOG, log, model, k) -> None:
+    """Hand the first ``k`` rows of the buffers to ``sink`` as one block."""
+    _fill(res, X[:k], W[:k], WI[:k], LOG[:k], log, model, k)
+    sink.append(res.truncated(k))
 
 
 def _clean(d: Any) -> Any:

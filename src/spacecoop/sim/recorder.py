@@ -1,0 +1,180 @@
+"""Stream a run's samples into its HDF5 file chunk by chunk, so memory does not grow with
+the duration.
+
+:class:`ResultWriter` writes the layout of :meth:`SimulationResult.save
+<spacecoop.sim.result.SimulationResult.save>` (``SimulationResult.load`` reads it back)
+with every time series an appendable dataset (``maxshape = (None, ...)``), chunked along
+time (:data:`CHUNK_SAMPLES` samples per HDF5 chunk) and gzip-compressed. ``simulate(...,
+sink=writer)`` hands it each finished block of samples; the root attributes (config,
+status, message, meta) are written by :meth:`ResultWriter.finish`. The file is written
+under a temporary name and renamed to its path by ``finish``, so an interrupted run never
+leaves a file that passes for a result.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import h5py
+import numpy as np
+
+from .result import _FIXED, _GROUPS, FORMAT, FORMAT_VERSION, STATUSES, SimulationResult
+
+__all__ = ["CHUNK_SAMPLES", "ResultWriter"]
+
+#: Samples per HDF5 chunk along time (and the default block size of a streamed run): 4096
+#: samples of a (K, 12) dataset are 384 kB uncompressed, within HDF5's recommended 10 kB -
+#: 1 MB and large enough for gzip.
+CHUNK_SAMPLES = 4096
+_GZIP = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+
+
+class ResultWriter:
+    """Append blocks of samples of one run to a new HDF5 result file.
+
+    Parameters
+    ----------
+    path : path-like
+        The result file to create (must not exist).
+    n, m : int
+        Joints and arms.
+    reference : mapping of str to ndarray, optional
+        Reference signals of the whole run, shape (K, ...) (a broadcast view costs no
+        memory): each :meth:`append` writes their rows of the block's samples.
+    units : mapping of str to str, optional
+        Units of the ``controller/<name>`` and ``reference/<name>`` datasets.
+    block : int, default CHUNK_SAMPLES
+        Samples per block that ``simulate(..., sink=...)`` keeps in memory.
+
+    Attributes
+    ----------
+    samples : int
+        Samples written so far.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        n: int,
+        m: int,
+        *,
+        reference: Mapping[str, np.ndarray] | None = None,
+        units: Mapping[str, str] | None = None,
+        block: int = CHUNK_SAMPLES,
+    ) -> None:
+        self.path = Path(path)
+        if os.path.lexists(self.path):
+            raise FileExistsError(f"{self.path} already exists")
+        self.n, self.m = int(n), int(m)
+        self.reference = dict(reference or {})
+        self.shapes: dict[str, dict[str, tuple[int, ...]]] = {
+            "controller": {},
+            "reference": {k: tuple(np.shape(a)[1:]) for k, a in self.reference.items()},
+        }
+        self.units = dict(units or {})
+        self.block = int(block)
+        self.samples = 0
+        self._tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.tmp")
+        self._file: Any = None
+
+    def declare(
+        self,
+        controller_shapes: Mapping[str, tuple[int, ...]],
+        units: Mapping[str, str] | None = None,
+    ) -> None:
+        """Declare the controller logs, shape of one sample each (before the first
+        :meth:`append`; ``simulate`` does it)."""
+        if self._file is not None:
+            raise RuntimeError("declare() after the first append()")
+        self.shapes["controller"].update({k: tuple(v) for k, v in controller_shapes.items()})
+        self.units.update(units or {})
+
+    def _open(self) -> None:
+        f = h5py.File(self._tmp, "x", track_order=True)
+        self._file = f
+        dims = {"K": 0, "n": self.n, "m": self.m, "6m": 6 * self.m}
+        for _, dpath, shape, unit, description in _FIXED:
+            tail = tuple(dims[s] if isinstance(s, str) else s for s in shape[1:])
+            self._create(f, dpath, tail, unit, description)
+        for group, what in _GROUPS.items():
+            g = f.create_group(group, track_order=True)
+            for key, tail in self.shapes[group].items():
+                unit = self.units.get(f"{group}/{key}", "")
+                self._create(g, key, tuple(tail), unit, f"{what} {key}")
+
+    @staticmethod
+    def _create(parent: Any, name: str, tail: tuple[int, ...], unit: str, desc: str) -> None:
+        ds = parent.create_dataset(
+            name, shape=(0, *tail), maxshape=(None, *tail), dtype=np.float64,
+            chunks=(CHUNK_SAMPLES, *tail), **_GZIP,
+        )  # fmt: skip
+        ds.attrs["units"] = unit
+        ds.attrs["description"] = desc
+
+    def append(self, block: SimulationResult) -> None:
+        """Append the samples of ``block`` (a result of k samples), and the k matching rows
+        of the reference signals."""
+        if self._file is None:
+            self._open()
+        f, k = self._file, block.n_samples
+        if k == 0:
+            return
+        k0 = self.samples
+        for name, dpath, *_ in _FIXED:
+            _extend(f[dpath], getattr(block, name), k0, k)
+        for key in self.shapes["controller"]:
+            _extend(f["controller"][key], block.controller[key], k0, k)
+        for key, a in self.reference.items():
+            _extend(f["reference"][key], a[k0 : k0 + k], k0, k)
+        self.samples = k0 + k
+
+    def finish(self, *, config: str, status: str, message: str, meta: Mapping[str, Any]) -> Path:
+        """Write the root attributes, close the file and rename it to :attr:`path`."""
+        if status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+        if self._file is None:
+            self._open()
+        f = self._file
+        f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, config=config)
+        f.attrs.update(status=status, message=message)
+        f.attrs.update({f"meta_{key}": item for key, item in meta.items()})
+        self.close()
+        if os.path.lexists(self.path):
+            raise FileExistsError(f"{self.path} already exists")
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def close(self) -> None:
+        """Close the file (kept under its temporary name until :meth:`finish`)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def discard(self) -> None:
+        """Close and delete the unfinished file."""
+        try:
+            self.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> ResultWriter:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._tmp.exists() or self._file is not None:
+            self.discard()
+
+
+def _extend(ds: Any, data: np.ndarray, k0: int, k: int) -> None:
+    ds.resize(k0 + k, axis=0)
+    ds[k0 : k0 + k] = data[:k]
