@@ -167,11 +167,13 @@ def warm_up(plant: Plant, dt: float) -> float:
     return time.perf_counter() - t0
 
 
-#: Doubles per sample and joint / per arm / fixed that a run keeps (result datasets with
-#: controller logs of up to 10 values per joint, reference signals, the planned reference
-#: and the controller's reference table), for :func:`check_budget`.
+#: Doubles per sample (per joint, per arm, fixed) of a run's ``result.h5``: the fixed
+#: datasets, controller logs of up to 10 values per joint and the reference signals.
 _FILE_DOUBLES = (3 + 10 + 2, 12 + 6, 1 + 13 + 13 + 6 + 1 + 7)
-_MEMORY_DOUBLES = (2 * (3 + 10) + 3 + 4, 2 * 12, 2 * (1 + 13 + 13 + 6 + 1) + 30)
+#: ... and of its memory: the samples are streamed (one block), but the planned reference
+#: (q, qd, qdd, base, targets), the controller's reference table (4n), the time vector and,
+#: after the run, the result loaded back for metrics and figures grow with the duration.
+_MEMORY_DOUBLES = (3 + 4 + _FILE_DOUBLES[0], _FILE_DOUBLES[1], 24 + 1 + _FILE_DOUBLES[2])
 
 
 def _per_sample(doubles: tuple[int, int, int], n: int, m: int) -> int:

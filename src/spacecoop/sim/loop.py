@@ -130,6 +130,7 @@ def simulate(
     WI = np.zeros((rows, m, 6))
     LOG = np.zeros((rows, law.log_size if law is not None else 0))
     off = 0  # global index of the buffers' first row
+    writing = [0.0]  # wall time spent in the sink [s], not part of the simulation time
     fk_, fp = plant.friction.pack(n)
     amp, dw, dph = plant.disturbance.pack(n)
     alpha, beta = plant.baumgarte
@@ -159,7 +160,7 @@ def simulate(
             k, status = run(done, count, law)
             done += k
             if sink is not None and (done - off == rows or done == n_steps or status != K.OK):
-                _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+                writing[0] += _flush(sink, res, X, W, WI, LOG, log, model, done - off)
                 off = done
             if progress:
                 progress(done / n_steps)
@@ -179,9 +180,9 @@ def simulate(
                 break
             if progress and k0 % max(1, n_steps // 50) == 0:
                 progress(done / n_steps)
-    wall = time.perf_counter() - t_wall
+    wall = time.perf_counter() - t_wall - writing[0]
     if sink is not None and done > off:  # the Python path: streamed once, at the end
-        _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+        writing[0] += _flush(sink, res, X, W, WI, LOG, log, model, done - off)
         off = done
     if sink is not None:
         done_rows = 0
@@ -199,7 +200,12 @@ def simulate(
         cfg.update(config)
     fields: dict[str, Any] = {
         "config": tomli_w.dumps(_clean(cfg)),
-        "meta": {"version": __version__, "wall_time_s": wall, "samples": done},
+        "meta": {
+            "version": __version__,
+            "wall_time_s": wall,
+            "samples": done,
+            **({"write_time_s": writing[0]} if sink is not None else {}),
+        },
         "units": {f"controller/{k}": u for k, (_, _, u) in log.items()},
     }
     if status != K.OK:
@@ -228,10 +234,12 @@ def _fill(res, X, W, WI, LOG, log, model, done) -> None:
         res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
 
 
-def _flush(sink, res, X, W, WI, LOG, log, model, k) -> None:
-    """Hand the first ``k`` rows of the buffers to ``sink`` as one block."""
+def _flush(sink, res, X, W, WI, LOG, log, model, k) -> float:
+    """Hand the first ``k`` rows of the buffers to ``sink`` as one block; the wall time [s]."""
+    t0 = time.perf_counter()
     _fill(res, X[:k], W[:k], WI[:k], LOG[:k], log, model, k)
     sink.append(res.truncated(k))
+    return time.perf_counter() - t0
 
 
 def _clean(d: Any) -> Any:

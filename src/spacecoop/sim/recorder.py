@@ -31,7 +31,7 @@ __all__ = ["CHUNK_SAMPLES", "ResultWriter"]
 #: samples of a (K, 12) dataset are 384 kB uncompressed, within HDF5's recommended 10 kB -
 #: 1 MB and large enough for gzip.
 CHUNK_SAMPLES = 4096
-_GZIP = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+_GZIP = {"compression": "gzip", "compression_opts": 4}  # as SimulationResult.save
 
 
 class ResultWriter:
