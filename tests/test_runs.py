@@ -245,6 +245,10 @@ def test_a_duration_that_cannot_fit_is_refused_with_the_estimate(
     assert err.startswith("spacecoop: error: duration 1e+09 s (1000000000000 samples")
     assert "TB" in err and "free" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+    # reproduce adds up its 27 + 4 runs before starting any
+    assert main(["reproduce", "--out", str(tmp_path / "out"), "--duration", "1e7"]) == 2
+    err = capsys.readouterr().err
+    assert "for result.h5 of 31 runs" in err and not (tmp_path / "out").exists()
 
 
 def test_reproduce_refusal_names_command_line_options(

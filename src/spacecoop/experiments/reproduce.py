@@ -15,8 +15,13 @@
     :func:`~spacecoop.experiments.report.write_report`.
 
 Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
-numba kernels from the on-disk cache) or on a ``dask.distributed`` cluster; they report
-progress through a queue to one rich progress display. A failing run never stops the others.
+numba kernels from the on-disk cache, which the main process fills first) or on a
+``dask.distributed`` cluster; they report progress through a queue to one rich progress
+display. A failing run never stops the others. ``cases`` selects registered cases by glob
+(:func:`select_cases`); ``resume`` keeps the complete run folders of the same case text and
+runs the others. Ctrl-C sets an event that each local worker checks at its next progress
+call (its run then leaves no folder), and :class:`Interrupted` carries what finished and the
+command that resumes.
 """
 
 from __future__ import annotations
@@ -518,8 +523,10 @@ def reproduce(
     if duration is not None:
         for c in case_list:
             duration = c.check_duration(duration)
-    for c in case_list:
-        check_budget(c, duration, out)
+    if case_list:  # the registered runs share one system size: the largest duration bounds
+        longest = max(case_list, key=lambda c: duration or c.run["duration_s"])
+        check_budget(longest, duration, out, runs=len(case_list) + len(sweep_cases),
+                     parallel=min(jobs, len(case_list)))  # fmt: skip
     if os.path.lexists(out) and not resume:
         if not force:
             raise FileExistsError(

@@ -194,18 +194,27 @@ def _available_memory() -> int | None:
         return None
 
 
-def check_budget(case: Case, duration: float | None, out_dir: str | os.PathLike[str]) -> None:
+def check_budget(
+    case: Case,
+    duration: float | None,
+    out_dir: str | os.PathLike[str],
+    *,
+    runs: int = 1,
+    parallel: int = 1,
+) -> None:
     """Refuse a run whose result file would not fit on the disk of ``out_dir``, or whose
     arrays would not fit in the available memory, before anything is planned.
 
     The estimates are upper bounds from the sample count and the system's size (the file
     is compressed, so it is usually smaller); the error gives them with what is free.
+    ``runs`` such runs need ``runs`` times the disk, ``parallel`` of them at once that many
+    times the memory.
     """
     dt = case.run["control_period_s"]
     d = case.run["duration_s"] if duration is None else duration
     K = int(round(d / dt))
     n, m = case.plant_system.n_joints, case.plant_system.n_arms
-    file_bytes = K * _per_sample(_FILE_DOUBLES, n, m)
+    file_bytes = K * _per_sample(_FILE_DOUBLES, n, m) * runs
     probe = Path(out_dir)
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
@@ -213,15 +222,16 @@ def check_budget(case: Case, duration: float | None, out_dir: str | os.PathLike[
     if file_bytes > free:
         raise ValueError(
             f"duration {d:g} s ({K} samples at {dt:g} s) needs up to {_size(file_bytes)} for "
-            f"result.h5 but {probe} has {_size(free)} free; shorten the run (--duration) or "
-            "free space"
+            f"result.h5{'' if runs == 1 else f' of {runs} runs'} but {probe} has "
+            f"{_size(free)} free; shorten the run (--duration) or free space"
         )
-    mem = K * _per_sample(_MEMORY_DOUBLES, n, m)
+    mem = K * _per_sample(_MEMORY_DOUBLES, n, m) * parallel
     avail = _available_memory()
     if avail is not None and mem > avail:
         raise ValueError(
-            f"duration {d:g} s ({K} samples at {dt:g} s) needs about {_size(mem)} of memory "
-            f"but {_size(avail)} is available; shorten the run (--duration)"
+            f"duration {d:g} s ({K} samples at {dt:g} s) needs about {_size(mem)} of memory"
+            f"{'' if parallel == 1 else f' for {parallel} runs at once'} but {_size(avail)} is "
+            "available; shorten the run (--duration)"
         )
 
 
