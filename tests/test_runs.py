@@ -34,7 +34,7 @@ from spacecoop.experiments.reproduce import rebuild_report, select_cases
 from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset
-from spacecoop.sim import SimulationResult
+from spacecoop.sim import SimulationResult, simulate
 from spacecoop.sim.recorder import ResultWriter
 
 SPACECOOP = [sys.executable, "-m", "spacecoop.cli"]
@@ -315,6 +315,26 @@ def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Pa
 
 
 # ---------------------------------------------------------------------------- bounded memory
+
+
+def test_streamed_blocks_equal_the_in_memory_run(tmp_path: Path) -> None:
+    # 50 samples in blocks of 16 (4 appends, the last partial) against one in-memory run
+    case = load_case(pd_case(tmp_path))
+    plant, controller, _, _, kw = case.build()
+    whole = simulate(plant, controller, **kw)
+    with ResultWriter(tmp_path / "r.h5", 12, 2, block=16) as sink:
+        end = simulate(plant, controller, sink=sink, **kw)
+        assert end.n_samples == 0 and sink.samples == 50
+        sink.finish(config=end.config, status=end.status, message="", meta={"x": 1})
+    back = SimulationResult.load(tmp_path / "r.h5")
+    assert back.meta == {"x": 1} and back.config == end.config
+    for name in ("t", "q", "qd", "tau", "target_quaternion", "ee_wrench", "momentum"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(whole, name), err_msg=name)
+    assert back.controller.keys() == whole.controller.keys()
+    for key, value in whole.controller.items():
+        np.testing.assert_array_equal(back.controller[key], value, err_msg=key)
+    assert siblings(tmp_path) == ["pd-hold.toml", "r.h5"]  # no temporary file left
+
 
 PEAK = """
 import sys, tracemalloc
