@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .model.io import load_system
@@ -110,6 +111,55 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from .experiments.viz.viewer import write_view
+
+    page = write_view(args.run_dir, out=args.out, system=args.system, frames=args.frames,
+                      overwrite=args.force)  # fmt: skip
+    print(f"viewer: {page}")
+    if args.screenshot:
+        from .experiments.viz.browser import screenshot_view
+
+        print(f"screenshot: {screenshot_view(page, args.screenshot, overwrite=args.force)}")
+    return 0
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
+
+    from .experiments.viz.animate import write_animation
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), TaskProgressColumn()) as bar:
+        task = bar.add_task("frames", total=1.0)
+        path = write_animation(
+            args.run_dir, out=args.out, fps=args.fps, speed=args.speed, system=args.system,
+            overwrite=args.force, progress=lambda f: bar.update(task, completed=f),
+        )  # fmt: skip
+    print(f"animation: {path}")
+    return 0
+
+
+def _add_viz_commands(sub: Any) -> None:
+    p = sub.add_parser("view", help="write RUN_DIR/view.html, an interactive 3-D viewer of a run")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (holding result.h5)")
+    p.add_argument("--out", help="page to write (default RUN_DIR/view.html)")
+    p.add_argument("--frames", type=int, default=200, help="animation frames over the run")
+    p.add_argument("--system", help="plant preset or system .toml, if the run's cannot be found")
+    p.add_argument("--screenshot", metavar="PNG", help="also save a screenshot (needs chromium)")
+    p.add_argument("--force", action="store_true", help="replace existing files")
+    p.set_defaults(func=_cmd_view)
+    p = sub.add_parser("animate", help="render a run's 3-D scene to a GIF or MP4 (headless)")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (holding result.h5)")
+    p.add_argument(
+        "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default RUN_DIR/animation.gif)"
+    )
+    p.add_argument("--fps", type=int, default=15, help="frames per second of the file")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second")
+    p.add_argument("--system", help="plant preset or system .toml, if the run's cannot be found")
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.set_defaults(func=_cmd_animate)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spacecoop`` command."""
     parser = argparse.ArgumentParser(prog="spacecoop", description=__doc__)
@@ -150,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("report", help="rebuild DIR/report.md from the run folders in DIR")
     p.add_argument("dir", metavar="DIR", help="a folder written by reproduce")
     p.set_defaults(func=_cmd_report)
+    _add_viz_commands(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -13,6 +13,7 @@ File layout (every key shown is allowed; ``#`` marks optional ones)::
     mass = 500.0
     inertia = [[200, 0, 0], [0, 200, 0], [0, 0, 200]]
     com = [0, 0, 0]                     # default zeros
+    box = [1.0, 1.0, 0.6]               # edge lengths drawn by viewers; default from inertia
     [target]                            # whole table optional
     mass = 3.0
     inertia = { xx = 0.1, yy = 0.1, zz = 0.1 }   # xy, xz, yz default 0
@@ -32,7 +33,7 @@ File layout (every key shown is allowed; ``#`` marks optional ones)::
       com = [0, 0, -0.183]
       inertia = { xx = 32252.69, yy = 37556.12, zz = 14566.83, xy = 60.07, xz = -1157.8 }
 
-Lengths (a, d, com, translation) use ``units.length``; angles (alpha, theta, q0, rpy) use
+Lengths (a, d, com, box, translation) use ``units.length``; angles (alpha, theta, q0, rpy) use
 ``units.angle``; inertias use ``units.inertia``. ``rpy = [roll, pitch, yaw]`` means
 ``R = Rz(yaw) Ry(pitch) Rx(roll)``; a transform gives either ``rpy`` or ``rotation``.
 Everything is converted to SI on load. :func:`dumps_system` writes SI units, rotations as
@@ -175,12 +176,13 @@ def _context(where: str, err: ValueError) -> ValueError:
 
 
 def _body(table: Any, cls: type[Base] | type[Target], where: str, units: _Units) -> Any:
-    _keys(table, where, ("mass", "inertia"), ("com",))
+    _keys(table, where, ("mass", "inertia"), ("com", "box"))
     mass = _num(table["mass"], "mass", where)
     inertia = _inertia(table["inertia"], where, units)
     com = units.length(_nums(table.get("com", [0, 0, 0]), (3,), "com", where))
+    box = units.length(_nums(table["box"], (3,), "box", where)) if "box" in table else None
     try:
-        return cls(mass=mass, inertia=inertia, com=com)
+        return cls(mass=mass, inertia=inertia, com=com, box=box)
     except ValidationError as err:
         raise _context(where, err) from err
 
@@ -307,7 +309,10 @@ def _list(arr: np.ndarray) -> Any:
 
 
 def _body_dict(body: Base | Target) -> dict[str, Any]:
-    return {"mass": body.mass, "inertia": _list(body.inertia), "com": _list(body.com)}
+    out = {"mass": body.mass, "inertia": _list(body.inertia), "com": _list(body.com)}
+    if body.box is not None:
+        out["box"] = _list(body.box)
+    return out
 
 
 def _transform_dict(mat: np.ndarray) -> dict[str, Any]:

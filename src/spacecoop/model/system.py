@@ -229,6 +229,11 @@ _BODY_DOC = """{title}
         Inertia tensor about the centre of mass, {frame}-frame axes, kg m^2.
     com : array_like, shape (3,), default zeros
         Centre of mass in the {frame} frame, m.
+    box : array_like, shape (3,), optional
+        Edge lengths (x, y, z) of the box that viewers draw for this body, centred on the
+        centre of mass, {frame}-frame axes, m; all > 0. Display only: the dynamics use mass
+        and inertia. Default None: viewers draw the uniform box of the same mass and
+        principal inertias.
     """
 
 
@@ -237,12 +242,19 @@ class _Body(_Record):
     mass: float
     inertia: np.ndarray
     com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    box: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
         object.__setattr__(self, "mass", _positive(owner, "mass", self.mass))
         object.__setattr__(self, "inertia", _inertia(owner, "inertia", self.inertia))
         object.__setattr__(self, "com", _array(owner, "com", self.com, (3,), "a (3,) vector in m"))
+        if self.box is not None:
+            what = "three positive edge lengths in m"
+            box = _array(owner, "box", self.box, (3,), what)
+            if not np.all(box > 0.0):
+                raise ValidationError(owner, f"box must be {what}; got {_fmt_tuple(box)}")
+            object.__setattr__(self, "box", box)
 
 
 @dataclass(frozen=True, eq=False)
