@@ -64,6 +64,7 @@ def record(case: str, method: str, friction: str, factor: float, **kw) -> RunRec
         rows=rows(case, method, friction, factor),
         wall_time_s=12.5,
         config=f'case = "{case}"\nmethod = "{method}"\n',
+        case_file=f"{name}/case.toml",
         **kw,
     )
 
@@ -223,8 +224,11 @@ def test_report_contents(tmp_path: Path) -> None:
     # figures, configurations, extra section verbatim at the end
     assert "![A_pose_errors](figs/A_pose_errors.png)" in text
     assert "![A-ismc_sign-none_torques](figs/A-ismc_sign-none_torques.png)" in text
-    assert text.count("<details>") >= len(runs)
-    assert '```toml\ncase = "BN"\nmethod = "afismc"\n```' in text
+    assert text.count("<details>") == sum(1 for r in runs if r.figures)
+    assert all(f"- [`{r.name}`]({r.case_file})" in text for r in runs if r.case_file)
+    # configurations are linked, not inlined (the report used to be 90% TOML)
+    assert "- [`BN-afismc-linear`](BN-afismc-linear/case.toml)" in text
+    assert "```toml" not in text
     assert text.rstrip("\n").endswith(extra.rstrip("\n"))
     with pytest.raises(FileExistsError):
         write_report(tmp_path, runs)

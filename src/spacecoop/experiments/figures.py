@@ -25,7 +25,7 @@ from ..sim.result import SimulationResult  # noqa: E402
 from .metrics import fft_amplitude, pose_errors  # noqa: E402
 from .paper import AXES  # noqa: E402
 
-__all__ = ["DPI", "case_figures", "method_label", "run_figures"]
+__all__ = ["DPI", "DWARF_RATIO", "case_figures", "dwarfed", "method_label", "run_figures"]
 
 DPI = 110
 _METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC"}
@@ -34,6 +34,22 @@ _AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 _XYZ_COLORS = ("tab:red", "tab:green", "tab:blue")
 _Builder = Callable[[], Figure]
 _BUCKETS = 500  # decimation buckets per line, about one per horizontal pixel
+#: Overlaid curves are unreadable once one peaks this many times above another (C5's sign
+#: law chatters at +-40 N where the others stay within 1 N); such figures then get one
+#: panel per method or a log-magnitude axis.
+DWARF_RATIO = 10.0
+
+
+def dwarfed(curves: Any, ratio: float = DWARF_RATIO) -> bool:
+    """True if the largest peak |y| of ``curves`` exceeds ``ratio`` times the smallest
+    (curves with no finite sample or a zero peak are ignored)."""
+    peaks = []
+    for c in curves:
+        a = np.abs(np.asarray(c, dtype=np.float64))
+        a = a[np.isfinite(a)]
+        if a.size and a.max() > 0.0:
+            peaks.append(float(a.max()))
+    return len(peaks) >= 2 and max(peaks) > ratio * min(peaks)
 
 
 def method_label(key: str) -> str:
@@ -205,14 +221,21 @@ def run_figures(
 
 
 def _pose_error_figure(results: Mapping[str, SimulationResult], title: str) -> Figure:
+    """Six panels, methods overlaid; |e| on a log axis where one method dwarfs another."""
     fig, axes = plt.subplots(2, 3, figsize=(12.0, 5.6), sharex=True)
-    for i, (key, result) in enumerate(results.items()):
-        e = pose_errors(result)
-        for c, ax in enumerate(axes.flat):
-            _line(ax, result.t, e[:, c], lw=0.8, color=_color(key, i), label=method_label(key))
+    errors = {key: pose_errors(result) for key, result in results.items()}
     for c, ax in enumerate(axes.flat):
-        ax.set(ylabel=f"e_{AXES[c]} ({_AXIS_UNITS[c]})")
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+        log = dwarfed(e[:, c] for e in errors.values())
+        for i, (key, e) in enumerate(errors.items()):
+            y = np.abs(e[:, c]) if log else e[:, c]
+            t = results[key].t
+            _line(ax, t, y, lw=0.8, color=_color(key, i), label=method_label(key))
+        if log:
+            ax.set_yscale("log")
+            ax.set(ylabel=f"|e_{AXES[c]}| ({_AXIS_UNITS[c]}), log")
+        else:
+            ax.set(ylabel=f"e_{AXES[c]} ({_AXIS_UNITS[c]})")
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
         if c >= 3:
             ax.set_xlabel("t (s)")
     axes.flat[0].legend(fontsize=7)
@@ -237,7 +260,10 @@ def case_figures(
     14, 16), ``<case>_internal_force_fft.png`` (log amplitude spectrum of that error, see
     :func:`~spacecoop.experiments.metrics.fft_amplitude`; Figures 9, 12) and
     ``<case>_torques.png`` (arm 1's joint torques, one panel per method). Runs with no
-    samples are left out; figures that need a reference nobody has are skipped.
+    samples are left out; figures that need a reference nobody has are skipped. Where one
+    method's curve peaks more than :data:`DWARF_RATIO` times above another's (:func:`dwarfed`),
+    the internal-force figure gets one row per method and the pose-error panel a log |e| axis,
+    so that every method stays readable.
 
     Parameters
     ----------
@@ -287,18 +313,40 @@ def case_figures(
         )
 
     def force() -> Figure:
+        errors = {k: forced[k][:, 0] - runs[k].internal_force[:, 0] for k in forced}
+        if dwarfed(errors.values()):
+            return force_per_method(errors)
         fig, (ax_f, ax_e) = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True)
         for i, (key, r) in enumerate(runs.items()):
             color = _color(key, i)
             _line(ax_f, r.t, r.internal_force[:, 0], lw=0.8, color=color, label=label(key))
-            if key in forced:
-                _line(ax_e, r.t, forced[key][:, 0] - r.internal_force[:, 0], lw=0.8, color=color)
+            if key in errors:
+                _line(ax_e, r.t, errors[key], lw=0.8, color=color)
         if forced:
             key, ref = next(iter(forced.items()))
             _line(ax_f, runs[key].t, ref[:, 0], "k--", lw=1.0, label="f_Id")
         ax_f.set(ylabel="f_1I,x (N)", title=f"case {case_code}: internal force x of arm 1")
         ax_e.set(ylabel="f_1Id,x - f_1I,x (N)", xlabel="t (s)")
         ax_f.legend(fontsize=7)
+        fig.tight_layout()
+        return fig
+
+    def force_per_method(errors: Mapping[str, NDArray[np.float64]]) -> Figure:
+        """One row per method, each with its own y scale: force (with f_Id) and error."""
+        k = len(runs)
+        fig, axes = plt.subplots(k, 2, figsize=(11.0, 2.2 * k + 0.8), squeeze=False, sharex=True)
+        for row, (i, (key, r)) in zip(axes, enumerate(runs.items()), strict=True):
+            color = _color(key, i)
+            _line(row[0], r.t, r.internal_force[:, 0], lw=0.8, color=color)
+            if key in forced:
+                _line(row[0], r.t, forced[key][:, 0], "k--", lw=1.0)
+                _line(row[1], r.t, errors[key], lw=0.8, color=color)
+            row[0].set(ylabel="f_1I,x (N)", title=f"{label(key)}: f_1I,x (dashed: f_Id)")
+            row[1].set(ylabel="error (N)", title=f"{label(key)}: f_1Id,x - f_1I,x")
+        for ax in axes[-1]:
+            ax.set_xlabel("t (s)")
+        fig.suptitle(f"case {case_code}: internal force x of arm 1, one row per method "
+                     "(scales differ)")  # fmt: skip
         fig.tight_layout()
         return fig
 

@@ -22,7 +22,7 @@ import spacecoop
 
 from .paper import AXES, CITATION, TABLES, paper_value, reported_errors, twin_case
 
-__all__ = ["MARKS", "RunRecord", "write_report"]
+__all__ = ["MARKS", "RunRecord", "report_sections", "write_report"]
 
 #: How runs that did not finish are marked in the report.
 MARKS = {"ok": "", "diverged": "**DIVERGED**", "failed": "**FAILED**"}
@@ -72,6 +72,8 @@ class RunRecord:
         The run configuration (TOML text).
     phi : float or None
         Boundary-layer width Φ of the sat law [rad/s], if it applies.
+    case_file : str or Path or None
+        The run's ``case.toml``, relative to the report folder; the report links it.
     """
 
     name: str
@@ -85,6 +87,7 @@ class RunRecord:
     figures: list[str | Path] = dataclasses.field(default_factory=list)
     config: str = ""
     phi: float | None = None
+    case_file: str | Path | None = None
 
     def values(self, stat: str) -> NDArray[np.float64] | None:
         """Our (x, y, z, rx, ry, rz) for ``stat`` ("mean" signed, or "rms"), or None."""
@@ -322,15 +325,53 @@ def _figures(runs: Sequence[RunRecord], case_figures: Mapping[str, Sequence[Any]
 
 
 def _configs(runs: Sequence[RunRecord]) -> list[str]:
-    out = ["## Run configurations"]
+    out = ["## Run configurations", ""]
+    out.append(
+        "Each run's configuration is its `case.toml` (system paths absolute): "
+        "`spacecoop run <run folder>/case.toml` repeats the run. The fully resolved "
+        "configuration is also stored in the run's `result.h5` (attribute `config`)."
+    )
+    out.append("")
     for r in runs:
-        out += ["", f"<details><summary>{r.name}</summary>", ""]
-        if r.config.strip():
-            fence = "~~~" if "```" in r.config else "```"
-            out += [f"{fence}toml", r.config.rstrip("\n"), fence]
+        if r.case_file is not None:
+            out.append(f"- [`{r.name}`]({Path(r.case_file).as_posix()})")
         else:
-            out.append("(no configuration recorded)")
-        out += ["", "</details>"]
+            out.append(f"- `{r.name}`: no case file recorded")
+    return out
+
+
+def report_sections(
+    runs: Sequence[RunRecord],
+    *,
+    extra_sections: list[str] | None = None,
+    case_figures: Mapping[str, Sequence[str | os.PathLike[str]]] | None = None,
+) -> list[tuple[str, str]]:
+    """The report as (section key, Markdown) pairs, in order: ``"head"``, ``"runs"``,
+    ``"tables"``, ``"n_cases"``, ``"verdicts"``, ``"figures"``, ``"configs"``, then
+    ``"extra"`` for each of ``extra_sections``. Empty sections are left out. The HTML report
+    (:mod:`.viz.html_report`) renders the same sections, with interactive figures."""
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    head = [
+        "# spacecoop: reproduction of Section 4 of Li et al., Sensors 2024", "",
+        f"spacecoop {spacecoop.__version__}, {now}.", "",
+        f"Reproduces the simulations of {CITATION} (doi:10.3390/s24123718): two 6-joint arms "
+        "on a free-floating base carry a common target along the helix of Eq. 50. Metrics "
+        "(Eq. 51) per axis over all samples: e = x_d - x for the position; for the attitude "
+        "the rotation vector (axis times angle, inertial frame) of R_d R^T. Cases: A nominal "
+        "model; B uncertain model, friction and disturbance; C3/C5 case B with 3 / 5 ms "
+        "delay; BN/C3N/C5N as B/C3/C5 with references planned on the nominal model.",
+    ]  # fmt: skip
+    parts = [
+        ("head", head),
+        ("runs", _overview(runs)),
+        ("tables", _paper_tables(runs)),
+        ("n_cases", _n_cases(runs)),
+        ("verdicts", _verdicts(runs)),
+        ("figures", _figures(runs, case_figures or {})),
+        ("configs", _configs(runs)),
+    ]
+    out = [(key, "\n".join(lines)) for key, lines in parts if lines]
+    out += [("extra", s.strip("\n")) for s in extra_sections or []]
     return out
 
 
@@ -367,26 +408,8 @@ def write_report(
     path = out / "report.md"
     if not overwrite and os.path.lexists(path):
         raise FileExistsError(f"{path} already exists; pass overwrite=True to replace it")
-    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    parts = [
-        ["# spacecoop: reproduction of Section 4 of Li et al., Sensors 2024", "",
-         f"spacecoop {spacecoop.__version__}, {now}.", "",
-         f"Reproduces the simulations of {CITATION} (doi:10.3390/s24123718): two 6-joint arms "
-         "on a free-floating base carry a common target along the helix of Eq. 50. Metrics "
-         "(Eq. 51) per axis over all samples: e = x_d - x for the position; for the attitude "
-         "the rotation vector (axis times angle, inertial frame) of R_d R^T. Cases: A nominal "
-         "model; B uncertain model, friction and disturbance; C3/C5 case B with 3 / 5 ms "
-         "delay; BN/C3N/C5N as B/C3/C5 with references planned on the nominal model."],
-        _overview(runs),
-        _paper_tables(runs),
-        _n_cases(runs),
-        _verdicts(runs),
-        _figures(runs, case_figures or {}),
-        _configs(runs),
-    ]  # fmt: skip
-    text = "\n\n".join("\n".join(p) for p in parts if p)
-    if extra_sections:
-        text += "\n\n" + "\n\n".join(s.strip("\n") for s in extra_sections)
+    sections = report_sections(runs, extra_sections=extra_sections, case_figures=case_figures)
+    text = "\n\n".join(md for _, md in sections)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".report.md.{uuid.uuid4().hex}.tmp"
     try:

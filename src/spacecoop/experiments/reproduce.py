@@ -11,8 +11,11 @@
     :func:`~spacecoop.experiments.figures.case_figures` over the methods of each case code.
 ``DIR/metrics.csv``
     Every registered run's two Eq. 51 rows, columns ``case,stat,method,friction,x,...,rz``.
-``DIR/report.md``
-    :func:`~spacecoop.experiments.report.write_report`.
+``DIR/figures/<code>_animation.gif``
+    The 3-D scene of one run per case (:data:`GIF_METHOD`), :mod:`.viz.animate`.
+``DIR/report.md``, ``DIR/report.html``
+    :func:`~spacecoop.experiments.report.write_report` and, the same content with
+    interactive figures, :func:`~spacecoop.experiments.viz.html_report.write_html_report`.
 
 Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
 numba kernels from the on-disk cache) or on a ``dask.distributed`` cluster; they report
@@ -238,12 +241,19 @@ def _method_key(outcome: RunOutcome) -> str:
     return f"{outcome.method}-{outcome.friction}"
 
 
-def _case_figures(main: Sequence[RunOutcome], out: Path, console: Console) -> dict[str, list[Path]]:
+def _case_results(main: Sequence[RunOutcome]) -> dict[str, dict[str, SimulationResult]]:
+    """Per case code, the saved result of each of its runs by method key."""
     by_code: dict[str, dict[str, SimulationResult]] = {}
     for o in main:
         h5 = o.directory / RESULT_FILE
         if h5.is_file():
             by_code.setdefault(o.case, {})[_method_key(o)] = SimulationResult.load(h5)
+    return by_code
+
+
+def _case_figures(
+    by_code: Mapping[str, Mapping[str, SimulationResult]], out: Path, console: Console
+) -> dict[str, list[Path]]:
     written: dict[str, list[Path]] = {}
     for code, results in by_code.items():
         try:
@@ -252,6 +262,40 @@ def _case_figures(main: Sequence[RunOutcome], out: Path, console: Console) -> di
             console.print(f"[red]case {code}: figures failed: {exc!r}")
             continue
         written[code] = [Path(os.path.relpath(p, out)) for p in paths]
+    return written
+
+
+#: Method whose run animates each case in the reports (else the case's first run).
+GIF_METHOD = "afismc"
+#: The reports' GIFs: small, 2.5x real time at 8 frames/s (a 10 s run gives 33 frames), so
+#: that seven of them add seconds, not minutes, to a reproduction.
+GIF_FPS, GIF_SPEED, GIF_SIZE = 8, 2.5, (420, 360)
+
+
+def _case_gifs(
+    by_code: Mapping[str, Mapping[str, SimulationResult]], out: Path, console: Console
+) -> dict[str, Path]:
+    """``figures/<code>_animation.gif`` of each case (paths relative to ``out``)."""
+    from .viz.animate import render_animation
+    from .viz.scene import build_scene
+
+    written: dict[str, Path] = {}
+    for code, results in by_code.items():
+        key = GIF_METHOD if GIF_METHOD in results else next(iter(results))
+        result = results[key]
+        path = out / FIGURE_DIR / f"{code}_animation.gif"
+        try:
+            if result.n_samples == 0:
+                continue
+            duration = float(result.t[-1] - result.t[0])
+            frames = max(2, int(round(duration / GIF_SPEED * GIF_FPS)) + 1)
+            scene = build_scene(result, frames=frames, name=f"case {code}: {key}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            render_animation(scene, path, fps=GIF_FPS, size_px=GIF_SIZE)
+        except Exception as exc:  # a missing animation must not lose the report
+            console.print(f"[red]case {code}: animation failed: {exc!r}")
+            continue
+        written[code] = Path(os.path.relpath(path, out))
     return written
 
 
@@ -279,14 +323,30 @@ def _write_outputs(
     sweep: Sequence[RunOutcome],
     duration: float | None,
     case_figs: Mapping[str, Sequence[Path]],
+    by_code: Mapping[str, Mapping[str, SimulationResult]],
 ) -> Path:
     rows = [row for o in main for row in o.rows]
     metrics.write_metrics_csv(rows, out / "metrics.csv", overwrite=True)
-    extra = [_rms_section(sweep, duration)] if sweep else []
-    return report.write_report(
-        out, [o.record(out) for o in main], overwrite=True, extra_sections=extra,
-        case_figures=case_figs,
-    )  # fmt: skip
+    return _write_reports(out, main, [_rms_section(sweep, duration)] if sweep else [],
+                          case_figs, by_code)  # fmt: skip
+
+
+def _write_reports(
+    out: Path,
+    main: Sequence[RunOutcome],
+    extra: list[str],
+    case_figs: Mapping[str, Sequence[Path]],
+    by_code: Mapping[str, Mapping[str, SimulationResult]],
+) -> Path:
+    """``report.md`` and ``report.html`` (same sections, the latter with interactive figures)."""
+    from .viz.html_report import write_html_report
+
+    records = [o.record(out) for o in main]
+    path = report.write_report(out, records, overwrite=True, extra_sections=extra,
+                               case_figures=case_figs)  # fmt: skip
+    write_html_report(out, records, by_code, extra_sections=extra, case_figures=case_figs,
+                      overwrite=True)  # fmt: skip
+    return path
 
 
 def reproduce(
@@ -370,8 +430,11 @@ def reproduce(
     ordered = [done[j.key] for j in job_list]
     _summary(ordered, total, console)
     main, sweep = ordered[: len(cases)], ordered[len(cases) :]
-    case_figs = _case_figures(main, root, console)
-    path = _write_outputs(root, main, sweep, duration, case_figs)
+    by_code = _case_results(main)
+    case_figs = _case_figures(by_code, root, console)
+    for code, gif in _case_gifs(by_code, root, console).items():
+        case_figs.setdefault(code, []).insert(0, gif)
+    path = _write_outputs(root, main, sweep, duration, case_figs, by_code)
     console.print(f"report: {path}")
     return out
 
@@ -386,8 +449,8 @@ def _figure_order(path: Path) -> tuple[int, str]:
 
 
 def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
-    """Rewrite ``out_dir/report.md`` from the run folders (``result.h5``, ``metrics.csv``)
-    of a previous :func:`reproduce` (or of ``spacecoop run`` into one folder).
+    """Rewrite ``out_dir/report.md`` and ``report.html`` from the run folders (``result.h5``,
+    ``metrics.csv``) of a previous :func:`reproduce` (or of ``spacecoop run`` into one folder).
 
     Case figures already in ``out_dir/figures`` are linked, not redrawn; ``metrics.csv`` of
     the folder is left as it is.
@@ -405,10 +468,8 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
     case_figs: dict[str, list[Path]] = {}
     for code in sorted({o.case for o in main}):
         paths = sorted((out / FIGURE_DIR).glob(f"{code}_*.png"), key=_figure_order)
+        paths = sorted((out / FIGURE_DIR).glob(f"{code}_animation.gif")) + paths
         if paths:
             case_figs[code] = [Path(os.path.relpath(p, out)) for p in paths]
     extra = [_rms_section(sweep, None)] if sweep else []
-    return report.write_report(
-        out, [o.record(out) for o in main], overwrite=True, extra_sections=extra,
-        case_figures=case_figs,
-    )  # fmt: skip
+    return _write_reports(out, main, extra, case_figs, _case_results(main))

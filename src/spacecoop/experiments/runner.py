@@ -101,10 +101,13 @@ class RunOutcome:
         """The report's :class:`~spacecoop.experiments.report.RunRecord`, figure paths relative
         to ``report_dir``."""
         figs: list[str | Path] = [Path(os.path.relpath(p, report_dir)) for p in self.figures]
+        case_file = self.directory / CASE_FILE
+        linked = Path(os.path.relpath(case_file, report_dir)) if case_file.is_file() else None
         return RunRecord(
             name=self.name, case=self.case, method=self.method, friction=self.friction,
             status=self.status, message=self.message, rows=list(self.rows),
             wall_time_s=self.wall_time_s, figures=figs, config=self.config, phi=self.phi,
+            case_file=linked,
         )  # fmt: skip
 
 

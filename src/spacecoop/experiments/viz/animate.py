@@ -53,8 +53,14 @@ def render_animation(
     try:
         ax: Any = fig.add_subplot(projection="3d")
         lo, hi = scene.bounds()
-        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]),
-               xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")  # fmt: skip
+        ax.set(
+            xlim=(lo[0], hi[0]),
+            ylim=(lo[1], hi[1]),
+            zlim=(lo[2], hi[2]),
+            xlabel="x (m)",
+            ylabel="y (m)",
+            zlabel="z (m)",
+        )
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=22, azim=-58)
         if np.isfinite(scene.planned_path).any():
@@ -68,16 +74,17 @@ def render_animation(
             )[0]
             for a in range(scene.arms.shape[1])
         ]
-        base = Poly3DCollection(_faces(scene.base[0]), facecolor="0.6", edgecolor="0.3",
-                                alpha=0.4)  # fmt: skip
+        base = Poly3DCollection(_faces(scene.base[0]), facecolor="0.6", edgecolor="0.3", alpha=0.4)
         ax.add_collection3d(base)
         target = None
         if np.isfinite(scene.target).all():
-            target = Poly3DCollection(_faces(scene.target[0]), facecolor="#bcbd22",
-                                      edgecolor="0.3", alpha=0.5)  # fmt: skip
+            target = Poly3DCollection(
+                _faces(scene.target[0]), facecolor="#bcbd22", edgecolor="0.3", alpha=0.5
+            )
             ax.add_collection3d(target)
-        force = ax.plot([], [], [], color="#e41a1c", lw=1.5,
-                        label=f"force, {scene.force_scale:.3g} m/N")[0]  # fmt: skip
+        force = ax.plot(
+            [], [], [], color="#e41a1c", lw=1.5, label=f"force, {scene.force_scale:.3g} m/N"
+        )[0]
         ax.legend(loc="upper left", fontsize=7)
         stamp = fig.text(0.02, 0.02, "", fontsize=9)
         status = "" if scene.status == "ok" else f" ({scene.status})"
@@ -166,9 +173,11 @@ def write_animation(
     result = SimulationResult.load(h5)
     duration = float(result.t[-1] - result.t[0]) if result.n_samples else 0.0
     frames = max(2, int(round(duration / speed * fps)) + 1)
-    scene = build_scene(result, system=find_system(result, system), frames=frames,
-                        name=_run_name(result, h5))  # fmt: skip
+    scene = build_scene(
+        result, system=find_system(result, system), frames=frames, name=_run_name(result, h5)
+    )
     return write_atomic(
-        path, lambda tmp: render_animation(scene, tmp, fps=fps, size_px=size_px,
-                                           progress=progress), overwrite,
-    )  # fmt: skip
+        path,
+        lambda tmp: render_animation(scene, tmp, fps=fps, size_px=size_px, progress=progress),
+        overwrite,
+    )

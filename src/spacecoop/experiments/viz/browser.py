@@ -20,10 +20,15 @@ __all__ = ["CHROMIUM_ARGS", "chromium_executable", "launch", "screenshot_view", 
 
 #: Software WebGL, no sandbox (root in CI), and no background traffic of the browser itself.
 CHROMIUM_ARGS = (
-    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--no-first-run", "--disable-quic",
-)  # fmt: skip
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--no-sandbox",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+)
 _NAMES = ("chromium", "chromium-browser")
 INSTALL_HINT = "install it with `apt-get install chromium` (Debian/Ubuntu)"
 
@@ -53,8 +58,9 @@ def launch() -> Iterator[Any]:
         raise ValueError("screenshots need Playwright: pip install 'spacecoop[browser]'") from exc
     exe = chromium_executable()
     if exe is None:
-        raise FileNotFoundError(f"no Chromium found (looked for {', '.join(_NAMES)}); "
-                                f"{INSTALL_HINT}")  # fmt: skip
+        raise FileNotFoundError(
+            f"no Chromium found (looked for {', '.join(_NAMES)}); {INSTALL_HINT}"
+        )
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=exe, args=list(CHROMIUM_ARGS), headless=True)
         try:

@@ -196,8 +196,13 @@ class Scene:
 
     def bounds(self) -> tuple[_FloatArray, _FloatArray]:
         """Lower and upper corner (3,) of a cube holding every drawn point, with a margin."""
-        pts = [self.arms.reshape(-1, 3), self.base.reshape(-1, 3), self.target_path,
-               self.planned_path, self.target.reshape(-1, 3)]  # fmt: skip
+        pts = [
+            self.arms.reshape(-1, 3),
+            self.base.reshape(-1, 3),
+            self.target_path,
+            self.planned_path,
+            self.target.reshape(-1, 3),
+        ]
         allp = np.concatenate(pts)
         allp = allp[np.isfinite(allp).all(axis=1)]
         lo, hi = allp.min(axis=0), allp.max(axis=0)
@@ -288,15 +293,27 @@ def build_scene(
     cfg = result.config_dict()
     case = cfg.get("case") if isinstance(cfg.get("case"), dict) else {}
     return Scene(
-        name=name or str((case or {}).get("name", "run")), status=result.status,
-        message=result.message, index=idx, t=result.t[idx], arms=arms, base=base,
-        target=target, ee=ee, force=wrench[idx, :, :3].copy(), moment=wrench[idx, :, 3:].copy(),
-        force_scale=f_scale, moment_scale=n_scale, target_path=result.target_position.copy(),
-        planned_path=np.full((result.n_samples, 3), np.nan) if planned is None
+        name=name or str((case or {}).get("name", "run")),
+        status=result.status,
+        message=result.message,
+        index=idx,
+        t=result.t[idx],
+        arms=arms,
+        base=base,
+        target=target,
+        ee=ee,
+        force=wrench[idx, :, :3].copy(),
+        moment=wrench[idx, :, 3:].copy(),
+        force_scale=f_scale,
+        moment_scale=n_scale,
+        target_path=result.target_position.copy(),
+        planned_path=np.full((result.n_samples, 3), np.nan)
+        if planned is None
         else np.asarray(planned, dtype=np.float64).copy(),
-        sample_t=result.t.copy(), pose_error=pose_errors(result) if has_pose else None,
+        sample_t=result.t.copy(),
+        pose_error=pose_errors(result) if has_pose else None,
         force_error=None if f_Id is None else np.asarray(f_Id) - result.internal_force,
-    )  # fmt: skip
+    )
 
 
 def arrow_segments(

@@ -48,16 +48,25 @@ def _arms(scene: Scene, f: int) -> list[go.Scatter3d]:
             line={"width": 6, "color": _ARM_COLORS[a % 6]},
             marker={"size": 4, "color": "black"},
             legendgroup="arms",
-        )  # fmt: skip
+        )
         for a in range(scene.arms.shape[1])
     ]
 
 
 def _box(corners: np.ndarray, name: str, color: str) -> go.Mesh3d:
     return go.Mesh3d(
-        x=corners[:, 0], y=corners[:, 1], z=corners[:, 2], i=_TRI[:, 0], j=_TRI[:, 1],
-        k=_TRI[:, 2], color=color, opacity=0.45, flatshading=True, name=name, showlegend=True,
-    )  # fmt: skip
+        x=corners[:, 0],
+        y=corners[:, 1],
+        z=corners[:, 2],
+        i=_TRI[:, 0],
+        j=_TRI[:, 1],
+        k=_TRI[:, 2],
+        color=color,
+        opacity=0.45,
+        flatshading=True,
+        name=name,
+        showlegend=True,
+    )
 
 
 def _arrows(scene: Scene, f: int, moment: bool) -> go.Scatter3d:
@@ -67,8 +76,12 @@ def _arrows(scene: Scene, f: int, moment: bool) -> go.Scatter3d:
         pts = np.full((1, 3), np.nan)
     unit = "N m" if moment else "N"
     what = "moment" if moment else "force"
-    return _line3d(pts, mode="lines", name=f"EE {what} ({_num(scale)} m per {unit})",
-                   line={"width": 5, "color": "#ff7f0e" if moment else "#9400d3"})  # fmt: skip
+    return _line3d(
+        pts,
+        mode="lines",
+        name=f"EE {what} ({_num(scale)} m per {unit})",
+        line={"width": 5, "color": "#ff7f0e" if moment else "#9400d3"},
+    )
 
 
 def _num(x: float) -> str:
@@ -96,8 +109,14 @@ def _panels(scene: Scene) -> list[tuple[str, np.ndarray, list[str], str]]:
                 "m",
             )
         )
-        out.append(("target attitude error, rotation vector (x red, y green, z blue)",
-                    scene.pose_error[:, 3:], list(AXES[3:]), "rad"))  # fmt: skip
+        out.append(
+            (
+                "target attitude error, rotation vector (x red, y green, z blue)",
+                scene.pose_error[:, 3:],
+                list(AXES[3:]),
+                "rad",
+            )
+        )
     if scene.force_error is not None:
         m = scene.force_error.shape[1] // 6
         for what, off, unit in (("force", 0, "N"), ("moment", 3, "N m")):
@@ -118,8 +137,15 @@ def _range(y: np.ndarray) -> list[float]:
 
 
 def _cursor(t: float, yr: list[float]) -> go.Scatter:
-    return go.Scatter(x=[t, t], y=yr, mode="lines", line={"color": "black", "width": 1},
-                      showlegend=False, hoverinfo="skip", name="now")  # fmt: skip
+    return go.Scatter(
+        x=[t, t],
+        y=yr,
+        mode="lines",
+        line={"color": "black", "width": 1},
+        showlegend=False,
+        hoverinfo="skip",
+        name="now",
+    )
 
 
 def scene_figure(scene: Scene) -> go.Figure:
@@ -129,9 +155,16 @@ def scene_figure(scene: Scene) -> go.Figure:
     specs: list[list[dict[str, Any] | None]] = [[{"type": "scene", "rowspan": rows}, {}]]
     specs += [[None, {}] for _ in range(rows - 1)]
     titles = [""] + [p[0] for p in panels] if panels else ["", "no reference stored"]
-    fig = make_subplots(rows=rows, cols=2, column_widths=[0.55, 0.45], specs=specs,
-                        subplot_titles=titles, shared_xaxes=True, horizontal_spacing=0.06,
-                        vertical_spacing=0.07)  # fmt: skip
+    fig = make_subplots(
+        rows=rows,
+        cols=2,
+        column_widths=[0.55, 0.45],
+        specs=specs,
+        subplot_titles=titles,
+        shared_xaxes=True,
+        horizontal_spacing=0.06,
+        vertical_spacing=0.07,
+    )
     planned = scene.planned_path
     if np.isfinite(planned).any():
         fig.add_trace(
@@ -144,13 +177,29 @@ def scene_figure(scene: Scene) -> go.Figure:
             1,
             1,
         )
-    fig.add_trace(_line3d(scene.target_path, mode="lines", name="actual target path",
-                          line={"color": "#17becf", "width": 3}), 1, 1)  # fmt: skip
+    fig.add_trace(
+        _line3d(
+            scene.target_path,
+            mode="lines",
+            name="actual target path",
+            line={"color": "#17becf", "width": 3},
+        ),
+        1,
+        1,
+    )
     if scene.status != "ok":
         end = scene.target_path[-1:]
-        fig.add_trace(_line3d(end, mode="markers+text", text=[f"stopped at t = "
-                              f"{scene.sample_t[-1]:.4g} s"], name=f"run {scene.status}",
-                              marker={"size": 8, "color": "red", "symbol": "x"}), 1, 1)  # fmt: skip
+        fig.add_trace(
+            _line3d(
+                end,
+                mode="markers+text",
+                text=[f"stopped at t = {scene.sample_t[-1]:.4g} s"],
+                name=f"run {scene.status}",
+                marker={"size": 8, "color": "red", "symbol": "x"},
+            ),
+            1,
+            1,
+        )
     first = len(fig.data)
     for tr in _dynamic(scene, 0):
         fig.add_trace(tr, 1, 1)
@@ -161,9 +210,19 @@ def scene_figure(scene: Scene) -> go.Figure:
             x, y = _envelope(scene.sample_t, cols[:, c], _BUCKETS)
             color = _XYZ[c % 3]
             dash = "solid" if c < 3 else ("dot" if c < 6 else "dash")
-            fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=nm, legendgroup=f"p{r}",
-                                     line={"width": 1, "color": color, "dash": dash},
-                                     showlegend=False), r, 2)  # fmt: skip
+            fig.add_trace(
+                go.Scatter(
+                    x=x,
+                    y=y,
+                    mode="lines",
+                    name=nm,
+                    legendgroup=f"p{r}",
+                    line={"width": 1, "color": color, "dash": dash},
+                    showlegend=False,
+                ),
+                r,
+                2,
+            )
         yr = _range(cols)
         yranges.append(yr)
         fig.update_yaxes(title_text=unit, range=yr, exponentformat="e", row=r, col=2)
@@ -179,34 +238,66 @@ def scene_figure(scene: Scene) -> go.Figure:
         frames.append(go.Frame(name=str(f), data=data, traces=dynamic + cursors))
     fig.frames = frames
     lo, hi = scene.bounds()
-    axes = {k: {"range": [float(lo[i]), float(hi[i])], "title": f"{k[0]} (m)"}
-            for i, k in enumerate(("xaxis", "yaxis", "zaxis"))}  # fmt: skip
+    axes = {
+        k: {"range": [float(lo[i]), float(hi[i])], "title": f"{k[0]} (m)"}
+        for i, k in enumerate(("xaxis", "yaxis", "zaxis"))
+    }
     fig.update_scenes(aspectmode="cube", camera={"eye": {"x": 1.4, "y": -1.6, "z": 0.9}}, **axes)
-    anim = {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
-            "transition": {"duration": 0}}  # fmt: skip
-    steps = [{"method": "animate", "label": f"{float(t):.3g}", "args": [[str(f)], anim]}
-             for f, t in enumerate(scene.t)]  # fmt: skip
+    anim = {
+        "mode": "immediate",
+        "frame": {"duration": 0, "redraw": True},
+        "transition": {"duration": 0},
+    }
+    steps = [
+        {"method": "animate", "label": f"{float(t):.3g}", "args": [[str(f)], anim]}
+        for f, t in enumerate(scene.t)
+    ]
     play = {**anim, "frame": {"duration": 60, "redraw": True}, "fromcurrent": True}
     status = "" if scene.status == "ok" else f" — {scene.status.upper()}: {scene.message}"
     fig.update_layout(
         title={"text": f"{scene.name}{status}", "x": 0.01, "y": 0.99},
-        height=760, margin={"l": 10, "r": 10, "t": 90, "b": 10}, uirevision="view",
-        legend={"orientation": "h", "x": 0.0, "y": 1.0, "yanchor": "bottom",
-                "font": {"size": 11}},
+        height=760,
+        margin={"l": 10, "r": 10, "t": 90, "b": 10},
+        uirevision="view",
+        legend={"orientation": "h", "x": 0.0, "y": 1.0, "yanchor": "bottom", "font": {"size": 11}},
         # one label per frame would be an unreadable row: hide them, show the current time
-        sliders=[{"active": 0, "steps": steps, "x": 0.02, "len": 0.5, "y": -0.02,
-                  "font": {"color": "rgba(0,0,0,0)"}, "tickcolor": "rgba(0,0,0,0)",
-                  "currentvalue": {"prefix": "t = ", "suffix": " s",
-                                   "font": {"size": 13, "color": "#333"}},
-                  "pad": {"t": 30}}],
-        updatemenus=[{"type": "buttons", "direction": "left", "x": 0.02, "y": -0.02,
-                      "xanchor": "right", "yanchor": "top", "showactive": False,
-                      "buttons": [
-                          {"label": "play", "method": "animate", "args": [None, play]},
-                          {"label": "pause", "method": "animate",
-                           "args": [[None], {**anim, "mode": "immediate"}]},
-                      ]}],
-    )  # fmt: skip
+        sliders=[
+            {
+                "active": 0,
+                "steps": steps,
+                "x": 0.02,
+                "len": 0.5,
+                "y": -0.02,
+                "font": {"color": "rgba(0,0,0,0)"},
+                "tickcolor": "rgba(0,0,0,0)",
+                "currentvalue": {
+                    "prefix": "t = ",
+                    "suffix": " s",
+                    "font": {"size": 13, "color": "#333"},
+                },
+                "pad": {"t": 30},
+            }
+        ],
+        updatemenus=[
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0.02,
+                "y": -0.02,
+                "xanchor": "right",
+                "yanchor": "top",
+                "showactive": False,
+                "buttons": [
+                    {"label": "play", "method": "animate", "args": [None, play]},
+                    {
+                        "label": "pause",
+                        "method": "animate",
+                        "args": [[None], {**anim, "mode": "immediate"}],
+                    },
+                ],
+            }
+        ],
+    )
     return fig
 
 
@@ -243,13 +334,21 @@ def write_view(
     if not overwrite and os.path.lexists(path):
         raise FileExistsError(f"{path} already exists; pass --force (overwrite=True) to replace it")
     result = SimulationResult.load(h5)
-    scene = build_scene(result, system=find_system(result, system), frames=frames,
-                        name=_run_name(result, h5))  # fmt: skip
+    scene = build_scene(
+        result, system=find_system(result, system), frames=frames, name=_run_name(result, h5)
+    )
     fig = scene_figure(scene)
 
     def write(tmp: Path) -> None:
-        fig.write_html(tmp, include_plotlyjs=True, include_mathjax=False, full_html=True,
-                       div_id="view", auto_play=False, config={"responsive": True})  # fmt: skip
+        fig.write_html(
+            tmp,
+            include_plotlyjs=True,
+            include_mathjax=False,
+            full_html=True,
+            div_id="view",
+            auto_play=False,
+            config={"responsive": True},
+        )
 
     return write_atomic(path, write, overwrite)
 
