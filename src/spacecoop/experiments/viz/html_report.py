@@ -15,6 +15,7 @@ import html
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import markdown
 import numpy as np
@@ -62,6 +63,14 @@ def _xy(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x.astype(np.float32), yy.astype(np.float32)
 
 
+def _curve(t: np.ndarray, y: np.ndarray, name: str, color: str, **kw: Any) -> go.Scatter:
+    """A decimated line trace (``kw``: legendgroup, showlegend, dash)."""
+    x, yy = _xy(t, y)
+    dash = kw.pop("dash", None)
+    line = {"width": 1, "color": color, **({"dash": dash} if dash else {})}
+    return go.Scatter(x=x, y=yy, mode="lines", name=name, line=line, **kw)
+
+
 def _pose_figure(code: str, runs: Mapping[str, SimulationResult]) -> go.Figure:
     errors = {k: pose_errors(r) for k, r in runs.items()}
     logs = [dwarfed(e[:, c] for e in errors.values()) for c in range(6)]
@@ -75,20 +84,9 @@ def _pose_figure(code: str, runs: Mapping[str, SimulationResult]) -> go.Figure:
             y = np.abs(e[:, c]) if logs[c] else e[:, c]
             if logs[c]:  # zeros cannot be drawn on a log axis
                 y = np.where(y > 0, y, np.nan)
-            x, yy = _xy(runs[key].t, y)
-            fig.add_trace(
-                go.Scatter(
-                    x=x,
-                    y=yy,
-                    mode="lines",
-                    name=method_label(key),
-                    legendgroup=key,
-                    showlegend=c == 0,
-                    line={"width": 1, "color": _color(key, i)},
-                ),
-                row=c // 3 + 1,
-                col=c % 3 + 1,
-            )
+            trace = _curve(runs[key].t, y, method_label(key), _color(key, i),
+                           legendgroup=key, showlegend=c == 0)  # fmt: skip
+            fig.add_trace(trace, row=c // 3 + 1, col=c % 3 + 1)
     for c, log in enumerate(logs):
         fig.update_yaxes(
             type="log" if log else "linear", exponentformat="e", row=c // 3 + 1, col=c % 3 + 1
@@ -125,46 +123,14 @@ def _force_figure(code: str, runs: Mapping[str, SimulationResult]) -> go.Figure:
         color = _color(key, i)
         cell_f = (i + 1, 1) if split else (1, 1)
         cell_e = (i + 1, 2) if split else (2, 1)
-        x, y = _xy(r.t, r.internal_force[:, 0])
-        fig.add_trace(
-            go.Scatter(
-                x=x,
-                y=y,
-                mode="lines",
-                name=method_label(key),
-                legendgroup=key,
-                line={"width": 1, "color": color},
-            ),
-            *cell_f,
-        )
+        name = method_label(key)
+        fig.add_trace(_curve(r.t, r.internal_force[:, 0], name, color, legendgroup=key), *cell_f)
         if key in errors:
-            x, y = _xy(r.t, errors[key])
-            fig.add_trace(
-                go.Scatter(
-                    x=x,
-                    y=y,
-                    mode="lines",
-                    name=method_label(key),
-                    legendgroup=key,
-                    showlegend=False,
-                    line={"width": 1, "color": color},
-                ),
-                *cell_e,
-            )
+            trace = _curve(r.t, errors[key], name, color, legendgroup=key, showlegend=False)
+            fig.add_trace(trace, *cell_e)
     if refs:
         key = next(iter(refs))
-        x, y = _xy(runs[key].t, refs[key])
-        fig.add_trace(
-            go.Scatter(
-                x=x,
-                y=y,
-                mode="lines",
-                name="f_Id",
-                line={"width": 1, "color": "black", "dash": "dash"},
-            ),
-            1,
-            1,
-        )
+        fig.add_trace(_curve(runs[key].t, refs[key], "f_Id", "black", dash="dash"), 1, 1)
     what = "one row per method (scales differ)" if split else "methods overlaid"
     fig.update_layout(
         title=f"case {code}: internal force x of arm 1, {what}", height=max(420, 190 * rows)
@@ -185,20 +151,10 @@ def _torque_figure(code: str, runs: Mapping[str, SimulationResult]) -> go.Figure
         r = runs[key]
         per_arm = r.n_joints // max(r.n_arms, 1)
         for j in range(per_arm):
-            x, y = _xy(r.t, r.tau[:, j])
-            fig.add_trace(
-                go.Scatter(
-                    x=x,
-                    y=y,
-                    mode="lines",
-                    name=f"joint {j + 1}",
-                    legendgroup=f"j{j}",
-                    showlegend=row == 1,
-                    line={"width": 1, "color": _OTHER[j % 5] if j < 5 else "#17becf"},
-                ),
-                row,
-                1,
-            )
+            color = _OTHER[j] if j < len(_OTHER) else "#17becf"
+            trace = _curve(r.t, r.tau[:, j], f"joint {j + 1}", color, legendgroup=f"j{j}",
+                           showlegend=row == 1)  # fmt: skip
+            fig.add_trace(trace, row, 1)
     fig.update_layout(
         title=f"case {code}: joint torques of arm 1, one panel per method",
         height=max(360, 170 * len(keys)),
@@ -214,16 +170,8 @@ def _fft_figure(code: str, runs: Mapping[str, SimulationResult]) -> go.Figure | 
         err = r.reference["internal_force"][:, 0] - r.internal_force[:, 0]
         freq, amp = fft_amplitude(err, float(np.median(np.diff(r.t))))
         # DC left out: it is the mean error, not chattering; log axis needs amp > 0
-        x, y = _xy(freq[1:], np.where(amp[1:] > 0, amp[1:], np.nan))
-        fig.add_trace(
-            go.Scatter(
-                x=x,
-                y=y,
-                mode="lines",
-                name=method_label(key),
-                line={"width": 1, "color": _color(key, i)},
-            )
-        )
+        amp = np.where(amp[1:] > 0, amp[1:], np.nan)
+        fig.add_trace(_curve(freq[1:], amp, method_label(key), _color(key, i)))
     if not fig.data:
         return None
     fig.update_yaxes(type="log", title_text="amplitude (N)", exponentformat="e")
