@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--scheduler", metavar="ADDR", help="dask scheduler address (--executor dask)")
     p.set_defaults(func=_cmd_reproduce)
-    p = sub.add_parser("report", help="rebuild DIR/report.md from the run folders in DIR")
+    p = sub.add_parser("report", help="rebuild DIR/report.md and report.html from its run folders")
     p.add_argument("dir", metavar="DIR", help="a folder written by reproduce")
     p.set_defaults(func=_cmd_report)
     _add_viz_commands(sub)

@@ -267,8 +267,8 @@ def _case_figures(
 
 #: Method whose run animates each case in the reports (else the case's first run).
 GIF_METHOD = "afismc"
-#: The reports' GIFs: small, 2.5x real time at 8 frames/s (a 10 s run gives 33 frames), so
-#: that seven of them add seconds, not minutes, to a reproduction.
+#: The reports' GIFs: small, without axes, 2.5x real time at 8 frames/s (a 10 s run gives 33
+#: frames), so that seven of them add seconds, not minutes, to a reproduction.
 GIF_FPS, GIF_SPEED, GIF_SIZE = 8, 2.5, (420, 360)
 
 
@@ -291,7 +291,7 @@ def _case_gifs(
             frames = max(2, int(round(duration / GIF_SPEED * GIF_FPS)) + 1)
             scene = build_scene(result, frames=frames, name=f"case {code}: {key}")
             path.parent.mkdir(parents=True, exist_ok=True)
-            render_animation(scene, path, fps=GIF_FPS, size_px=GIF_SIZE)
+            render_animation(scene, path, fps=GIF_FPS, size_px=GIF_SIZE, axes=False)
         except Exception as exc:  # a missing animation must not lose the report
             console.print(f"[red]case {code}: animation failed: {exc!r}")
             continue

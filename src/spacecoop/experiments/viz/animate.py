@@ -45,9 +45,13 @@ def render_animation(
     *,
     fps: int,
     size_px: tuple[int, int] = (640, 540),
+    axes: bool = True,
     progress: Callable[[float], None] | None = None,
 ) -> None:
-    """Draw every frame of ``scene`` into ``path`` (.gif or .mp4) at ``fps`` frames per s."""
+    """Draw every frame of ``scene`` into ``path`` (.gif or .mp4) at ``fps`` frames per s.
+
+    ``axes=False`` leaves out the axes, ticks and grid: for thumbnails, where their labels
+    are unreadable anyway and their text is over half of matplotlib's drawing time."""
     dpi = 80
     fig = plt.figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
     try:
@@ -62,6 +66,10 @@ def render_animation(
             zlabel="z (m)",
         )
         ax.set_box_aspect((1, 1, 1))
+        if axes:
+            ax.locator_params(nbins=5)
+        else:
+            ax.set_axis_off()
         ax.view_init(elev=22, azim=-58)
         if np.isfinite(scene.planned_path).any():
             p = scene.planned_path
@@ -83,7 +91,7 @@ def render_animation(
             )
             ax.add_collection3d(target)
         force = ax.plot(
-            [], [], [], color="#e41a1c", lw=1.5, label=f"force, {scene.force_scale:.3g} m/N"
+            [], [], [], color="#9400d3", lw=1.5, label=f"force, {scene.force_scale:.3g} m/N"
         )[0]
         ax.legend(loc="upper left", fontsize=7)
         stamp = fig.text(0.02, 0.02, "", fontsize=9)

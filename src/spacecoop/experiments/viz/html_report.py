@@ -37,7 +37,7 @@ HTML_REPORT = "report.html"
 _COLORS = {"ismc_sign": "#1f77b4", "ismc_sat": "#ff7f0e", "afismc": "#2ca02c"}
 _OTHER = ("#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 _UNITS = ("m", "m", "m", "rad", "rad", "rad")
-_BUCKETS = 400  # min/max buckets per curve: ~one per pixel of a panel, keeps the page small
+_BUCKETS = 300  # min/max buckets per curve: ~one per pixel of a panel, keeps the page small
 _STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 1em auto; padding: 0 1em;
        color: #222; line-height: 1.4; }
@@ -58,8 +58,12 @@ def _color(key: str, index: int) -> str:
 
 
 def _xy(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Min/max decimated curve as float32: plotly ships it as a compact typed array."""
-    x, yy = _envelope(t, y, _BUCKETS)
+    """Min/max decimated curve as float32: plotly ships it as a compact typed array.
+
+    Non-finite samples (a log axis's zeros) are dropped first: the envelope would otherwise
+    keep every sample."""
+    ok = np.isfinite(y)
+    x, yy = _envelope(t[ok], y[ok], _BUCKETS)
     return x.astype(np.float32), yy.astype(np.float32)
 
 

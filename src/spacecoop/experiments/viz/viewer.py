@@ -21,7 +21,7 @@ from plotly.subplots import make_subplots
 from ...sim.result import SimulationResult
 from ..figures import _envelope
 from ..paper import AXES
-from ._files import write_atomic
+from ._files import check_free, write_atomic
 from .scene import DEFAULT_FRAMES, Scene, arrow_segments, build_scene, find_system
 
 __all__ = ["VIEW_FILE", "scene_figure", "write_view"]
@@ -331,8 +331,7 @@ def write_view(
     """
     h5 = _result_file(run_dir)
     path = Path(out) if out is not None else h5.parent / VIEW_FILE
-    if not overwrite and os.path.lexists(path):
-        raise FileExistsError(f"{path} already exists; pass --force (overwrite=True) to replace it")
+    check_free(path, overwrite)
     result = SimulationResult.load(h5)
     scene = build_scene(
         result, system=find_system(result, system), frames=frames, name=_run_name(result, h5)
