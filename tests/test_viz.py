@@ -209,3 +209,26 @@ def test_scene_of_every_registered_case(name: str) -> None:
     assert np.isfinite(scene.arms).all() and np.isfinite(scene.base).all()
     fig = scene_figure(scene)
     assert len(fig.frames) == scene.n_frames
+
+
+def test_dwarfed_methods_get_their_own_panels(tmp_path: Path) -> None:
+    from test_report import K, fake_result
+
+    from spacecoop.experiments.figures import case_figures
+    from spacecoop.experiments.viz.html_report import case_plots
+
+    # the sign law chatters at +-40 N, AFISMC at +-0.1 N: overlaid, AFISMC would be a flat line
+    results = {"ismc_sign": fake_result(0, 40.0), "afismc": fake_result(1, 0.1)}
+    pose, force, fft, torques = case_plots("C5", results)
+    assert "one row per method" in force.layout.title.text
+    assert {t.xaxis for t in force.data} >= {"x", "x2", "x3", "x4"}  # 2 methods x 2 panels
+    for fig in (pose, force, fft, torques):
+        assert all(len(t.x) <= 2 * 300 < K for t in fig.data), fig.layout.title.text
+    similar = {"ismc_sign": fake_result(0, 0.2), "afismc": fake_result(1, 0.1)}
+    assert "methods overlaid" in case_plots("B", similar)[1].layout.title.text
+    # the PNG of the case splits the same way: one row per method is the wider figure
+    (split,) = [p for p in case_figures(results, tmp_path, case_code="C5") if "force.png" in p.name]
+    (overlaid,) = [p for p in case_figures(similar, tmp_path, case_code="B")
+                   if "force.png" in p.name]  # fmt: skip
+    with Image.open(split) as a, Image.open(overlaid) as b:
+        assert a.size[0] > b.size[0]
