@@ -5,6 +5,9 @@ Numba's on-disk cache checks only the source file of the function it caches: a c
 changed. So the cache lives in a folder named after a hash of the whole package's sources
 (``<cache>/spacecoop/numba-<hash>``, under ``$NUMBA_CACHE_DIR`` if set, else
 ``$XDG_CACHE_HOME`` or ``~/.cache``): any source change starts a fresh, consistent cache.
+The experiments layer and the command line are left out of the hash: data flows one way
+(``model -> dynamics -> sim <- control``, experiments on top), so no kernel can call into
+them, and editing a study or report module does not cost every worker a full recompile.
 """
 
 import hashlib
@@ -15,11 +18,16 @@ from typing import Any
 import numba
 from numba import njit
 
+#: Top-level parts of the package that hold no kernel and that no kernel imports.
+_UNHASHED = ("experiments", "cli.py")
+
 
 def _source_hash() -> str:
     root = Path(__file__).resolve().parent
     h = hashlib.sha1()
     for path in sorted(root.rglob("*.py")):
+        if path.relative_to(root).parts[0] in _UNHASHED:
+            continue
         h.update(path.relative_to(root).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]

@@ -39,7 +39,7 @@ from ..control.registry import build_controller
 from ..model.presets import preset_names
 from ..model.system import System
 from ..planning import JointReference, initial_state, plan_joint_reference
-from ..sim.forces import SinusoidalDisturbance
+from ..sim.forces import Friction, SinusoidalDisturbance
 from ..sim.plant import Plant
 from ._case_schema import _SCHEMA as _SCHEMA  # re-exported: the tests read the schema
 from ._case_schema import DISTURBANCES as DISTURBANCES
@@ -194,12 +194,36 @@ class Case:
             data["name"] = name
         return _parse(data, str(self.source))
 
+    def friction_model(self) -> Friction:
+        """``plant.friction`` with the paper's constants (Eq. 52)."""
+        return FRICTIONS[self.plant["friction"]]()
+
+    def disturbance_model(self) -> SinusoidalDisturbance:
+        """``plant.disturbance`` (Eq. 53, or none)."""
+        return _disturbance(self.plant["disturbance"], self.plant_system.n_arms)
+
+    def nominal_plant(self) -> Plant:
+        """The plant of the ``[plant]`` table: system, friction (Eq. 52), disturbance (Eq. 53)."""
+        return Plant(self.plant_system, friction=self.friction_model(),
+                     disturbance=self.disturbance_model())  # fmt: skip
+
+    def planning_system(self, plant_system: System | None = None) -> System:
+        """The system the references are planned on (``reference.plan_on``): the controller's
+        model, or the plant's (``plant_system`` if given, e.g. a perturbed one)."""
+        if self.reference["plan_on"] == "plant":
+            return self.plant_system if plant_system is None else plant_system
+        return self.controller_system
+
     def check_duration(self, duration: Any) -> float:
         """``duration`` [s] as a float if this case can run for it (ValueError otherwise)."""
         return _duration(duration, self.run["control_period_s"], "duration", "")
 
     def build(
-        self, duration: float | None = None
+        self,
+        duration: float | None = None,
+        *,
+        plant: Plant | None = None,
+        reference: JointReference | None = None,
     ) -> tuple[Plant, Controller, JointReference, np.ndarray, dict[str, Any]]:
         """Everything :func:`~spacecoop.sim.simulate` needs for this run.
 
@@ -207,6 +231,12 @@ class Case:
         ----------
         duration : float, optional
             Override ``run.duration_s`` [s] (a whole number of control periods, at least 3).
+        plant : Plant, optional
+            Simulate this plant instead of the case's (a Monte Carlo sample of it); it must
+            have the case system's joints and arms.
+        reference : JointReference, optional
+            Use this reference (planned elsewhere, e.g. once for a whole study) instead of
+            planning one; it must have the run's samples at the control period.
 
         Returns
         -------
@@ -227,13 +257,19 @@ class Case:
         if duration is not None:
             run["duration_s"] = self.check_duration(duration)
         n_samples = int(round(run["duration_s"] / dt))
-        plant = Plant(
-            self.plant_system,
-            friction=FRICTIONS[self.plant["friction"]](),
-            disturbance=_disturbance(self.plant["disturbance"], self.plant_system.n_arms),
-        )
-        on = self.plant_system if self.reference["plan_on"] == "plant" else self.controller_system
-        reference = planned_reference(on, n_samples, dt, self.reference["trajectory"])
+        if plant is None:
+            plant = self.nominal_plant()
+        elif (plant.system.n_joints, plant.system.n_arms) != (
+            self.plant_system.n_joints, self.plant_system.n_arms
+        ):  # fmt: skip
+            raise ValueError(f"{self.source}: the plant given has {plant.system.n_joints} joints "
+                             f"on {plant.system.n_arms} arms, unlike plant.system")  # fmt: skip
+        if reference is None:
+            reference = planned_reference(self.planning_system(plant.system), n_samples, dt,
+                                          self.reference["trajectory"])  # fmt: skip
+        elif reference.q.shape[0] != n_samples:
+            raise ValueError(f"{self.source}: the reference given has {reference.q.shape[0]} "
+                             f"samples; the run needs {n_samples}")  # fmt: skip
         spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)

@@ -1,0 +1,268 @@
+"""Schema of the study files: keys, defaults and validation (private to ``study``).
+
+A study file is TOML (see :mod:`spacecoop.experiments.study` for the whole format)::
+
+    name, description [""], seed [0], duration_s [each case's run.duration_s]
+    [methods]      label = case (registered name or .toml path relative to the study file)
+    [set]          dotted case key = value, applied to every method's case
+    [grid]         dotted case key = [values]  |  axis = {values = [...], keys = {label = [...]}}
+    [monte_carlo]  samples, and one table per perturbed quantity (see MC_PARAMETERS)
+    [report]       heatmap = [axis, axis], metric ["rms_position"]
+
+A study has a grid or a Monte Carlo table, not both (neither: one run per method).
+Every error names the file, the key, the expected form and the value given.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, cast
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+_TOP = {
+    "name",
+    "description",
+    "seed",
+    "duration_s",
+    "methods",
+    "set",
+    "grid",
+    "monte_carlo",
+    "report",
+}
+_REPORT = {"heatmap", "metric"}
+
+#: Monte Carlo quantities: allowed modes (the first is the default) and what they perturb.
+#: Relative spreads scale the nominal value by ``1 + e``; absolute ones add ``e``.
+MC_PARAMETERS: dict[str, tuple[tuple[str, ...], str]] = {
+    "mass": (("relative", "absolute"), "every link mass of the plant [kg]"),
+    "com": (("absolute", "relative"), "every component of every link's CoM offset [m]"),
+    "inertia": (("relative",), "the principal moments of every link inertia"),
+    "friction": (("relative",), "the friction constants of every joint (Eq. 52)"),
+    "disturbance_amplitude": (("relative", "absolute"), "the Eq. 53 amplitude of every joint"),
+    "disturbance_phase": (("absolute",), "the phase of every Eq. 53 sinusoid [rad]"),
+    "grasp_offset": (("absolute",), "every component of every grasp point (plant ee) [m]"),
+    "joint_rate_error": (("absolute",), "the initial rate of every joint [rad/s]"),
+}
+DISTRIBUTIONS = ("uniform", "normal")
+#: Truncation of normal draws, in standard deviations: keeps relative factors positive.
+NORMAL_TRUNCATION = 3.0
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One Monte Carlo quantity: ``uniform(-spread, spread)`` or ``normal(0, spread)``
+    truncated at :data:`NORMAL_TRUNCATION` standard deviations, relative or absolute."""
+
+    name: str
+    spread: float
+    mode: str
+    distribution: str
+
+    @property
+    def bound(self) -> float:
+        """Largest absolute draw."""
+        return self.spread * (NORMAL_TRUNCATION if self.distribution == "normal" else 1.0)
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One grid axis: ``name`` (column of the results), its values, and the case keys it sets
+    per method label (the same keys for all methods for a plain dotted-key axis)."""
+
+    name: str
+    values: tuple[Any, ...]
+    keys: Mapping[str, tuple[str, ...]]
+
+
+def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
+    return ValueError(f"{src}: {key} must be {expected}; got {value!r}")
+
+
+def _real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _int(src: str, key: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise _bad(src, key, f"a whole number >= {low}", value)
+    return int(value)
+
+
+def _unknown(src: str, data: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    extra = sorted(set(data) - allowed)
+    if extra:
+        key = f"{where}.{extra[0]}" if where else extra[0]
+        raise ValueError(f"{src}: unknown key {key!r}; allowed keys: {', '.join(sorted(allowed))}")
+
+
+def _table(src: str, key: str, value: Any) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise _bad(src, key, "a table", value)
+    return value
+
+
+def _dotted(src: str, key: str, value: Any) -> str:
+    if not isinstance(value, str) or not all(value.split(".")) or "." not in value:
+        raise _bad(src, key, "a dotted case key such as 'controller.gains.Phi'", value)
+    return value
+
+
+def _values(src: str, key: str, value: Any) -> tuple[Any, ...]:
+    if not isinstance(value, list) or not value:
+        raise _bad(src, key, "a non-empty list of values", value)
+    if all(_real(v) for v in value):
+        kinds = {type(v) for v in value}
+        return tuple(value) if kinds == {int} else tuple(float(v) for v in value)
+    if all(isinstance(v, str) for v in value):
+        return tuple(value)
+    raise _bad(src, key, "a list of finite numbers or a list of strings", value)
+
+
+def _grid(src: str, data: Mapping[str, Any], labels: tuple[str, ...]) -> tuple[GridAxis, ...]:
+    axes = []
+    for name, spec in data.items():
+        key = f"grid.{name}"
+        if isinstance(spec, Mapping):
+            _unknown(src, spec, {"values", "keys"}, key)
+            if "values" not in spec or "keys" not in spec:
+                raise ValueError(f"{src}: {key} needs 'values' and 'keys' (a table label = [keys])")
+            values = _values(src, f"{key}.values", spec["values"])
+            keys = _table(src, f"{key}.keys", spec["keys"])
+            missing = [lab for lab in labels if lab not in keys]
+            extra = [lab for lab in keys if lab not in labels]
+            if missing or extra:
+                raise _bad(
+                    src,
+                    f"{key}.keys",
+                    f"a table with one entry per method ({', '.join(labels)})",
+                    dict(keys),
+                )
+            per: dict[str, tuple[str, ...]] = {}
+            for lab, ks in keys.items():
+                if isinstance(ks, str):
+                    ks = [ks]
+                if not isinstance(ks, list) or not ks:
+                    raise _bad(src, f"{key}.keys.{lab}", "a dotted case key or a list of them", ks)
+                per[lab] = tuple(_dotted(src, f"{key}.keys.{lab}", k) for k in ks)
+            axes.append(GridAxis(str(name), values, per))
+        else:
+            dotted = _dotted(src, f"grid key {name!r}", name)
+            values = _values(src, f"grid.{name!r}", spec)
+            axes.append(GridAxis(dotted, values, {lab: (dotted,) for lab in labels}))
+    if not axes:
+        raise ValueError(f"{src}: [grid] must name at least one axis")
+    return tuple(axes)
+
+
+def _perturbation(src: str, name: str, spec: Any) -> Perturbation:
+    key = f"monte_carlo.{name}"
+    modes, _ = MC_PARAMETERS[name]
+    if _real(spec):
+        spec = {"spread": spec}
+    spec = _table(src, key, spec)
+    _unknown(src, spec, {"spread", "mode", "distribution"}, key)
+    if "spread" not in spec:
+        raise ValueError(f"{src}: missing required key '{key}.spread'")
+    spread = spec["spread"]
+    if not _real(spread) or float(spread) <= 0:
+        raise _bad(src, f"{key}.spread", "a positive number", spread)
+    mode = spec.get("mode", modes[0])
+    if mode not in modes:
+        raise _bad(src, f"{key}.mode", f"one of {', '.join(map(repr, modes))}", mode)
+    dist = spec.get("distribution", "uniform")
+    if dist not in DISTRIBUTIONS:
+        raise _bad(
+            src, f"{key}.distribution", f"one of {', '.join(map(repr, DISTRIBUTIONS))}", dist
+        )
+    p = Perturbation(name, float(spread), str(mode), str(dist))
+    # relative factors 1 + e must stay positive (masses, inertias, friction, amplitudes)
+    if p.mode == "relative" and name != "com" and p.bound >= 1.0:
+        raise _bad(
+            src,
+            f"{key}.spread",
+            "below 1 for a relative spread (below "
+            f"{1 / NORMAL_TRUNCATION:.3g} for a normal one: draws are truncated at "
+            f"{NORMAL_TRUNCATION:g} sigma) so that the quantity stays positive",
+            spread,
+        )
+    return p
+
+
+def _monte_carlo(src: str, data: Mapping[str, Any]) -> tuple[int, tuple[Perturbation, ...]]:
+    _unknown(src, data, {"samples", *MC_PARAMETERS}, "monte_carlo")
+    if "samples" not in data:
+        raise ValueError(f"{src}: missing required key 'monte_carlo.samples'")
+    samples = _int(src, "monte_carlo.samples", data["samples"], 1)
+    params = tuple(_perturbation(src, n, data[n]) for n in MC_PARAMETERS if n in data)
+    if not params:
+        raise ValueError(
+            f"{src}: [monte_carlo] perturbs nothing; give at least one of "
+            f"{', '.join(MC_PARAMETERS)}"
+        )
+    return samples, params
+
+
+def parse_study(data: Mapping[str, Any], src: str) -> dict[str, Any]:
+    """Validated fields of a study file (cases not loaded yet: ``methods`` maps labels to the
+    names or paths as written)."""
+    _unknown(src, data, _TOP, "")
+    if "name" not in data:
+        raise ValueError(f"{src}: missing required key 'name'")
+    name = data["name"]
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise _bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _bad(src, "description", "a string", description)
+    seed = _int(src, "seed", data.get("seed", 0), 0)
+    duration = data.get("duration_s")
+    if duration is not None and (not _real(duration) or float(duration) <= 0):
+        raise _bad(src, "duration_s", "a positive number of seconds", duration)
+    if "methods" not in data:
+        raise ValueError(f"{src}: missing required key 'methods' (a table label = case)")
+    methods = _table(src, "methods", data["methods"])
+    if not methods:
+        raise _bad(src, "methods", "a non-empty table label = case name or path", {})
+    for label, case in methods.items():
+        if not _NAME.fullmatch(label):
+            raise _bad(
+                src, f"methods.{label}", "labelled with a name of letters, digits, _ . + -", label
+            )
+        if not isinstance(case, str) or not case:
+            raise _bad(src, f"methods.{label}", "a registered case name or a case .toml path", case)
+    labels = tuple(methods)
+    fixed = dict(_table(src, "set", data.get("set", {})))
+    for key in fixed:
+        _dotted(src, f"set key {key!r}", key)
+    if "grid" in data and "monte_carlo" in data:
+        raise ValueError(f"{src}: a study has either [grid] or [monte_carlo], not both")
+    grid = _grid(src, _table(src, "grid", data["grid"]), labels) if "grid" in data else ()
+    samples, params = 0, cast(tuple[Perturbation, ...], ())
+    if "monte_carlo" in data:
+        samples, params = _monte_carlo(src, _table(src, "monte_carlo", data["monte_carlo"]))
+    report = dict(_table(src, "report", data.get("report", {})))
+    _unknown(src, report, _REPORT, "report")
+    axis_names = [a.name for a in grid]
+    heat = report.get("heatmap")
+    if heat is not None and (
+        not isinstance(heat, list) or len(heat) != 2 or any(h not in axis_names for h in heat)
+    ):
+        raise _bad(src, "report.heatmap", f"two grid axes out of {axis_names}", heat)
+    return {
+        "name": name,
+        "description": description,
+        "seed": seed,
+        "duration": None if duration is None else float(duration),
+        "methods": dict(methods),
+        "fixed": fixed,
+        "grid": grid,
+        "samples": samples,
+        "perturbations": params,
+        "heatmap": None if heat is None else tuple(heat),
+        "metric": str(report.get("metric", "rms_position")),
+    }
