@@ -110,6 +110,39 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_studies(args: argparse.Namespace) -> int:
+    from .experiments.study import load_study, study_names
+
+    names = study_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:<{width}}  {load_study(name).description}")
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .experiments.study import load_study
+    from .experiments.study_run import run_study
+
+    study = load_study(args.spec)
+    outcome = run_study(
+        study,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        keep_results=args.keep_results,
+        resume=args.resume,
+    )
+    return 130 if outcome.interrupted else 0
+
+
+def _cmd_study_report(args: argparse.Namespace) -> int:
+    from .experiments.study_report import write_study_report
+
+    print(f"report: {write_study_report(args.dir)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spacecoop`` command."""
     parser = argparse.ArgumentParser(prog="spacecoop", description=__doc__)
@@ -150,6 +183,20 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("report", help="rebuild DIR/report.md from the run folders in DIR")
     p.add_argument("dir", metavar="DIR", help="a folder written by reproduce")
     p.set_defaults(func=_cmd_report)
+    sub.add_parser("studies", help="list the registered studies").set_defaults(func=_cmd_studies)
+    p = sub.add_parser("study", help="run a study (grid or Monte Carlo) on Dask into DIR")
+    p.add_argument("spec", metavar="STUDY_OR_TOML", help="registered study name or a study .toml")
+    p.add_argument("--out", required=True, metavar="DIR", help="study folder (new or empty)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running dask scheduler")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--keep-results", action="store_true", help="also write every run's result.h5")
+    p.add_argument(
+        "--resume", action="store_true", help="finish a study in DIR: run only missing rows"
+    )
+    p.set_defaults(func=_cmd_study)
+    p = sub.add_parser("study-report", help="write DIR/study.md and figures of a study")
+    p.add_argument("dir", metavar="DIR", help="a folder written by spacecoop study")
+    p.set_defaults(func=_cmd_study_report)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

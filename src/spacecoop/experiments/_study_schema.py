@@ -5,7 +5,7 @@ A study file is TOML (see :mod:`spacecoop.experiments.study` for the whole forma
     name, description [""], seed [0], duration_s [each case's run.duration_s]
     [methods]      label = case (registered name or .toml path relative to the study file)
     [set]          dotted case key = value, applied to every method's case
-    [grid]         dotted case key = [values]  |  axis = {values = [...], keys = {label = [...]}}
+    [grid]         dotted case key = [values]  |  axis = {values = [...], keys = {label = ...}}
     [monte_carlo]  samples, and one table per perturbed quantity (see MC_PARAMETERS)
     [report]       heatmap = [axis, axis], metric ["rms_position"]
 
@@ -71,12 +71,13 @@ class Perturbation:
 
 @dataclass(frozen=True)
 class GridAxis:
-    """One grid axis: ``name`` (column of the results), its values, and the case keys it sets
-    per method label (the same keys for all methods for a plain dotted-key axis)."""
+    """One grid axis: ``name`` (column of the results), its values, and per method label the
+    case keys it sets with their factors (key = factor x value; factor 1 for a plain
+    dotted-key axis, which sets the same key for every method)."""
 
     name: str
     values: tuple[Any, ...]
-    keys: Mapping[str, tuple[str, ...]]
+    keys: Mapping[str, tuple[tuple[str, float], ...]]
 
 
 def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
@@ -142,18 +143,29 @@ def _grid(src: str, data: Mapping[str, Any], labels: tuple[str, ...]) -> tuple[G
                     f"a table with one entry per method ({', '.join(labels)})",
                     dict(keys),
                 )
-            per: dict[str, tuple[str, ...]] = {}
+            per: dict[str, tuple[tuple[str, float], ...]] = {}
             for lab, ks in keys.items():
+                where = f"{key}.keys.{lab}"
                 if isinstance(ks, str):
                     ks = [ks]
-                if not isinstance(ks, list) or not ks:
-                    raise _bad(src, f"{key}.keys.{lab}", "a dotted case key or a list of them", ks)
-                per[lab] = tuple(_dotted(src, f"{key}.keys.{lab}", k) for k in ks)
+                if isinstance(ks, list) and ks:
+                    per[lab] = tuple((_dotted(src, where, k), 1.0) for k in ks)
+                elif isinstance(ks, Mapping) and ks:
+                    if not all(_real(v) for v in values):
+                        raise _bad(src, f"{key}.values", "numbers when keys carry factors", values)
+                    for k, f in ks.items():
+                        if not _real(f):
+                            raise _bad(src, f"{where}.{k}", "a finite number (the factor)", f)
+                    per[lab] = tuple((_dotted(src, where, k), float(f)) for k, f in ks.items())
+                else:
+                    raise _bad(
+                        src, where, "a dotted case key, a list of them, or a table key = factor", ks
+                    )
             axes.append(GridAxis(str(name), values, per))
         else:
             dotted = _dotted(src, f"grid key {name!r}", name)
             values = _values(src, f"grid.{name!r}", spec)
-            axes.append(GridAxis(dotted, values, {lab: (dotted,) for lab in labels}))
+            axes.append(GridAxis(dotted, values, {lab: ((dotted, 1.0),) for lab in labels}))
     if not axes:
         raise ValueError(f"{src}: [grid] must name at least one axis")
     return tuple(axes)

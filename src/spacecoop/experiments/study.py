@@ -18,7 +18,7 @@ A study file (TOML; registered ones in ``spacecoop/experiments/studies/``, or an
     "controller.delay_steps" = [1, 2, 3, 4, 5, 6, 7, 8]
     [grid.width]                   # a named axis that sets different keys per method
     values = [0.005, 0.05, 0.5]
-    keys = { ismc_sat = "controller.gains.Phi", afismc = ["controller.fuzzy.width"] }
+    keys = { ismc_sat = "controller.gains.Phi", afismc = { "controller.fuzzy.width" = 0.5 } }
 
     [monte_carlo]                  # instead of [grid]: samples of the plant
     samples = 1000
@@ -29,8 +29,9 @@ A study file (TOML; registered ones in ``spacecoop/experiments/studies/``, or an
     heatmap = ["controller.delay_steps", "width"]   # grid axes of the heat maps
     metric = "rms_position"                         # the headline metric
 
-A scalar grid value for a key whose case value is a list (per-joint gains) is applied to
-every entry. Monte Carlo quantities are listed in
+A named axis's ``keys`` give per method one key, a list of keys, or a table key = factor
+(the key is set to factor x value). A scalar grid value for a key whose case value is a
+list (per-joint gains) is applied to every entry. Monte Carlo quantities are listed in
 :data:`~spacecoop.experiments._study_schema.MC_PARAMETERS`; each is drawn from
 ``(seed, index)`` alone (:mod:`.perturb`), so every method sees the same samples and the
 comparison between methods can be paired.
@@ -196,10 +197,10 @@ class Study:
         if not self.grid:
             return case
         changes: dict[str, Any] = {}
+        point = self.point(index)
         for axis in self.grid:
-            value = self.point(index)[axis.name]
-            for key in axis.keys[method]:
-                changes[key] = _broadcast(case, key, value)
+            for key, factor in axis.keys[method]:
+                changes[key] = _broadcast(case, key, _scaled(point[axis.name], factor))
         return case.derive(changes)
 
     def specs(self, keep_dir: str | None = None) -> list[RunSpec]:
@@ -237,6 +238,10 @@ def _lookup(case: Case, dotted: str) -> Any:
             return None
         node = node[part]
     return node
+
+
+def _scaled(value: Any, factor: float) -> Any:
+    return value if factor == 1.0 else factor * value
 
 
 def _broadcast(case: Case, key: str, value: Any) -> Any:
@@ -312,9 +317,9 @@ def _check(study: Study, src: str) -> None:
     for label, case in study.methods.items():
         for axis in study.grid:
             for value in axis.values:
-                for key in axis.keys[label]:
+                for key, factor in axis.keys[label]:
                     try:
-                        case.derive({key: _broadcast(case, key, value)})
+                        case.derive({key: _broadcast(case, key, _scaled(value, factor))})
                     except ValueError as exc:
                         raise ValueError(
                             f"{src}: grid {axis.name} = {value!r} (case key "

@@ -219,7 +219,7 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"workers must be a whole number >= 1; got {n!r}")
     cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
     )
     return Client(cluster), cluster
 
@@ -288,6 +288,7 @@ def run_study(
         from distributed import as_completed
 
         client.register_plugin(WarmUp())
+        t0 = time.perf_counter()
         tag = uuid.uuid4().hex[:8]
         refs: dict[Any, Any] = {}
         futures: dict[str, tuple[RunSpec, Case]] = {}
