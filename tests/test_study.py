@@ -101,7 +101,7 @@ def test_registered_studies_load() -> None:
     rob = load_study("robustness")
     assert rob.kind == "monte_carlo" and rob.n_points == 1000 and len(rob.methods) == 3
     assert all(c.reference["plan_on"] == "controller" for c in rob.methods.values())
-    assert load_study("delay").n_points == 16
+    assert load_study("delay").n_points == 24
     bl = load_study("boundary_layer")
     case = bl.case_for("A-afismc", 0)  # width 0.002: spacing and sigma w/2
     assert case.controller["fuzzy"]["spacing"] == pytest.approx(0.001)
@@ -245,6 +245,27 @@ def test_store_appends_parts_and_unites_columns(tmp_path: Path) -> None:
     assert RunStore(tmp_path / RUNS).append([{"seed": 0, "index": 2, "method": "a"}]).name == (
         "part-000002.parquet"
     )
+
+
+def test_compaction_neither_loses_nor_doubles_rows(tmp_path: Path) -> None:
+    store = RunStore(tmp_path / RUNS)
+    for i in range(4):
+        store.append([{"seed": 0, "index": i, "method": "a", "x": float(i)}])
+    parts = sorted((tmp_path / RUNS).iterdir())
+    saved = {p.name: p.read_bytes() for p in parts}
+    merged = store.compact()
+    assert merged is not None and merged.name == "part-000000-to-000003.parquet"
+    assert [p.name for p in (tmp_path / RUNS).iterdir()] == [merged.name]
+    # a crash after the merged file was written but before the parts were removed
+    for name, data in saved.items():
+        (tmp_path / RUNS / name).write_bytes(data)
+    rows = read_runs(tmp_path / RUNS).to_pylist()
+    assert sorted(r["index"] for r in rows) == [0, 1, 2, 3]
+    later = RunStore(tmp_path / RUNS)
+    assert later.append([{"seed": 0, "index": 4, "method": "a"}]).name == "part-000004.parquet"
+    assert later.keys() == {(0, i, "a") for i in range(5)}
+    assert later.compact().name == "part-000000-to-000004.parquet"
+    assert len(read_runs(tmp_path / RUNS)) == 5 and len(list((tmp_path / RUNS).iterdir())) == 1
 
 
 # ----------------------------------------------------------------------------- in-process

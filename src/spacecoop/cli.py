@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -125,6 +126,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from .experiments.study_run import run_study
 
     study = load_study(args.spec)
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt  # finished rows are written on the way out
+
+    # a terminated client (SIGTERM: kill, a batch system's time limit) stops like Ctrl-C
+    signal.signal(signal.SIGTERM, stop)
     outcome = run_study(
         study,
         args.out,

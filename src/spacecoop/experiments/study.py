@@ -204,11 +204,12 @@ class Study:
         return case.derive(changes)
 
     def specs(self, keep_dir: str | None = None) -> list[RunSpec]:
-        """Every run, method by method (the order of ``runs.parquet`` when read sorted)."""
+        """Every run, sample by sample and within a sample method by method: the order they
+        are submitted in, so that a study stopped half-way holds paired samples."""
         out = []
-        for method in self.methods:
-            for i in range(self.n_points):
-                params = tuple(self.point(i).items())
+        for i in range(self.n_points):
+            params = tuple(self.point(i).items())
+            for method in self.methods:
                 out.append(
                     RunSpec(
                         self.name,

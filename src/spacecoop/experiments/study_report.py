@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ._study_schema import MC_PARAMETERS
 from .paper import AXES
 from .study_run import RUNS, SPEC_FILE
 from .study_store import read_runs
@@ -86,6 +87,12 @@ class Runs:
 
 def _fmt(x: float) -> str:
     return "–" if not np.isfinite(x) else f"{x:.3g}"
+
+
+def _perturbation_text(name: str, spec: Any) -> str:
+    spec = spec if isinstance(spec, dict) else {"spread": spec}
+    mode = spec.get("mode", MC_PARAMETERS.get(name, (("?",), ""))[0][0])
+    return f"{name} ±{spec['spread']:g} ({mode}, {spec.get('distribution', 'uniform')})"
 
 
 def _paired(runs: Runs, a: str, b: str, metric: str) -> dict[str, float]:
@@ -246,7 +253,7 @@ def _grid_figure(runs: Runs, axes: Sequence[str], metric: str, path: Path) -> Pa
         a, b = axes[:2]
         xa = list(dict.fromkeys(runs.column(a).tolist()))
         xb = list(dict.fromkeys(runs.column(b).tolist()))
-        fig, axs = plt.subplots(1, len(methods), figsize=(4.0 * len(methods), 3.8), squeeze=False)
+        fig, axs = plt.subplots(1, len(methods), figsize=(4.6 * len(methods), 3.8), squeeze=False)
         allv = np.concatenate([runs.values(m, metric) for m in methods])
         finite = allv[np.isfinite(allv) & (allv > 0)]
         lo, hi = (np.log10(finite.min()), np.log10(finite.max())) if finite.size else (0, 1)
@@ -266,9 +273,11 @@ def _grid_figure(runs: Runs, axes: Sequence[str], metric: str, path: Path) -> Pa
             for j, i in zip(*np.nonzero(np.isinf(grid)), strict=True):
                 ax.text(i, j, "x", ha="center", va="center", color="red")
             ax.set_xticks(range(len(xa)), [str(x) for x in xa])
-            ax.set_yticks(range(len(xb)), [str(x) for x in xb])
+            first = ax is axs[0][0]  # one y axis label for the row of maps
+            ax.set_yticks(range(len(xb)), [str(x) for x in xb] if first else [])
             ax.set_xlabel(a)
-            ax.set_ylabel(b)
+            if first:
+                ax.set_ylabel(b)
             ax.set_title(m)
         if im is not None:
             fig.colorbar(im, ax=axs[0].tolist(), label=f"log10 {metric}")
@@ -321,7 +330,7 @@ def write_study_report(folder: str | os.PathLike[str]) -> Path:
     lines = [f"# Study `{spec['name']}`", "", str(spec.get("description", "")), ""]
     mc = spec.get("monte_carlo", {})
     if mc:
-        q = ", ".join(f"{k} {v}" for k, v in mc.items() if k != "samples")
+        q = ", ".join(_perturbation_text(k, v) for k, v in mc.items() if k != "samples")
         lines += [f"Monte Carlo: {mc['samples']} samples, seed {spec.get('seed', 0)}; {q}.", ""]
     n = runs.column("status").size
     lines += [f"{n} runs. Study file: [`{SPEC_FILE}`]({SPEC_FILE}); cases as run: `cases/`.", ""]

@@ -7,7 +7,7 @@
     both still match, so a resumed study never mixes two definitions.
 ``DIR/runs.parquet/``
     One row per run (:mod:`.study_store`), appended every :data:`FLUSH_S` seconds as runs
-    finish and once more when the study stops for any reason.
+    finish and once more when the study stops for any reason; then merged into one file.
 ``DIR/results/<method>/<index>.h5``
     Only with ``keep_results`` (the folder must then be reachable by every worker).
 
@@ -44,7 +44,7 @@ SPEC_FILE = "study.toml"
 CASE_DIR = "cases"
 RESULT_DIR = "results"
 #: Longest time finished rows wait in the client before they are written [s].
-FLUSH_S = 2.0
+FLUSH_S = 5.0
 _FLUSH_ROWS = 500
 
 
@@ -273,6 +273,7 @@ def run_study(
     specs = [s for s in study.specs(keep) if s.key not in have]
     total = study.n_points * len(study.methods)
     if not specs:
+        store.compact()
         console.print(f"{study.name}: all {total} runs are in {out / RUNS}")
         return StudyOutcome(out, total, total, 0, 0, False, 0.0)
     own = client is None
@@ -334,6 +335,7 @@ def run_study(
         interrupted = True
     finally:
         store.append(buffer)  # whatever stops the loop, finished rows are kept
+        store.compact()
         wall = time.perf_counter() - t0
         if own:
             client.close()

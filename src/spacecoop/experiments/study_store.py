@@ -3,8 +3,10 @@
 The store is a parquet dataset folder: every append writes one new part file
 ``part-<number>.parquet`` under a hidden temporary name and renames it into place, so a part
 is either complete or absent whatever interrupts the study (Ctrl-C, a killed client, a full
-disk); finished rows are never rewritten. Readers (``pyarrow.dataset``, pandas, polars,
-DuckDB) open the folder as one table; :func:`read_runs` does it with pyarrow alone.
+disk). :meth:`RunStore.compact` merges the parts into one ``part-<first>-to-<last>.parquet``
+(written the same way) and only then removes the parts it covers; :func:`read_runs` skips
+any part a merged file covers, so a crash between the two steps neither loses nor doubles a
+row. Readers (``pyarrow.dataset``, pandas, polars, DuckDB) open the folder as one table.
 
 A row is keyed by ``(seed, index, method)``; :meth:`RunStore.keys` tells a resumed study
 what is already done.
@@ -25,7 +27,7 @@ __all__ = ["KEY_COLUMNS", "RunStore", "read_runs"]
 
 #: Columns that identify a run.
 KEY_COLUMNS = ("seed", "index", "method")
-_PART = re.compile(r"part-(\d+)\.parquet")
+_PART = re.compile(r"part-(\d+)(?:-to-(\d+))?\.parquet")
 
 
 def read_runs(path: str | os.PathLike[str]) -> pa.Table:
@@ -41,11 +43,29 @@ def read_runs(path: str | os.PathLike[str]) -> pa.Table:
     return pa.concat_tables(tables, promote_options="permissive")
 
 
-def _parts(folder: Path) -> list[Path]:
+def _span(path: Path) -> tuple[int, int]:
+    m = _PART.fullmatch(path.name)
+    assert m is not None
+    first = int(m.group(1))
+    return first, int(m.group(2)) if m.group(2) else first
+
+
+def _all_parts(folder: Path) -> list[Path]:
     if not folder.is_dir():
         return []
-    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _PART.fullmatch(p.name))]
-    return [p for _, p in sorted(found)]
+    return sorted((p for p in folder.iterdir() if _PART.fullmatch(p.name)), key=_span)
+
+
+def _parts(folder: Path) -> list[Path]:
+    """The parts to read: every part file not covered by a merged file's span."""
+    found = _all_parts(folder)
+    spans = [_span(p) for p in found]
+    keep = []
+    for p, (a, b) in zip(found, spans, strict=True):
+        covered = any(c <= a and b <= d and (c, d) != (a, b) for c, d in spans)
+        if not covered:
+            keep.append(p)
+    return keep
 
 
 class RunStore:
@@ -55,8 +75,7 @@ class RunStore:
         self.path = Path(path)
         if os.path.lexists(self.path) and not self.path.is_dir():
             raise FileExistsError(f"{self.path} exists and is not a parquet dataset folder")
-        parts = _parts(self.path)
-        self._next = int(_PART.fullmatch(parts[-1].name).group(1)) + 1 if parts else 0  # type: ignore[union-attr]
+        self._next = max((_span(p)[1] for p in _all_parts(self.path)), default=-1) + 1
 
     def keys(self) -> set[tuple[int, int, str]]:
         """``(seed, index, method)`` of every stored row."""
@@ -77,12 +96,32 @@ class RunStore:
             self._next += 1
             if not os.path.lexists(final):
                 break
+        self._write(table, final)
+        return final
+
+    def compact(self) -> Path | None:
+        """Merge every part into one file, then remove the merged parts (module docstring).
+
+        Returns the merged file, or None if there was at most one part.
+        """
+        parts = _parts(self.path)
+        if len(parts) <= 1:
+            return None
+        table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="permissive")
+        first, last = _span(parts[0])[0], max(_span(p)[1] for p in parts)
+        final = self.path / f"part-{first:06d}-to-{last:06d}.parquet"
+        self._write(table, final)
+        for p in _all_parts(self.path):
+            if p != final and first <= _span(p)[0] and _span(p)[1] <= last:
+                p.unlink()
+        return final
+
+    def _write(self, table: pa.Table, final: Path) -> None:
         tmp = self.path / f".{final.name}.tmp-{os.getpid()}"
         pq.write_table(table, tmp)
         with open(tmp, "rb") as fh:  # the part must be on disk before it becomes visible
             os.fsync(fh.fileno())
         os.rename(tmp, final)
-        return final
 
 
 def _schema(rows: Iterable[Mapping[str, Any]]) -> pa.Schema:
