@@ -403,3 +403,27 @@ def test_cli_study_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert "## Grid: median `rms_position`" in text
     assert (out / "figures" / "distributions.png").is_file()
     assert (out / "figures" / "grid_rms_position.png").is_file()
+
+
+@pytest.mark.slow
+def test_terminated_client_keeps_its_rows_and_resumes(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    path = mc_study(tmp_path, samples=6, duration=1.0)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "spacecoop.cli", "study", str(path), "--out", str(out),
+           "--workers", "1"]  # fmt: skip
+    env = {**os.environ, "SPACECOOP_STUDY_FLUSH_S": "0"}  # every row on disk at once
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+    deadline = time.monotonic() + 300
+    while not list((out / RUNS).glob("part-*.parquet")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # the first rows are on disk
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 130, proc.stdout.read().decode()  # type: ignore[union-attr]
+    kept = _rows(out)
+    assert 0 < len(kept) < 12
+    assert main(["study", str(path), "--out", str(out), "--workers", "1", "--resume"]) == 0
+    keys = [(r["method"], r["index"]) for r in _rows(out)]
+    assert len(keys) == len(set(keys)) == 12

@@ -43,7 +43,8 @@ RUNS = "runs.parquet"
 SPEC_FILE = "study.toml"
 CASE_DIR = "cases"
 RESULT_DIR = "results"
-#: Longest time finished rows wait in the client before they are written [s].
+#: Longest time finished rows wait in the client before they are written [s]; the
+#: environment variable ``SPACECOOP_STUDY_FLUSH_S`` overrides it.
 FLUSH_S = 5.0
 _FLUSH_ROWS = 500
 
@@ -316,6 +317,7 @@ def run_study(
             submitted.append(client.submit(run_spec, spec, case, ref, key=key, pure=False))
             futures[key] = (spec, case)
         last = time.monotonic()
+        flush_s = float(os.environ.get("SPACECOOP_STUDY_FLUSH_S", FLUSH_S))
         with bar.progress:
             for fut in as_completed(submitted):
                 spec, case = futures.pop(fut.key)
@@ -328,7 +330,7 @@ def run_study(
                 bar.add(row["status"] == "ok")
                 if on_row is not None:
                     on_row(row)
-                if len(buffer) >= _FLUSH_ROWS or time.monotonic() - last > FLUSH_S:
+                if len(buffer) >= _FLUSH_ROWS or time.monotonic() - last >= flush_s:
                     store.append(buffer)
                     buffer, last = [], time.monotonic()
     except KeyboardInterrupt:
