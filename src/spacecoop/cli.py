@@ -39,14 +39,18 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _listing(names: list[str], describe) -> int:
+    """Print one line per name: the name, then its description."""
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:<{width}}  {describe(name)}")
+    return 0
+
+
 def _cmd_cases(args: argparse.Namespace) -> int:
     from .experiments.cases import case_names, load_case
 
-    names = case_names()
-    width = max(map(len, names), default=0)
-    for name in names:
-        print(f"{name:<{width}}  {load_case(name).description}")
-    return 0
+    return _listing(case_names(), lambda n: load_case(n).description)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -114,11 +118,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_studies(args: argparse.Namespace) -> int:
     from .experiments.study import load_study, study_names
 
-    names = study_names()
-    width = max(map(len, names), default=0)
-    for name in names:
-        print(f"{name:<{width}}  {load_study(name).description}")
-    return 0
+    return _listing(study_names(), lambda n: load_study(n).description)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:

@@ -70,6 +70,7 @@ __all__ = [
     "METRICS",
     "RunSpec",
     "Study",
+    "key_row",
     "load_study",
     "plan_reference",
     "run_metrics",
@@ -391,6 +392,14 @@ def run_metrics(result: SimulationResult, f_Id: np.ndarray) -> dict[str, float]:
     return out
 
 
+def key_row(spec: RunSpec, case: Case) -> dict[str, Any]:
+    """The columns of a row that do not depend on how the run went: keys and parameters."""
+    row: dict[str, Any] = {"study": spec.study, "method": spec.method, "seed": spec.seed,
+                           "index": spec.index, "case": case.name}  # fmt: skip
+    row.update(dict(spec.params))
+    return row
+
+
 def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None) -> dict[str, Any]:
     """Run one study run to its row: keys, parameters, status, message and metrics.
 
@@ -399,14 +408,7 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
     ``spec.keep_dir`` is set.
     """
     t0 = time.perf_counter()
-    row: dict[str, Any] = {
-        "study": spec.study,
-        "method": spec.method,
-        "seed": spec.seed,
-        "index": spec.index,
-        "case": case.name,
-    }
-    row.update(dict(spec.params))
+    row = key_row(spec, case)
     status, message = "failed", ""
     values: dict[str, Any] = {}
     try:

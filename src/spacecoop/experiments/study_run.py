@@ -34,7 +34,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .cases import Case
-from .study import RunSpec, Study, plan_reference, run_spec
+from .study import RunSpec, Study, key_row, plan_reference, run_spec
 from .study_store import RunStore
 
 __all__ = ["FLUSH_S", "RUNS", "StudyOutcome", "WarmUp", "run_study"]
@@ -195,14 +195,7 @@ class _Bar:
 
 
 def _failed_row(spec: RunSpec, case: Case, exc: BaseException) -> dict[str, Any]:
-    row: dict[str, Any] = {
-        "study": spec.study,
-        "method": spec.method,
-        "seed": spec.seed,
-        "index": spec.index,
-        "case": case.name,
-    }
-    row.update(dict(spec.params))
+    row = key_row(spec, case)
     row.update(status="failed", message=f"{type(exc).__name__}: {exc}")
     return row
 
