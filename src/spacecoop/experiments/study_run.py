@@ -30,6 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from distributed import WorkerPlugin
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -92,13 +93,7 @@ def _warm_up() -> None:
     simulate(plant, controller, **kwargs)
 
 
-try:
-    from distributed import WorkerPlugin as _PluginBase
-except ImportError:  # pragma: no cover - distributed is a dependency
-    _PluginBase = object  # type: ignore[assignment,misc]
-
-
-class WarmUp(_PluginBase):  # type: ignore[misc,valid-type]
+class WarmUp(WorkerPlugin):  # type: ignore[misc]
     """Worker plugin: import spacecoop and load its kernels when a worker starts, so the
     first runs do not pay for it (and a replaced worker warms up the same way)."""
 
