@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -39,14 +40,18 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _listing(names: list[str], describe) -> int:
+    """Print one line per name: the name, then its description."""
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:<{width}}  {describe(name)}")
+    return 0
+
+
 def _cmd_cases(args: argparse.Namespace) -> int:
     from .experiments.cases import case_names, load_case
 
-    names = case_names()
-    width = max(map(len, names), default=0)
-    for name in names:
-        print(f"{name:<{width}}  {load_case(name).description}")
-    return 0
+    return _listing(case_names(), lambda n: load_case(n).description)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -191,6 +196,41 @@ def _add_viz_commands(sub: Any) -> None:
     p.set_defaults(func=_cmd_animate)
 
 
+def _cmd_studies(args: argparse.Namespace) -> int:
+    from .experiments.study import load_study, study_names
+
+    return _listing(study_names(), lambda n: load_study(n).description)
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .experiments.study import load_study
+    from .experiments.study_run import run_study
+
+    study = load_study(args.spec)
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt  # finished rows are written on the way out
+
+    # a terminated client (SIGTERM: kill, a batch system's time limit) stops like Ctrl-C
+    signal.signal(signal.SIGTERM, stop)
+    outcome = run_study(
+        study,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        keep_results=args.keep_results,
+        resume=args.resume,
+    )
+    return 130 if outcome.interrupted else 0
+
+
+def _cmd_study_report(args: argparse.Namespace) -> int:
+    from .experiments.study_report import write_study_report
+
+    print(f"report: {write_study_report(args.dir)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spacecoop`` command."""
     parser = argparse.ArgumentParser(prog="spacecoop", description=__doc__)
@@ -242,6 +282,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dir", metavar="DIR", help="a folder written by reproduce")
     p.set_defaults(func=_cmd_report)
     _add_viz_commands(sub)
+    sub.add_parser("studies", help="list the registered studies").set_defaults(func=_cmd_studies)
+    p = sub.add_parser("study", help="run a study (grid or Monte Carlo) on Dask into DIR")
+    p.add_argument("spec", metavar="STUDY_OR_TOML", help="registered study name or a study .toml")
+    p.add_argument("--out", required=True, metavar="DIR", help="study folder (new or empty)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running dask scheduler")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--keep-results", action="store_true", help="also write every run's result.h5")
+    p.add_argument(
+        "--resume", action="store_true", help="finish a study in DIR: run only missing rows"
+    )
+    p.set_defaults(func=_cmd_study)
+    p = sub.add_parser("study-report", help="write DIR/study.md and figures of a study")
+    p.add_argument("dir", metavar="DIR", help="a folder written by spacecoop study")
+    p.set_defaults(func=_cmd_study_report)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

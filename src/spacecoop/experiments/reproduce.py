@@ -148,7 +148,9 @@ def execute_job(job: Job, queue: Any = None) -> RunOutcome | None:
         return None
     except Exception as exc:  # any error is this run's failure, never the whole reproduction
         outcome = write_failure(job.case, job.parent, exc, time.perf_counter() - t0, job.duration)
-    progress(1.0)
+    # the run folder is complete by now: report it even if a Ctrl-C arrived meanwhile
+    if queue is not None:
+        queue.put((job.key, 1.0))
     return outcome
 
 
@@ -215,6 +217,8 @@ def _watch(
                     continue
                 try:
                     outcome = fut.result()
+                except Stopped:  # stopped by the Ctrl-C: it left no folder
+                    outcome = None
                 except Exception as exc:  # the worker itself died
                     outcome = write_failure(job.case, job.parent, exc, math.nan, job.duration)
                 if outcome is not None:
