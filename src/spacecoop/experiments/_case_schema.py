@@ -19,24 +19,27 @@ from typing import Any
 from ..model.io import load_system
 from ..model.presets import load_preset, preset_names
 from ..model.system import System
-from ..planning import PaperHelix
 from ..sim.forces import LinearFriction, NoFriction, StribeckFriction
 from ..sim.loop import INTEGRATORS
+from ._trajectory_schema import KEYS as _TRAJECTORY_KEYS
+from ._trajectory_schema import KINDS as TRAJECTORIES
+from ._trajectory_schema import trajectory_of
 
 _REQUIRED = object()
+_OPTIONAL = object()  # left out when absent (a trajectory kind's own keys)
 #: Allowed keys per table and their defaults (None: derived from other tables).
 _SCHEMA: dict[str, dict[str, Any]] = {
     "": {"name": _REQUIRED, "description": "", "paper": {}, "plant": _REQUIRED,
          "controller": _REQUIRED, "reference": {}, "run": _REQUIRED},
     "paper": {"case": None, "method": None, "friction": None},
     "plant": {"system": _REQUIRED, "friction": "none", "disturbance": "none"},
-    "reference": {"trajectory": "paper_helix", "plan_on": "controller"},
+    "reference": {"trajectory": "paper_helix", "plan_on": "controller",
+                  **{k: _OPTIONAL for k in _TRAJECTORY_KEYS}},
     "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
             "integrator_step_s": None},
 }  # fmt: skip
 FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
 DISTURBANCES = ("none", "paper")
-TRAJECTORIES = {"paper_helix": PaperHelix}
 PLAN_ON = ("plant", "controller")
 #: Controller sub-tables whose lists have one entry per joint (n) or per internal-force
 #: component (6m); other lists are left to the controller's builder.
@@ -69,6 +72,8 @@ def _table(data: Any, where: str, src: str) -> dict[str, Any]:
         elif default is _REQUIRED:
             full = f"{where}.{key}" if where else key
             raise ValueError(f"{src}: missing required key {full!r} in {label}")
+        elif default is _OPTIONAL:
+            continue
         else:
             out[key] = copy.deepcopy(default)
     return out
@@ -182,6 +187,7 @@ def parse_tables(data: Mapping[str, Any], source: str) -> dict[str, Any]:
                    "plant.system", ctl["model"])  # fmt: skip
     ref = _table(top["reference"], "reference", src)
     _choice(src, "reference.trajectory", ref["trajectory"], tuple(TRAJECTORIES))
+    trajectory_of(ref, src)
     _choice(src, "reference.plan_on", ref["plan_on"], PLAN_ON)
     run = _table(top["run"], "run", src)
     dt = run["control_period_s"] = _seconds(src, "run.control_period_s", run["control_period_s"])

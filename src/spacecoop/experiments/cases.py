@@ -10,8 +10,13 @@ edit it and run it by path). Tables and keys, defaults in brackets::
     [controller] kind, model [plant.system], and the kind's own keys, checked by
                  spacecoop.control.registry.build_controller (lists in [controller.gains]:
                  one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm)
-    [reference]  trajectory ["paper_helix"] (Eq. 50), plan_on ["controller"]: plant | controller
-                 (the controller's model by default: what a real robot can plan on)
+    [reference]  trajectory ["paper_helix"] (Eq. 50): paper_helix | figure_eight |
+                 point_to_point | hold, frame ["inertial"]: inertial | base, the kind's own
+                 keys (paper_helix: amplitude [0.1], omega [2.0], rate [0.01]; figure_eight:
+                 amplitude [0.1], omega [1.0]; point_to_point: displacement [0 0 0], rotation
+                 [0 0 0], duration_s; see spacecoop.planning.trajectories), plan_on
+                 ["controller"]: plant | controller (the controller's model by default: what a
+                 real robot can plan on)
     [run]        duration_s, control_period_s [0.001], integrator ["rk4"]: rk4 | heun,
                  integrator_step_s [control_period_s]
 
@@ -24,6 +29,7 @@ import copy
 import dataclasses
 import functools
 import numbers
+import re
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -38,39 +44,54 @@ from ..control.base import Controller
 from ..control.registry import build_controller
 from ..model.presets import preset_names
 from ..model.system import System
-from ..planning import JointReference, initial_state, plan_joint_reference
+from ..planning import JointReference, SingularReference, initial_state, plan_joint_reference
+from ..planning.trajectories import Trajectory, describe, local_pose
 from ..sim.forces import SinusoidalDisturbance
 from ..sim.plant import Plant
 from ._case_schema import _SCHEMA as _SCHEMA  # re-exported: the tests read the schema
 from ._case_schema import DISTURBANCES as DISTURBANCES
-from ._case_schema import FRICTIONS, TRAJECTORIES, _duration, parse_tables
+from ._case_schema import FRICTIONS, _duration, parse_tables
 from ._case_schema import PLAN_ON as PLAN_ON
+from ._trajectory_schema import trajectory_of
 
 __all__ = ["Case", "case_code", "case_names", "case_path", "load_case", "planned_reference"]
 
 
-def _case_dir() -> Path:
-    return Path(str(resources.files(__package__ or "spacecoop.experiments").joinpath("cases")))
+def _case_dir(group: str = "paper") -> Path:
+    root = Path(str(resources.files(__package__ or "spacecoop.experiments").joinpath("cases")))
+    return root / GROUPS[group] if GROUPS[group] else root
 
 
-def case_names() -> list[str]:
-    """Names of the registered cases, sorted.
+#: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs (what
+#: ``reproduce`` runs) and the 300-s long-horizon runs of issue 12 (run one by one, or with
+#: :func:`spacecoop.experiments.windows.run_long`).
+GROUPS = {"paper": "", "long": "long"}
+
+
+def case_names(group: str = "paper") -> list[str]:
+    """Names of the registered cases of ``group`` ("paper", "long" or "all"), sorted.
 
     Returns
     -------
     list of str
     """
-    return sorted(p.stem for p in _case_dir().glob("*.toml"))
+    if group == "all":
+        return sorted(n for g in GROUPS for n in case_names(g))
+    if group not in GROUPS:
+        raise ValueError(f"group must be one of {', '.join(map(repr, [*GROUPS, 'all']))}; "
+                         f"got {group!r}")  # fmt: skip
+    return sorted(p.stem for p in _case_dir(group).glob("*.toml"))
 
 
 def case_path(name: str) -> Path:
-    """File of the registered case ``name`` (ValueError listing the names if unknown)."""
-    if name not in case_names():
-        raise ValueError(
-            f"unknown case {name!r}; registered cases: {', '.join(case_names())} "
-            "(or give the path of a case .toml file)"
-        )
-    return _case_dir() / f"{name}.toml"
+    """File of the registered case ``name``, any group (ValueError listing the names)."""
+    for group in GROUPS:
+        if name in case_names(group):
+            return _case_dir(group) / f"{name}.toml"
+    raise ValueError(
+        f"unknown case {name!r}; registered cases: {', '.join(case_names('all'))} "
+        "(or give the path of a case .toml file)"
+    )
 
 
 def _freeze(value: Any) -> Any:
@@ -128,6 +149,11 @@ class Case:
     def code(self) -> str:
         """Case code of the metrics and figures, see :func:`case_code` ("B" -> "BN")."""
         return case_code(self.paper["case"], self.reference["plan_on"])
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The target trajectory of ``[reference]`` (:mod:`spacecoop.planning.trajectories`)."""
+        return trajectory_of(self.reference, str(self.source))
 
     @property
     def method(self) -> str:
@@ -233,7 +259,10 @@ class Case:
             disturbance=_disturbance(self.plant["disturbance"], self.plant_system.n_arms),
         )
         on = self.plant_system if self.reference["plan_on"] == "plant" else self.controller_system
-        reference = planned_reference(on, n_samples, dt, self.reference["trajectory"])
+        try:
+            reference = planned_reference(on, n_samples, dt, self.trajectory)
+        except SingularReference as exc:
+            raise SingularReference(f"{self.source}: {_where(self.trajectory, exc)}") from None
         spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)
@@ -308,21 +337,40 @@ def _disturbance(kind: str, n_arms: int) -> SinusoidalDisturbance:
 
 
 @functools.lru_cache(maxsize=4)
-def _planned(system: System, trajectory: str, n_samples: int, dt: float) -> JointReference:
+def _planned(system: System, trajectory: Trajectory, n_samples: int, dt: float) -> JointReference:
     t = np.arange(n_samples) * dt
-    return plan_joint_reference(system, t, TRAJECTORIES[trajectory]())
+    return plan_joint_reference(system, t, trajectory)
 
 
 def planned_reference(
-    system: System, n_samples: int, dt: float, trajectory: str = "paper_helix"
+    system: System, n_samples: int, dt: float, trajectory: Trajectory | str = "paper_helix"
 ) -> JointReference:
     """The joint reference of ``trajectory`` on ``system`` at ``arange(n_samples) * dt``.
+
+    ``trajectory`` is a trajectory object or the name of a kind with its default parameters.
 
     Planned once per process for each (system, trajectory, samples, period): the cache is
     keyed by the system itself (hashed and compared by content, name included). Every call
     returns fresh copies of the arrays, so a caller may modify its reference.
     """
+    if isinstance(trajectory, str):
+        trajectory = trajectory_of({"trajectory": trajectory}, "planned_reference")
     ref = _planned(system, trajectory, int(n_samples), float(dt))
     arrays = {f.name: getattr(ref, f.name).copy() for f in dataclasses.fields(ref)
               if isinstance(getattr(ref, f.name), np.ndarray)}  # fmt: skip
     return dataclasses.replace(ref, **arrays)
+
+
+def _where(trajectory: Trajectory, exc: SingularReference) -> str:
+    """The planner's message, plus where the desired target is at the time it names."""
+    found = re.search(r"at t = ([-+0-9.eE]+) s", str(exc))
+    if found is None:
+        return f"{describe(trajectory)} cannot be planned: {exc}"
+    t = float(found.group(1))
+    d, phi = local_pose(trajectory, t)
+    frame = "the base frame" if trajectory.frame == "base" else "the inertial frame"
+    return (
+        f"{describe(trajectory)} leaves the workspace: {exc}; there the desired target is "
+        f"displaced by {np.round(d, 4).tolist()} m and rotated by {np.round(phi, 4).tolist()} "
+        f"rad from its start pose ({frame})"
+    )

@@ -8,9 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics.compiled import CompiledModel, compile_system
-from ..dynamics.kinematics import gjm, target_pose
+from ..dynamics.kinematics import base_pose, gjm, target_pose
 from ..model.system import System
 from . import kernels as K
+from .trajectories import Trajectory, sample
 from .trajectory import PaperHelix
 
 #: Closed-loop correction gain of the planner [1/s]. The resolved rates alone drift by
@@ -82,7 +83,7 @@ def _quat(R: np.ndarray) -> np.ndarray:
 def plan_joint_reference(
     system: System | CompiledModel,
     t: np.ndarray,
-    trajectory: PaperHelix | None = None,
+    trajectory: Trajectory | None = None,
     *,
     clik_gain: float = CLIK_GAIN,
     substeps: int = 1,
@@ -105,7 +106,7 @@ def plan_joint_reference(
         joint angles.
     """
     model = system if isinstance(system, CompiledModel) else compile_system(system)
-    traj = trajectory or PaperHelix()
+    traj: Trajectory = PaperHelix() if trajectory is None else trajectory
     t = np.ascontiguousarray(t, dtype=float)
     if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0):
         raise ValueError("t must be an increasing 1-D array of sample times")
@@ -113,6 +114,8 @@ def plan_joint_reference(
         raise ValueError(f"clik_gain must be >= 0; got {clik_gain!r}")
     q0 = model.initial_configuration()
     T0 = target_pose(model, q0)
+    Tb0 = base_pose(q0)
+    hp = traj.pack(Tb0[:3, :3].T @ (T0[:3, 3] - Tb0[:3, 3]), Tb0[:3, :3].T @ T0[:3, :3])
     K_ = t.size
     Q = np.zeros((K_, model.nq))
     QD = np.zeros((K_, model.n_joints))
@@ -120,7 +123,7 @@ def plan_joint_reference(
     VB = np.zeros((K_, 6))
     smin = np.ones(K_)
     done, status = K.plan(
-        model.mf, model.mi, q0, t, traj.params(), T0[:3, 3].copy(), T0[:3, :3].copy(),
+        model.mf, model.mi, q0, t, hp, T0[:3, 3].copy(), T0[:3, :3].copy(),
         np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps),
         model.new_workspace(), Q, QD, QDD, VB, smin, 10, POSE_TOLERANCE,
     )  # fmt: skip
@@ -132,7 +135,7 @@ def plan_joint_reference(
             f"(joint angles {np.round(Q[k, 7:], 4).tolist()} rad); the reference cannot be "
             "planned through it"
         )
-    disp = traj.displacement(t)
+    P, R, V, W, A = target_motion(hp, t, Q, T0)
     return JointReference(
         t=t,
         q=Q[:, 7:].copy(),
@@ -140,12 +143,28 @@ def plan_joint_reference(
         qdd=QDD,
         base=Q[:, :7].copy(),
         base_twist=VB,
-        target_position=T0[:3, 3] + disp,
-        target_quaternion=np.tile(_quat(T0[:3, :3]), (K_, 1)),
-        target_velocity=traj.velocity(t),
-        target_acceleration=traj.acceleration(t),
+        target_position=P,
+        target_quaternion=np.array([_quat(Rk) for Rk in R])
+        if np.ptp(R, axis=0).any()
+        else np.tile(_quat(R[0]), (K_, 1)),
+        target_velocity=V,
+        target_acceleration=A,
         planned_on=model.system.name,
     )
+
+
+def target_motion(
+    hp: np.ndarray, t: np.ndarray, Q: np.ndarray, T0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Desired target position (K, 3), attitude (K, 3, 3), velocity, angular velocity and
+    acceleration (K, 3) of the packed trajectory ``hp`` at the times ``t``, from the start
+    pose ``T0`` (4x4) or, in the base frame, relative to the planned base poses ``Q[:, :7]``
+    (velocities relative to the base, inertial axes)."""
+    K_ = t.size
+    P, V, W, A = (np.zeros((K_, 3)) for _ in range(4))
+    R = np.zeros((K_, 3, 3))
+    sample(hp, t, np.ascontiguousarray(Q), T0[:3, 3].copy(), T0[:3, :3].copy(), P, R, V, W, A)
+    return P, R, V, W, A
 
 
 def initial_state(plant: CompiledModel, ref: JointReference) -> np.ndarray:

@@ -15,6 +15,7 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.kernels import configuration_rate, views
+from .trajectories import FRAME_BASE, base_held_jacobian, desired_pose
 
 OK, SINGULAR, NOT_FINITE = 0, 1, 2
 
@@ -23,8 +24,10 @@ OK, SINGULAR, NOT_FINITE = 0, 1, 2
 def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err):
     """Joint rates ``qd`` and base twist ``vb`` of the reference at configuration ``q``.
 
-    ``hp`` = (A, w, c, z0) of the helix; ``p0``/``R0`` the target's start pose; ``G`` (m, 4, 4)
-    the target frame in each end-effector frame; ``clik`` the correction gain [1/s].
+    ``hp`` the packed trajectory (:mod:`.trajectories`); ``p0``/``R0`` the target's start pose;
+    ``G`` (m, 4, 4) the target frame in each end-effector frame; ``clik`` the correction gain
+    [1/s]. In the base frame the rows of ``J_g`` become the base-held ``J_m`` (the reference
+    is relative to the base).
     """
     nb = mi[0]
     na = mi[1]
@@ -32,14 +35,11 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
     if not gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         return SINGULAR
     Rw, pw = vw[0], vw[1]
-    A, w, c = hp[0], hp[1], hp[2]
     pd = np.empty(3)
-    pd[0] = p0[0] + A * math.sin(w * t)
-    pd[1] = p0[1] + c * t
-    pd[2] = p0[2] + A * (math.cos(w * t) - 1.0)
-    vd0 = A * w * math.cos(w * t)
-    vd1 = c
-    vd2 = -A * w * math.sin(w * t)
+    Rtd = np.empty((3, 3))
+    vd = np.empty(3)
+    wd = np.empty(3)
+    desired_pose(hp, t, q, p0, R0, pd, Rtd, vd, wd)
     Re = np.empty((3, 3))
     Rd = np.empty((3, 3))
     pe = np.empty(3)
@@ -58,12 +58,14 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
             for k in range(3):
                 acc += Rw[last, i, k] * mf[o + 9 + k]
             pe[i] = acc
-        # desired EE pose: T_t,d G^-1, with R_t,d = R0 (constant attitude)
+        if int(hp[1]) == FRAME_BASE:
+            base_held_jacobian(Jg, Jbm, 6 * a, pe, q)
+        # desired EE pose: T_t,d G^-1
         for i in range(3):
             for j in range(3):
                 acc = 0.0
                 for k in range(3):
-                    acc += R0[i, k] * G[a, j, k]  # R0 R_G^T
+                    acc += Rtd[i, k] * G[a, j, k]  # R_t,d R_G^T
                 Rd[i, j] = acc
         for i in range(3):
             acc = pd[i]
@@ -95,13 +97,14 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
         r0 = 6 * a
         ex, ey, ez = ped[0] - pe[0], ped[1] - pe[1], ped[2] - pe[2]
         err[0] = max(err[0], math.sqrt(ex * ex + ey * ey + ez * ez))
-        # feedforward EE twist: target angular velocity is zero, so v_e = v_t,d
-        rhs[r0] = vd0 + clik * (ped[0] - pe[0])
-        rhs[r0 + 1] = vd1 + clik * (ped[1] - pe[1])
-        rhs[r0 + 2] = vd2 + clik * (ped[2] - pe[2])
-        rhs[r0 + 3] = clik * 0.5 * (e21 - e12)
-        rhs[r0 + 4] = clik * 0.5 * (e02 - e20)
-        rhs[r0 + 5] = clik * 0.5 * (e10 - e01)
+        # feedforward EE twist v_e = v_t,d + w_t,d x (p_e,d - p_t,d), w_e = w_t,d
+        lx, ly, lz = ped[0] - pd[0], ped[1] - pd[1], ped[2] - pd[2]
+        rhs[r0] = vd[0] + (wd[1] * lz - wd[2] * ly) + clik * (ped[0] - pe[0])
+        rhs[r0 + 1] = vd[1] + (wd[2] * lx - wd[0] * lz) + clik * (ped[1] - pe[1])
+        rhs[r0 + 2] = vd[2] + (wd[0] * ly - wd[1] * lx) + clik * (ped[2] - pe[2])
+        rhs[r0 + 3] = wd[0] + clik * 0.5 * (e21 - e12)
+        rhs[r0 + 4] = wd[1] + clik * 0.5 * (e02 - e20)
+        rhs[r0 + 5] = wd[2] + clik * 0.5 * (e10 - e01)
     sol = np.linalg.lstsq(Jg, rhs)[0] if Jg.shape[0] != Jg.shape[1] else np.linalg.solve(Jg, rhs)
     for j in range(nb):
         if not math.isfinite(sol[j]):
