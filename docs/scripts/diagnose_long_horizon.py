@@ -9,8 +9,8 @@ import sys
 
 import numpy as np
 
+from spacecoop.dynamics.closure import closure_basis
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.windows import closure_basis
 from spacecoop.sim.loop import SimulationDiverged, simulate
 
 DURATION = float(sys.argv[1]) if len(sys.argv) > 1 else 40.0
