@@ -27,8 +27,12 @@ def main() -> None:
     case = load_case(name)
     plant, _, ref, _, kw = case.build(duration)
     gains = case.controller["gains"]
-    ctl = ProjectedISMC(case.controller_system, ref, lambda1=tuple(gains.get("Lambda1", 400.0)),
-                        delay_steps=int(case.controller.get("delay_steps", 1)))  # fmt: skip
+    ctl = ProjectedISMC(
+        case.controller_system, ref, hbar=tuple(gains["Hbar"]), k1=tuple(gains["K1"]),
+        k2=tuple(gains["K2"]), lambda1=tuple(gains.get("Lambda1", 400.0)),
+        lambda2=tuple(gains.get("Lambda2", 3.0)),
+        delay_steps=int(case.controller.get("delay_steps", 1)),
+    )  # fmt: skip
     kw["config"] = {}
     t0 = time.perf_counter()
     try:
