@@ -351,9 +351,7 @@ def plan_reference(case: Case, duration: float | None) -> JointReference:
     run = case.run
     d = run["duration_s"] if duration is None else case.check_duration(duration)
     n = int(round(d / run["control_period_s"]))
-    return planned_reference(
-        case.planning_system(), n, run["control_period_s"], case.reference["trajectory"]
-    )
+    return planned_reference(case.planning_system(), n, run["control_period_s"], case.trajectory)
 
 
 def run_metrics(result: SimulationResult, f_Id: np.ndarray) -> dict[str, float]:

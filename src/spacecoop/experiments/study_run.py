@@ -289,7 +289,7 @@ def run_study(
             if study.shares_reference(spec.method):
                 rk = (
                     case.planning_system(),
-                    case.reference["trajectory"],
+                    case.trajectory,
                     case.run["control_period_s"],
                     case.run["duration_s"],
                 )
