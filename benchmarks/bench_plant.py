@@ -56,7 +56,6 @@ The last line is machine-readable. Targets (reported, never asserted): ``rtf >= 
 from __future__ import annotations
 
 import argparse
-import inspect
 import os
 import platform
 import sys
@@ -75,16 +74,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import _pinocchio as P  # noqa: E402  (test helper: independent Pinocchio builder)
 
-from spacecoop.control import JointPD, ZeroTorque  # noqa: E402
+from spacecoop.control import (  # noqa: E402
+    JointPD,
+    ZeroTorque,
+)
+from spacecoop.control import closed_loop as closed_loop_kernels  # noqa: E402
 from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
 from spacecoop.control.internal_force import paper_f_id  # noqa: E402
 from spacecoop.dynamics import entry  # noqa: E402
 from spacecoop.dynamics.closed_chain_kernels import constrained_dynamics  # noqa: E402
-from spacecoop.dynamics.kernels import views  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
 from spacecoop.planning import initial_state, plan_joint_reference  # noqa: E402
-from spacecoop.sim import Plant, run_kernel, simulate  # noqa: E402
+from spacecoop.sim import Plant, simulate  # noqa: E402
 from spacecoop.sim import kernels as K  # noqa: E402
+from spacecoop.sim.loop import plant_data, plant_model  # noqa: E402
 
 KP, KD, OFFSET = 50.0, 10.0, 0.05  # PD gains [N m/rad], [N m s/rad]; posture offset [rad]
 DT = 1e-3  # control period = integrator step [s]
@@ -360,47 +363,19 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
 # --------------------------------------------------------------------------- breakdown
 
 
-# The simulation kernels take either the scratch array ``ws`` or the views carved out of it
-# once per run (``dynamics.kernels.views``); follow whichever this checkout has.
-_TAKES_VIEWS = "vw" in inspect.signature(K.derivative.py_func).parameters
-_prepare_views = getattr(entry, "prepare_views", None)
-
-
 @njit
-def _same(nb, na, ws):
-    return ws
-
-
-_buffers = views if _TAKES_VIEWS else _same  # what derivative/record take, from ws
-
-
-@njit
-def _loop_derivative(count, mf, mi, clf, x, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, dx):  # fmt: skip  # noqa: E501
-    buf = _buffers(mi[0], mi[1], ws)
+def _loop_derivative(count, pm, pd, x, tau, dx):
     s = 0
     for _ in range(count):
-        s += K.derivative(
-            mf, mi, clf, x, 0.0, tau, alpha, beta, fk_, fp, amp, dw, dph, buf, gen, lam, dx
-        )
+        s += K.derivative(pm, pd, x, 0.0, tau, dx)
     return s
 
 
-if _prepare_views is not None:
-
-    @njit
-    def _loop_prepare(count, mf, mi, q, ws):
-        vw = views(mi[0], mi[1], ws)
-        for _ in range(count):
-            _prepare_views(mf, mi, q, vw)
-        return 0
-
-else:
-
-    @njit
-    def _loop_prepare(count, mf, mi, q, ws):
-        for _ in range(count):
-            entry.prepare(mf, mi, q, ws)
-        return 0
+@njit
+def _loop_prepare(count, mf, mi, q, vw):
+    for _ in range(count):
+        entry.prepare_views(mf, mi, q, vw)
+    return 0
 
 
 @njit
@@ -417,17 +392,16 @@ def _loop_constrained(count, mf, mi, clf, q, v, g, alpha, beta, ws, a, lam):
     vw = entry.prepare(mf, mi, q, ws)
     s = 0
     for _ in range(count):
-        s += constrained_dynamics(mf, mi, clf, q, v, g, alpha, beta, vw, a, lam)
+        s += constrained_dynamics((mf, mi, clf), q, v, g, alpha, beta, vw, a, lam)
     return s
 
 
 @njit
-def _loop_record(count, mf, mi, clf, x, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, dx, W, WI, pt, qt, Vt, h, pe):  # fmt: skip  # noqa: E501
-    buf = _buffers(mi[0], mi[1], ws)
-    K.derivative(mf, mi, clf, x, 0.0, tau, alpha, beta, fk_, fp, amp, dw, dph, buf, gen, lam, dx)
+def _loop_record(count, pm, pd, x, tau, dx, out):
+    K.derivative(pm, pd, x, 0.0, tau, dx)
     s = 0.0
     for _ in range(count):
-        s += K.record(mf, mi, clf, x, lam, buf, W, WI, pt, qt, Vt, h, pe)
+        s += K.record(pm, pd, x, out, 0)
     return s
 
 
@@ -464,24 +438,26 @@ def breakdown(plant: Plant, x: np.ndarray, tau: np.ndarray) -> dict[str, float]:
     m = plant.model
     mf, mi, clf = m.mf, m.mi, m.clf
     nb, na, nq = m.n_joints, m.n_arms, m.nq
-    fk_, fp = plant.friction.pack(nb)
-    amp, dw, dph = plant.disturbance.pack(nb)
+    pm = plant_model(plant, DT, 1, "rk4")
+    pd = plant_data(plant)
     alpha, beta = plant.baumgarte
     ws = m.new_workspace()
-    gen = np.zeros(6 + 3 * nb)
     lam = np.zeros(6 * max(na - 1, 0))
     dx = np.zeros(x.size)
     q, v = x[:nq].copy(), x[nq:].copy()
     g = np.zeros(6 + nb)
     g[6:] = tau
     a = np.zeros(6 + nb)
-    dargs = (mf, mi, clf, x, tau, alpha, beta, fk_, fp, amp, dw, dph, ws, gen, lam, dx)
-    out = {"derivative": per_call(_loop_derivative, *dargs)}
-    out["prepare"] = per_call(_loop_prepare, mf, mi, q, ws)
+    out = {"derivative": per_call(_loop_derivative, pm, pd, x, tau, dx)}
+    out["prepare"] = per_call(_loop_prepare, mf, mi, q, pd.vw)
     out["tree_terms"] = per_call(_loop_tree, mf, mi, q, v, ws)
     out["constrained"] = per_call(_loop_constrained, mf, mi, clf, q, v, g, alpha, beta, ws, a, lam)
-    rec = (np.zeros((na, 6)), np.zeros((na, 6)), np.zeros(3), np.zeros(4), np.zeros(6))
-    out["record"] = per_call(_loop_record, *dargs, *rec, np.zeros(6), np.zeros((na, 3)))
+    samples = K.Samples(
+        np.zeros(1), np.zeros((1, x.size)), np.zeros((1, nb)), np.zeros((1, na, 6)),
+        np.zeros((1, na, 6)), np.zeros((1, 3)), np.zeros((1, 4)), np.zeros((1, 6)),
+        np.zeros((1, 6)), np.zeros(1), np.zeros((1, 0)),
+    )  # fmt: skip
+    out["record"] = per_call(_loop_record, pm, pd, x, tau, dx, samples)
     return out
 
 
@@ -520,7 +496,7 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     simulate(plant, ctrl, duration=WARM_S, dt_control=DT)
     first = time.perf_counter() - t0
-    loop = getattr(run_kernel, "run", None) or K.run  # the loop moved to sim.run_kernel
+    loop = closed_loop_kernels.run
     hits, misses = sum(loop.stats.cache_hits.values()), sum(loop.stats.cache_misses.values())
     wall_sc, res = best_of(lambda: run_spacecoop(plant, ctrl, duration))
     rtf = duration / wall_sc

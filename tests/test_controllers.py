@@ -23,18 +23,22 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from spacecoop.control import kernels as K
-from spacecoop.control.afismc import TDEAFISMC, FuzzySets
+from spacecoop.control.afismc import TDEAFISMC, FuzzySets, fuzzy_basis
 from spacecoop.control.baselines import ComputedTorque
-from spacecoop.control.internal_force import InternalForcePI, paper_f_id
+from spacecoop.control.closed_loop import Loop, LoopState, law_step
+from spacecoop.control.internal_force import (
+    PI_ALGEBRAIC,
+    PI_CAUSAL,
+    InternalForcePI,
+    paper_f_id,
+    pi_update,
+)
 from spacecoop.control.ismc import TDEISMC
-from spacecoop.control.packing import pack
 from spacecoop.control.registry import build_controller
 from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
 from spacecoop.dynamics import gjm, jacobians
 from spacecoop.dynamics.closed_chain import closed_chain_dynamics, closed_chain_inverse_dynamics
 from spacecoop.dynamics.closed_chain_kernels import internal_force
-from spacecoop.dynamics.kernels import views
 from spacecoop.model.presets import load_preset
 from spacecoop.planning import initial_state, plan_joint_reference
 from spacecoop.sim import Plant, SimulationDiverged, simulate
@@ -104,18 +108,12 @@ def rms(a: np.ndarray, axis=None) -> np.ndarray:
 
 
 def call_law(law, kg: int, x: np.ndarray, dt: float = DT):
-    """One call of the compiled ``control_law`` (as ``packed.py``'s ``step`` makes it)."""
-    cm = law.model
-    n, m = cm.n_joints, cm.n_arms
-    tau = np.zeros(n)
+    """One call of the compiled law (as ``packed.py``'s ``step`` makes it)."""
+    tau = np.zeros(law.model.n_joints)
     log = np.zeros(law.log_size)
-    Jg = np.zeros((6 * m, n))
-    status = K.control_law(
-        law.kind, cm.mf, cm.mi, cm.clf, law.params, law.state, kg, kg * dt, dt, x, law.ref,
-        views(n, m, cm.ws), Jg, np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)), tau, log,
-    )  # fmt: skip
+    status = law_step(law.bundle, kg, kg, x, law.ref, tau, log)
     assert status == 0
-    return tau, log, Jg
+    return tau, log, law.bundle.Jg.copy()
 
 
 GRID = 2.0**-30  # dyadic grid: differences and small-integer multiples are exact
@@ -141,7 +139,8 @@ def make_states(ref, count: int, seed: int, scale: float = 1.0) -> list[np.ndarr
 
 def gridded(law):
     """Put the law's reference angles and rates on the dyadic grid (e exact in floats)."""
-    law.ref[:, : 2 * N] = on_grid(law.ref[:, : 2 * N])
+    law.ref.q[:] = on_grid(law.ref.q)
+    law.ref.qd[:] = on_grid(law.ref.qd)
     return law
 
 
@@ -262,10 +261,9 @@ def test_tde_family_matches_equations(system, plant, ref, switching, estimator, 
     count = delay + 6
     # fuzzy: small errors, so that s moves across the sets (P not one-hot)
     X = make_states(ref, count, seed=3, scale=0.05 if switching == "fuzzy" else 1.0)
-    expect = tde_oracle(g, X, law.ref, DT)
-    lay = K.log_layout(N, int(law.params[6]), 2)
-    o_r = K.state_offsets(law.params)[0]
-    p = int(law.params[6])
+    table = np.hstack(law.ref)  # [theta_d, theta_dot_d, theta_ddot_d, tau_ff] per row
+    expect = tde_oracle(g, X, table, DT)
+    lay = law.log
     for k, x in enumerate(X):
         tau, log, Jg = call_law(law, k, x)
         ex = expect[k]
@@ -274,7 +272,8 @@ def test_tde_family_matches_equations(system, plant, ref, switching, estimator, 
         np.testing.assert_allclose(tau, ex["tau"], rtol=1e-9, atol=1e-9, err_msg=f"tau k={k}")
         np.testing.assert_array_equal(log[2 * N : 3 * N], tau)  # logged tau_p
         if switching == "fuzzy":
-            r_state = law.state[o_r : o_r + N * p].reshape(N, p)
+            r_state = law.bundle.state.r
+            p = r_state.shape[1]
             np.testing.assert_allclose(r_state, ex["r"], rtol=1e-12, atol=1e-15)
             o = lay["r"][0]
             np.testing.assert_array_equal(log[o : o + N * p].reshape(N, p), r_state)
@@ -285,19 +284,19 @@ def test_tde_family_matches_equations(system, plant, ref, switching, estimator, 
         if k == 0:
             # Eq. 29: s(0) = 0 (no reaching phase); sgn(0) = 0, f_hat = r(0)^T P(0) = r0
             np.testing.assert_array_equal(log[:N], 0.0)
-            warm = law.ref[0, 3 * N :] + g["hbar"] * (g["k1"] * (law.ref[0, N : 2 * N] - x[25:]))
-            warm = warm + g["hbar"] * g["k2"] * (law.ref[0, :N] - x[7:19])
+            warm = table[0, 3 * N :] + g["hbar"] * (g["k1"] * (table[0, N : 2 * N] - x[25:]))
+            warm = warm + g["hbar"] * g["k2"] * (table[0, :N] - x[7:19])
             if switching == "fuzzy":
                 warm = warm + g["lambda1"] * g["r0"]
             np.testing.assert_allclose(tau, warm, rtol=1e-12, atol=1e-12)
-            # the packed family leaves the controller model's GJM in Jg for the PI loop
+            # with the PI loop on, the controller model's GJM is left in Jg
             np.testing.assert_allclose(Jg, gjm(law.model, x[:19])["Jg"], atol=1e-12)
     if switching == "sat":  # both branches of sat(s / Phi) were exercised
         y = np.abs(np.concatenate([ex["s"] for ex in expect[1:]])) / g["phi"]
         assert np.any(y < 1.0) and np.any(y > 1.0)
     # the delayed estimate is in use by the end (not the warm start any more)
     last = expect[-1]["nhat"]
-    warm_last = law.ref[count - 1, 3 * N :] - g["hbar"] * law.ref[count - 1, 2 * N : 3 * N]
+    warm_last = table[count - 1, 3 * N :] - g["hbar"] * table[count - 1, 2 * N : 3 * N]
     assert np.abs(last - warm_last).max() > 1e-3
 
 
@@ -353,11 +352,9 @@ def test_ctc_reproduces_loop_consistent_acceleration(system, plant, ref):
         target = A @ rng.normal(0.0, 2.0, N) + b
         e = rng.normal(0.0, 1e-3, N)
         ed = rng.normal(0.0, 1e-2, N)
-        law.ref[k, :N] = q[7:] + e
-        law.ref[k, N : 2 * N] = v[6:] + ed
-        law.ref[k, 2 * N : 3 * N] = (
-            target - kd * (law.ref[k, N : 2 * N] - v[6:]) - kp * (law.ref[k, :N] - q[7:])
-        )
+        law.ref.q[k] = q[7:] + e
+        law.ref.qd[k] = v[6:] + ed
+        law.ref.qdd[k] = target - kd * (law.ref.qd[k] - v[6:]) - kp * (law.ref.q[k] - q[7:])
         tau, _, _ = call_law(law, k, x)
         np.testing.assert_allclose(A @ tau + b, target, atol=1e-8 * np.abs(target).max())
         U, sv, Vt = np.linalg.svd(A)
@@ -386,11 +383,12 @@ def test_warm_start_torque_is_nominal_inverse_dynamics(system, plant, ref):
 
 
 def _pi_params(mode: int, kp, ki, dt=DT):
-    n, m = N, 2
-    return pack(
-        n=n, m=m, family=K.FAMILY_TDE, pi_mode=mode, kp_f=np.broadcast_to(kp, 12),
-        ki_f=np.broadcast_to(ki, 12), f_d=F_ID,
-    )  # fmt: skip
+    """The closed loop's PI bundles for two arms, and the state's integral z."""
+    kp = np.broadcast_to(np.asarray(kp, dtype=float), 12).copy()
+    ki = np.broadcast_to(np.asarray(ki, dtype=float), 12).copy()
+    loop = Loop(mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1)
+    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1))
+    return loop, ls
 
 
 def test_pi_algebraic_closed_form():
@@ -400,18 +398,17 @@ def test_pi_algebraic_closed_form():
     rng = np.random.default_rng(2)
     kp = rng.uniform(1.0, 20.0, 12)
     ki = rng.uniform(10.0, 300.0, 12)
-    cp, cs = _pi_params(K.PI_ALGEBRAIC, kp, ki)
-    o_z = K.state_offsets(cp)[1]
+    loop, ls = _pi_params(PI_ALGEBRAIC, kp, ki)
     z = np.zeros(12)
     for _ in range(20):
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        K.pi_update(cp, cs, g, DT, u, ef)
+        pi_update(loop, ls, g, DT, u, ef)
         e = F_ID - (g + u)
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-12)
-        np.testing.assert_allclose(cs[o_z : o_z + 12], z, atol=1e-14)
+        np.testing.assert_allclose(ls.z, z, atol=1e-14)
         np.testing.assert_allclose(u, F_ID + kp * e + ki * z, atol=1e-11)
     # the integral is nonzero (the test exercised it)
     assert np.abs(z).max() > 1e-4
@@ -421,18 +418,17 @@ def test_pi_causal_form():
     """Causal Eq. 39: ``e = f_Id - f_I(previous)``, ``z += h e``, ``u = f_Id + Kp e + Ki z``."""
     rng = np.random.default_rng(3)
     kp, ki = 0.5, 50.0
-    cp, cs = _pi_params(K.PI_CAUSAL, kp, ki)
-    o_z = K.state_offsets(cp)[1]
+    loop, ls = _pi_params(PI_CAUSAL, kp, ki)
     z = np.zeros(12)
     for _ in range(10):
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        K.pi_update(cp, cs, g, DT, u, ef)
+        pi_update(loop, ls, g, DT, u, ef)
         e = F_ID - g
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-13)
-        np.testing.assert_allclose(cs[o_z : o_z + 12], z, atol=1e-15)
+        np.testing.assert_allclose(ls.z, z, atol=1e-15)
         np.testing.assert_allclose(u, F_ID + kp * e + ki * z, atol=1e-12)
 
 
@@ -493,12 +489,12 @@ def test_fuzzy_basis_properties(sets):
     h = grid[1] - grid[0]
     Ps = np.empty((grid.size, sets))
     for i, s in enumerate(grid):
-        K.fuzzy_basis(s, c, sigma, out)
+        fuzzy_basis(s, c, sigma, out)
         Ps[i] = out
     np.testing.assert_allclose(Ps.sum(axis=1), 1.0, atol=1e-14)
     assert np.all(Ps >= 0.0)
     for s in (-0.013, 0.0, 0.004, 0.02):
-        K.fuzzy_basis(s, c, sigma, out)
+        fuzzy_basis(s, c, sigma, out)
         np.testing.assert_allclose(out, fuzzy_basis_np(s, c, sigma), rtol=1e-12, atol=1e-300)
     bound = (c.max() - c.min()) / sigma**2
     jumps = np.abs(np.diff(Ps, axis=0)).max()
@@ -506,16 +502,16 @@ def test_fuzzy_basis_properties(sets):
     if sets > 1:
         # derivative vs the analytic one (smooth: no kinks), at a few points
         for s in (-0.011, 0.003, 0.017):
-            K.fuzzy_basis(s, c, sigma, out)
+            fuzzy_basis(s, c, sigma, out)
             analytic = out * (c - out @ c) / sigma**2
             p1, p2 = np.zeros(sets), np.zeros(sets)
-            K.fuzzy_basis(s + 1e-7, c, sigma, p1)
-            K.fuzzy_basis(s - 1e-7, c, sigma, p2)
+            fuzzy_basis(s + 1e-7, c, sigma, p1)
+            fuzzy_basis(s - 1e-7, c, sigma, p2)
             np.testing.assert_allclose((p1 - p2) / 2e-7, analytic, rtol=1e-5, atol=1e-3)
     for s in (1.0, 1e3, 1e6):
-        K.fuzzy_basis(s, c, sigma, out)
+        fuzzy_basis(s, c, sigma, out)
         assert np.all(np.isfinite(out)) and out[-1] > 1 - 1e-12
-        K.fuzzy_basis(-s, c, sigma, out)
+        fuzzy_basis(-s, c, sigma, out)
         assert np.all(np.isfinite(out)) and out[0] > 1 - 1e-12
 
 
@@ -546,8 +542,7 @@ class _CausalKp10(TDEAFISMC):
 
     def compiled(self, plant, dt, t):
         law = super().compiled(plant, dt, t)
-        o_kp = K.offsets(law.params)[5]
-        law.params[o_kp : o_kp + 12] = 10.0
+        law.bundle.loop.kp[:] = 10.0
         return law
 
 
@@ -647,7 +642,7 @@ class _Cold(TDEAFISMC):
 
     def compiled(self, plant, dt, t):
         law = super().compiled(plant, dt, t)
-        law.ref[:, 3 * plant.n_joints :] = 0.0
+        law.ref.tau_ff[:] = 0.0
         return law
 
 
@@ -704,7 +699,7 @@ def _one_joint(r0: np.ndarray, h: float, *, exact: bool, T: float = 2.0):
             z += 0.5 * h * (e + e_prev)
         e_prev = e
         s = (ed - ed0) + k1 * (e - e0) + k2 * z
-        K.fuzzy_basis(s, c, sigma, P)
+        fuzzy_basis(s, c, sigma, P)
         fhat = r @ P
         v = acc_d + k1 * ed + k2 * e
         if exact:  # N_hat = N_bar exactly: Hbar theta'' + N_bar = tau with the true plant
@@ -896,15 +891,14 @@ def test_torque_limit(system, plant, ref, x0):
     except SimulationDiverged as exc:
         res = exc.result
     law = ctrl._law
-    o_hits = K.state_offsets(law.params)[3]
     assert np.all(np.abs(res.tau) <= tmax + 1e-12)
     clipped = np.any(np.abs(np.abs(res.tau) - tmax) < 1e-12, axis=1).sum()
-    hits = law.state[o_hits]
+    hits = law.bundle.lstate.hits[0]
     print(f"\ntorque limit: {hits:.0f} clipped samples of {res.t.size}")
     assert 0 < hits < res.t.size and hits == clipped
     free = TDEAFISMC(model=system, reference=ref)
     res2 = simulate(plant, free, duration=0.2, x0=x0)
-    assert free._law.params[9] == 0.0 and free._law.state[o_hits] == 0.0
+    assert not free._law.bundle.loop.limit and free._law.bundle.lstate.hits[0] == 0.0
     assert np.any(np.abs(res2.tau) > tmax)
 
 

@@ -38,8 +38,10 @@ numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]
 
 #: ``@kernel`` compiles a function in nopython mode with an on-disk cache (``cache=True``),
 #: so a second process loads the machine code instead of recompiling; ``nogil`` lets
-#: threads run kernels in parallel.
-kernel = njit(cache=True, nogil=True)
+#: threads run kernels in parallel. ``fastmath=False`` is explicit: numba otherwise lets a
+#: callee inherit its first caller's fastmath, and a dispatcher keeps one version per
+#: signature, so the arithmetic would depend on which caller compiled it first.
+kernel = njit(cache=True, nogil=True, fastmath=False)
 
 #: ``@borrowing`` is ``@kernel`` without numba's reference counting (``_nrt=False``), for
 #: the hot kernels that only *borrow* arrays: they neither allocate nor return an array, so

@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import kernels as K
-from .packed import PackedController, pi_arrays
-from .packing import pack, per_joint, positive_scalar
-from .tde import ESTIMATORS, TDE, SlidingSurface
+from .._jit import kernel
+from .closed_loop import register_law
+from .gains import per_joint, positive_scalar
+from .packed import PackedController
+from .tde import (
+    TDE,
+    SlidingSurface,
+    TDEParams,
+    TDEState,
+    tde_joint,
+    tde_log_layout,
+    tde_sample,
+    tde_state,
+    tde_store,
+)
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
 LAMBDA1_PAPER = (360.0, 400.0, 360.0, 360.0, 360.0, 360.0) * 2
@@ -47,6 +60,79 @@ class FuzzySets:
         return (np.arange(self.sets) - (self.sets - 1) / 2.0) * self.spacing
 
 
+class AFISMCParams(NamedTuple):
+    """Compiled parameters of TDE + AFISMC."""
+
+    tde: TDEParams
+    lambda1: np.ndarray  # (n,) Lambda1 [N m s/rad]
+    lambda2: np.ndarray  # (n,) Lambda2 [N m s/rad]
+    centres: np.ndarray  # (p,) fuzzy set centres [rad/s]
+    sigma: float  # fuzzy set width [rad/s]
+    log_r: int  # log column of the weights r (n x p)
+
+
+class AFISMCState(NamedTuple):
+    """Compiled state of TDE + AFISMC."""
+
+    tde: TDEState
+    r: np.ndarray  # (n, p) fuzzy weights
+    P: np.ndarray  # (p,) scratch: the basis at the current s
+
+
+@kernel
+def fuzzy_basis(s, centres, sigma, out):
+    """Normalised Gaussian basis of Eq. 35 (memberships) and Eq. 36 (normalisation) for one
+    joint's sliding variable ``s``.
+
+    ``mu_l = exp(-(s - c_l)^2 / (2 sigma^2))`` (Eq. 35), ``P_l = mu_l / sum mu`` (Eq. 36).
+    The sum is computed relative to the largest membership so that it never underflows to
+    zero far outside the centres (there the basis tends to the outermost set, one-hot).
+    """
+    p = centres.shape[0]
+    best = 1e300
+    for l in range(p):
+        z = (s - centres[l]) / sigma
+        q = 0.5 * z * z
+        out[l] = q
+        if q < best:
+            best = q
+    tot = 0.0
+    for l in range(p):
+        out[l] = math.exp(-(out[l] - best))
+        tot += out[l]
+    for l in range(p):
+        out[l] /= tot
+
+
+@kernel
+def afismc_law(c, k, kg, x, ref, tau, log):
+    """Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1 f_hat(s | r)
+    + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` (Eq. 34) and ``r_i' = s_i P_i(s_i)``."""
+    p = c.params
+    st = c.state
+    P = st.P
+    npz = p.centres.shape[0]
+    tde_sample(st.tde, kg, x)
+    for j in range(tau.shape[0]):
+        s, nhat, u = tde_joint(p.tde, st.tde, k, kg, c.dt, x, ref, j)
+        fuzzy_basis(s, p.centres, p.sigma, P)
+        # Eq. 34: f_hat = r^T P(s)
+        f = 0.0
+        for l in range(npz):
+            f += st.r[j, l] * P[l]
+        # Eq. 38 switching part: Lambda1 f_hat + Lambda2 s
+        u += p.lambda1[j] * f + p.lambda2[j] * s
+        # adaptive law r_dot = s P(s) (Eq. 37 / 38b), explicit Euler at the period
+        for l in range(npz):
+            st.r[j, l] += c.dt * s * P[l]
+            log[p.log_r + j * npz + l] = st.r[j, l]
+        tde_store(st.tde, kg, j, s, nhat, u, tau, log)
+    return 0
+
+
+register_law(AFISMCParams, afismc_law)
+
+
 @dataclass
 class TDEAFISMC(PackedController):
     """TDE-based AFISMC, Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat +
@@ -60,15 +146,26 @@ class TDEAFISMC(PackedController):
     fuzzy: FuzzySets = field(default_factory=FuzzySets)
     tau_max: float | tuple[float, ...] | None = None
 
-    def _pack(self, n: int, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
-        k1, k2 = self.surface.gains(n)
-        cp, cs = pack(
-            n=n, m=m, family=K.FAMILY_TDE, switching=K.SW_FUZZY, delay=self.tde.delay_steps,
-            estimator=ESTIMATORS[self.tde.estimator], hbar=self.tde.hbar_for(n), k1=k1, k2=k2,
-            lambda1=per_joint(self.lambda1, n, "Lambda1"),
-            lambda2=per_joint(self.lambda2, n, "Lambda2"),
-            centres=self.fuzzy.centres(), sigma=float(self.fuzzy.width), r0=float(self.fuzzy.r0),
-            tau_max=None if self.tau_max is None else per_joint(self.tau_max, n, "tau_max"),
-            **pi_arrays(self.internal, m, dt),
+    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
+        centres = self.fuzzy.centres()
+        p = centres.size
+        params = AFISMCParams(
+            self.tde.params(self.surface, n), per_joint(self.lambda1, n, "Lambda1"),
+            per_joint(self.lambda2, n, "Lambda2"), centres, float(self.fuzzy.width),
+            self._log_r(n, m),
         )  # fmt: skip
-        return cp, cs, self.tde.delay_steps + 2
+        state = AFISMCState(
+            tde_state(n, self.tde.delay_steps), np.full((n, p), float(self.fuzzy.r0)),
+            np.zeros(p),
+        )  # fmt: skip
+        return params, state, self.tde.delay_steps + 2
+
+    @staticmethod
+    def _log_r(n: int, m: int) -> int:
+        return 4 * n + 6 * m  # after the columns of tde_log_layout
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        return {
+            **tde_log_layout(n, m),
+            "r": (self._log_r(n, m), (n, self.fuzzy.sets), "N m s/rad"),
+        }

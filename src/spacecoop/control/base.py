@@ -4,106 +4,59 @@ A controller maps what a real robot measures (:class:`Measurement`) to joint tor
 object with ``reset`` and ``step`` is a controller and runs in the simulation loop one
 control period at a time from Python. Built-in controllers also provide ``compiled``,
 returning a :class:`CompiledLaw` that the loop runs entirely inside numba (no Python per
-step); both paths give the same result.
+step); both paths give the same result. The protocol itself lives in
+:mod:`spacecoop.sim.protocol` (the simulator knows it, never a law's internals).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
 from ..dynamics.compiled import CompiledModel
+from ..sim.kernels import PlantData, PlantModel, Samples
+from ..sim.protocol import Controller, Measurement, config_of
 
-
-@dataclass(frozen=True)
-class Measurement:
-    """What the controller sees at a control sample (SI, inertial frame).
-
-    Attributes
-    ----------
-    t : float
-        Sample time [s].
-    q, qd : ndarray, shape (n,)
-        Joint angles [rad] and rates [rad/s], arm 1 first.
-    base_position : ndarray, shape (3,)
-    base_quaternion : ndarray, shape (4,)
-        w, x, y, z.
-    base_twist : ndarray, shape (6,)
-        [v of the base origin; w].
-    wrenches : ndarray, shape (m, 6)
-        Wrist force/torque sensors: wrench each end effector applies to the target, moment
-        about the end-effector origin, from the previous sample (the sensors read before the
-        new command acts).
-    """
-
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-    base_position: np.ndarray
-    base_quaternion: np.ndarray
-    base_twist: np.ndarray
-    wrenches: np.ndarray
+__all__ = ["CompiledLaw", "Controller", "Measurement", "config_of"]
 
 
 @dataclass
 class CompiledLaw:
-    """A control law packed for the compiled loop (:mod:`.kernels`).
+    """A built-in law bound to its bundles for the compiled loop (:mod:`.closed_loop`).
 
     Attributes
     ----------
-    kind : int
-        Law code of :func:`.kernels.control_law`.
+    bundle : closed_loop.Ctl
+        The law's parameters (whose type names the law, see
+        :func:`.closed_loop.register_law`) and state, the loop around it, the
+        controller's model and scratch.
+    ref : closed_loop.Ref
+        Reference rows for every sample of the run.
     model : CompiledModel
         The controller's own model (may differ from the plant's: model uncertainty).
-    params : ndarray
-        Gains, packed.
-    state : ndarray
-        Internal state, updated in place by the loop.
-    ref : ndarray, shape (K, r)
-        Reference row per sample.
     log : dict[str, tuple[int, tuple[int, ...], str]]
-        Logged internals: name -> (offset in the log row, shape per sample, unit).
-    width : int
-        Log row width when the law needs scratch space beyond its logged entries.
+        Logged internals: name -> (column in the log row, shape per sample, unit).
     """
 
-    kind: int
+    bundle: Any
+    ref: Any
     model: CompiledModel
-    params: np.ndarray
-    state: np.ndarray
-    ref: np.ndarray
     log: dict[str, tuple[int, tuple[int, ...], str]] = field(default_factory=dict)
-    width: int = 0
 
     @property
     def log_size(self) -> int:
-        """Width of one log row: the logged entries, or ``width`` if larger (scratch)."""
-        used = max((o + int(np.prod(s)) for o, s, _ in self.log.values()), default=0)
-        return max(used, self.width)
+        """Width of one log row."""
+        return max((o + int(np.prod(s)) for o, s, _ in self.log.values()), default=0)
 
+    def run(
+        self, pm: PlantModel, pd: PlantData, x: np.ndarray, k0: int, out: Samples
+    ) -> tuple[int, int]:
+        """Run ``out.t.size`` control periods from run sample ``k0`` (see
+        :func:`.closed_loop.run`); the reference is handed over for this segment only."""
+        from .closed_loop import ref_segment, run
 
-@runtime_checkable
-class Controller(Protocol):
-    """Joint-torque controller: ``reset`` before a run, ``step`` at every control sample."""
-
-    def reset(self, model: CompiledModel, dt: float) -> None:
-        """Prepare for a run on ``model`` with control period ``dt`` [s]."""
-
-    def step(self, meas: Measurement) -> np.ndarray:
-        """Joint torques [N m] to hold over the coming period."""
-        ...
-
-
-def config_of(obj: Any) -> dict[str, Any]:
-    """A TOML-serialisable description of a controller (its class and dataclass fields)."""
-    out: dict[str, Any] = {"class": type(obj).__name__}
-    for k, v in getattr(obj, "__dict__", {}).items():
-        if k.startswith("_"):
-            continue
-        if isinstance(v, np.ndarray):
-            v = v.tolist()
-        if isinstance(v, (int, float, str, bool, list, tuple)):
-            out[k] = list(v) if isinstance(v, tuple) else v
-    return out
+        ref = ref_segment(self.ref, k0, out.t.shape[0])
+        k, status = run(self.bundle, pm, pd, x, k0, ref, out)
+        return int(k), int(status)

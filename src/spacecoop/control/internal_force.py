@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as K
-from .packing import per_joint
+from .._jit import kernel
+from .gains import per_joint
 
-MODES = {"off": K.PI_OFF, "algebraic": K.PI_ALGEBRAIC, "causal": K.PI_CAUSAL}
+PI_OFF, PI_ALGEBRAIC, PI_CAUSAL = 0, 1, 2
+MODES = {"off": PI_OFF, "algebraic": PI_ALGEBRAIC, "causal": PI_CAUSAL}
 
 
 def paper_f_id(n_arms: int = 2) -> tuple[float, ...]:
@@ -65,3 +66,33 @@ class InternalForcePI:
                     f"dt = {dt}: use mode='algebraic' or smaller gains"
                 )
         return kp, ki, fd
+
+
+@kernel
+def pi_update(loop, ls, g, dt, u, ef):
+    """Internal-force PI of Eq. 39; ``g`` the internal force the loop sees, ``u`` the
+    internal wrench to apply (``tau_I = J_g^T u``), ``ef`` the resulting error.
+
+    ``loop`` and ``ls`` are the closed loop's parameter and state bundles
+    (:class:`.closed_loop.Loop`, :class:`.closed_loop.LoopState`). Algebraic mode: ``g`` is
+    the internal force that ``tau_p`` alone produces; since an internal ``u`` adds to it
+    exactly (rigid grasp), the loop ``u = f_Id + Kp e + Ki int e`` with ``e = f_Id - (g +
+    u)`` is solved in closed form (backward-Euler integral). Causal mode: ``g`` is the
+    previous sample's measured internal force.
+    """
+    z = ls.z
+    for c in range(u.shape[0]):
+        kp = loop.kp[c]
+        ki = loop.ki[c]
+        fd = loop.f_d[c]
+        zc = z[c]
+        if loop.pi_mode == PI_ALGEBRAIC:
+            uc = (fd + (kp + ki * dt) * (fd - g[c]) + ki * zc) / (1.0 + kp + ki * dt)
+            e = fd - g[c] - uc
+            z[c] = zc + dt * e
+        else:
+            e = fd - g[c]
+            z[c] = zc + dt * e
+            uc = fd + kp * e + ki * z[c]
+        u[c] = uc
+        ef[c] = e

@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels as K
-from .packed import PackedController, pi_arrays
-from .packing import pack, per_joint, positive_scalar
-from .tde import ESTIMATORS, TDE, SlidingSurface
+from .._jit import kernel
+from .closed_loop import register_law
+from .gains import per_joint, positive_scalar
+from .packed import PackedController
+from .tde import (
+    TDE,
+    SlidingSurface,
+    TDEParams,
+    TDEState,
+    tde_joint,
+    tde_log_layout,
+    tde_sample,
+    tde_state,
+    tde_store,
+)
 
 #: Table 3 switching gain G = 3 on every joint.
 G_PAPER = 3.0
@@ -17,6 +29,41 @@ G_PAPER = 3.0
 #: smallest value that does not chatter at 1 ms on the paper's cases (0.005 does; the
 #: report includes a small sweep of case A over Phi).
 PHI_DEFAULT = 0.05
+SWITCHING = {"sign": 0, "sat": 1}
+SW_SIGN, SW_SAT = SWITCHING["sign"], SWITCHING["sat"]
+
+
+class ISMCParams(NamedTuple):
+    """Compiled parameters of TDE + ISMC."""
+
+    tde: TDEParams
+    g: np.ndarray  # (n,) switching gain G [N m]
+    switching: int  # SW_SIGN or SW_SAT
+    phi: float  # boundary layer of sat [rad/s]
+
+
+@kernel
+def ismc_law(c, k, kg, x, ref, tau, log):
+    """Eq. 30: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + G sw(s)``."""
+    p = c.params
+    st = c.state
+    tde_sample(st, kg, x)
+    for j in range(tau.shape[0]):
+        s, nhat, u = tde_joint(p.tde, st, k, kg, c.dt, x, ref, j)
+        g = p.g[j]
+        if p.switching == SW_SIGN:
+            # Eq. 30 switching term G sgn(s); V = s^T s / 2 (Eq. 31) decreases (Eq. 32)
+            # when G_i > |Delta_i|
+            u += g * (1.0 if s > 0 else (-1.0 if s < 0 else 0.0))
+        else:
+            # Eq. 30 with sgn replaced by sat(s / Phi)
+            y = s / p.phi
+            u += g * (y if abs(y) <= 1.0 else (1.0 if y > 0 else -1.0))
+        tde_store(st, kg, j, s, nhat, u, tau, log)
+    return 0
+
+
+register_law(ISMCParams, ismc_law)
 
 
 @dataclass
@@ -33,19 +80,16 @@ class TDEISMC(PackedController):
     tau_max: float | tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.switching not in ("sign", "sat"):
+        if self.switching not in SWITCHING:
             raise ValueError(f"TDEISMC.switching must be 'sign' or 'sat'; got {self.switching!r}")
         positive_scalar(self.phi, "TDEISMC.phi")
 
-    def _pack(self, n: int, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
-        k1, k2 = self.surface.gains(n)
-        cp, cs = pack(
-            n=n, m=m, family=K.FAMILY_TDE,
-            switching=K.SW_SIGN if self.switching == "sign" else K.SW_SAT,
-            phi=positive_scalar(self.phi, "Phi"), delay=self.tde.delay_steps,
-            estimator=ESTIMATORS[self.tde.estimator], hbar=self.tde.hbar_for(n), k1=k1, k2=k2,
-            g=per_joint(self.g, n, "G"),
-            tau_max=None if self.tau_max is None else per_joint(self.tau_max, n, "tau_max"),
-            **pi_arrays(self.internal, m, dt),
+    def _bundles(self, n: int, m: int) -> tuple[ISMCParams, TDEState, int]:
+        params = ISMCParams(
+            self.tde.params(self.surface, n), per_joint(self.g, n, "G"),
+            SWITCHING[self.switching], positive_scalar(self.phi, "Phi"),
         )  # fmt: skip
-        return cp, cs, self.tde.delay_steps + 2
+        return params, tde_state(n, self.tde.delay_steps), self.tde.delay_steps + 2
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        return tde_log_layout(n, m)

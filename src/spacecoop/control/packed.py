@@ -1,4 +1,10 @@
-"""Common machinery of the controllers that run as the compiled "packed" law family."""
+"""Common machinery of the built-in compiled controllers: model, reference, internal-force
+loop, and the bundles of :mod:`.closed_loop` they hand to the simulator.
+
+A subclass names its compiled law (``law``, a kernel of its own module) and builds the
+law's parameter and state bundles in ``_bundles``; everything else -- the closed loop, the
+reference rows, the Python-path ``step`` -- is here.
+"""
 
 from __future__ import annotations
 
@@ -7,19 +13,21 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics import layout as L
 from ..dynamics.closed_chain import closed_chain_inverse_dynamics
+from ..dynamics.closed_chain_kernels import internal_force
 from ..dynamics.compiled import CompiledModel, compile_system
+from ..dynamics.kernels import views
 from ..model.system import System
 from ..planning.joint_reference import JointReference
-from . import kernels as K
 from .base import CompiledLaw, Measurement
-from .internal_force import MODES, InternalForcePI
+from .closed_loop import Ctl, Loop, LoopState, Ref, law_step
+from .gains import per_joint
+from .internal_force import MODES, PI_ALGEBRAIC, PI_CAUSAL, PI_OFF, InternalForcePI, pi_update
 
 
-def reference_table(
-    ref: JointReference, t: np.ndarray, model: CompiledModel, warm: int
-) -> np.ndarray:
-    """Rows ``[theta_d, theta_dot_d, theta_ddot_d, tau_ff]`` at the sample times ``t``.
+def reference_rows(ref: JointReference, t: np.ndarray, model: CompiledModel, warm: int) -> Ref:
+    """:class:`.closed_loop.Ref` rows of ``ref`` at the sample times ``t``.
 
     ``tau_ff`` (the nominal model's closed-chain inverse dynamics on the reference) is
     filled for the first ``warm`` samples only: it warm-starts the TDE before delta of
@@ -29,22 +37,37 @@ def reference_table(
     K_ = t.size
     if ref.t.size < K_ or not np.allclose(ref.t[:K_], t, rtol=0, atol=1e-12):
         raise ValueError("the reference must be sampled at the run's control samples")
-    tab = np.zeros((K_, 4 * n))
-    tab[:, :n] = ref.q[:K_]
-    tab[:, n : 2 * n] = ref.qd[:K_]
-    tab[:, 2 * n : 3 * n] = ref.qdd[:K_]
+    tau_ff = np.zeros((K_, n))
     for k in range(min(warm, K_)):
-        tab[k, 3 * n :] = closed_chain_inverse_dynamics(
+        tau_ff[k] = closed_chain_inverse_dynamics(
             model, ref.configuration(k), ref.velocity(k), ref.qdd[k]
         )
-    return tab
+    # copies: the law's rows are its own (a caller may edit them without touching ``ref``)
+    return Ref(ref.q[:K_].copy(), ref.qd[:K_].copy(), ref.qdd[:K_].copy(), tau_ff)
+
+
+def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel, dt: float) -> Ctl:
+    """A :class:`.closed_loop.Ctl` with fresh loop state and scratch on ``model``."""
+    n, m = model.n_joints, model.n_arms
+    ls = LoopState(np.zeros(6 * m), np.zeros(6 * m), np.zeros(1))
+    return Ctl(
+        params, state, loop, ls, model.arrays, views(n, m, model.new_workspace()),
+        np.zeros((6 * m, n)), np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)), float(dt),
+    )  # fmt: skip
+
+
+def open_loop(n: int, m: int) -> Loop:
+    """A :class:`.closed_loop.Loop` with the internal-force loop and torque limits off."""
+    z = np.zeros(6 * m)
+    return Loop(PI_OFF, z, z, z, False, np.zeros(n), False, -1, -1)
 
 
 @dataclass
 class PackedController:
     """Base of the compiled controllers: holds the model, reference and internal-force loop.
 
-    Subclasses define :meth:`_pack` returning the law's packed parameters and state.
+    Subclasses define :meth:`_bundles` returning their law's parameter and state bundles
+    (the law is registered for the parameters' type) and the number of warm-start rows.
     """
 
     model: System
@@ -54,14 +77,28 @@ class PackedController:
     _k: int = field(default=0, init=False, repr=False)
     _geom: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
-    def _pack(self, n: int, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
+    tau_max: Any = field(default=None, init=False, repr=False)
+
+    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
         raise NotImplementedError
 
-    def _logs(self, n: int, m: int, p: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return K.log_layout(n, p, m)
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        raise NotImplementedError
+
+    def _loop(self, plant: CompiledModel, cm: CompiledModel, dt: float) -> Loop:
+        n, m = cm.n_joints, cm.n_arms
+        kp, ki, fd = self.internal.arrays(m, dt)
+        mode = MODES[self.internal.mode]
+        limit = self.tau_max is not None
+        tmax = per_joint(self.tau_max, n, "tau_max") if limit else np.zeros(n)
+        reuse = mode == PI_ALGEBRAIC and same_kinematics(plant, cm) and not limit
+        logs = self._logs(n, m)
+        o_ti = logs["tau_I"][0] if "tau_I" in logs else -1
+        o_ef = logs["e_f"][0] if "e_f" in logs else -1
+        return Loop(mode, kp, ki, fd, limit, tmax, reuse, o_ti, o_ef)
 
     def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
-        """The law packed for the compiled loop (see :mod:`.kernels`)."""
+        """The law and its bundles for the compiled loop (see :mod:`.closed_loop`)."""
         cm = compile_system(self.model)
         n, m = cm.n_joints, cm.n_arms
         if (n, m) != (plant.n_joints, plant.n_arms):
@@ -69,13 +106,11 @@ class PackedController:
                 f"controller model {self.model.name!r} has {n} joints / {m} arms but the plant "
                 f"has {plant.n_joints} / {plant.n_arms}"
             )
-        cp, cs, warm = self._pack(n, m, dt)
-        cp[11] = 1.0 if same_kinematics(plant, cm) else 0.0
-        p = int(cp[6])
-        ref = reference_table(self.reference, t, cm, warm)
-        law = CompiledLaw(
-            K.KIND_PACKED, cm, cp, cs, ref, log=self._logs(n, m, p), width=K.log_width(n, p, m)
-        )
+        params, state, warm = self._bundles(n, m)
+        loop = self._loop(plant, cm, dt)
+        ref = reference_rows(self.reference, t, cm, warm)
+        c = controller_bundle(params, state, loop, cm, dt)
+        law = CompiledLaw(c, ref, cm, log=self._logs(n, m))
         self._law = law
         return law
 
@@ -88,7 +123,6 @@ class PackedController:
                 "InternalForcePI(mode='causal')"
             )
         self._dt = dt
-        self._t = self.reference.t
         self.compiled(model, dt, self.reference.t)
         self._k = 0
         self._geom = None
@@ -96,6 +130,7 @@ class PackedController:
     def step(self, meas: Measurement) -> np.ndarray:
         law = self._law
         assert law is not None, "call reset() first"
+        c = law.bundle
         cm = law.model
         n, m = cm.n_joints, cm.n_arms
         x = np.concatenate(
@@ -103,17 +138,10 @@ class PackedController:
         )
         tau = np.zeros(n)
         log = np.zeros(law.log_size)
-        Jg = np.zeros((6 * m, n))
-        s = K.control_law(
-            law.kind, cm.mf, cm.mi, cm.clf, law.params, law.state, self._k, meas.t, self._dt,
-            x, law.ref, _views(cm), Jg, np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)),
-            tau, log,
-        )  # fmt: skip
+        s = law_step(c, self._k, self._k, x, law.ref, tau, log)
         if s != 0:
             raise RuntimeError(f"control law failed with code {s}")
-        if int(law.params[5]) == K.PI_CAUSAL:
-            from ..dynamics.closed_chain_kernels import internal_force
-
+        if c.loop.pi_mode == PI_CAUSAL:
             # the wrenches were measured at the previous sample: split them with that
             # sample's geometry, as the compiled loop does
             geom = _ee_and_target(cm, x[: cm.nq])
@@ -123,8 +151,8 @@ class PackedController:
             internal_force(np.ascontiguousarray(meas.wrenches), pe, pt, wi)
             u = np.zeros(6 * m)
             ef = np.zeros(6 * m)
-            K.pi_update(law.params, law.state, wi.ravel(), self._dt, u, ef)
-            tau = tau + Jg.T @ u
+            pi_update(c.loop, c.lstate, wi.ravel(), self._dt, u, ef)
+            tau = tau + c.Jg.T @ u
         self._k += 1
         return tau
 
@@ -132,8 +160,6 @@ class PackedController:
 def same_kinematics(a: CompiledModel, b: CompiledModel) -> bool:
     """True if two compiled models have the same joint frames, end effectors and grasps
     (they may differ in masses and inertias)."""
-    from ..dynamics import layout as L
-
     if (a.n_joints, a.n_arms) != (b.n_joints, b.n_arms) or not np.array_equal(a.mi, b.mi):
         return False
     for k in range(a.n_joints):
@@ -149,21 +175,9 @@ def same_kinematics(a: CompiledModel, b: CompiledModel) -> bool:
     )
 
 
-def _views(cm: CompiledModel) -> Any:
-    from ..dynamics.kernels import views
-
-    return views(cm.n_joints, cm.n_arms, cm.ws)
-
-
 def _ee_and_target(cm: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     from ..dynamics.kinematics import end_effector_poses
 
     ee = end_effector_poses(cm, q)
     T = ee[0] @ cm.grasps[0]
     return np.ascontiguousarray(ee[:, :3, 3]), np.ascontiguousarray(T[:3, 3])
-
-
-def pi_arrays(internal: InternalForcePI, m: int, dt: float) -> dict[str, Any]:
-    """Packed-law keywords of the internal-force loop."""
-    kp, ki, fd = internal.arrays(m, dt)
-    return {"pi_mode": MODES[internal.mode], "kp_f": kp, "ki_f": ki, "f_d": fd}

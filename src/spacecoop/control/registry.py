@@ -66,15 +66,20 @@ def _pd(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> C
     _check_keys(spec, {"kind", "model", "gains"}, "controller")
     gains = dict(spec.get("gains", {}))
     _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
-    kp = gains.get("Kp", 50.0)
-    kd = gains.get("Kd", 10.0)
-    return JointPD(
-        kp=tuple(kp) if isinstance(kp, list) else kp, kd=tuple(kd) if isinstance(kd, list) else kd
-    )
+    return JointPD(**_renamed(gains, {"Kp": "kp", "Kd": "kd"}))
 
 
 def _tuple(v: Any) -> Any:
     return tuple(v) if isinstance(v, list) else v
+
+
+def _renamed(table: Mapping[str, Any], names: Mapping[str, str]) -> dict[str, Any]:
+    """The keys of ``table`` present in ``names``, renamed to the constructor's keywords.
+
+    Only keys the case gives are passed on: every default lives in one place, the
+    controller's dataclass, which validates the values once.
+    """
+    return {names[k]: _tuple(v) for k, v in table.items() if k in names}
 
 
 def _common(spec: Mapping[str, Any], extra_gains: set[str]):
@@ -88,15 +93,9 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
     )  # fmt: skip
     gains = dict(spec.get("gains", {}))
     _check_keys(gains, {"Hbar", "K1", "K2"} | extra_gains, "controller.gains")
-    tde_kw: dict[str, Any] = {}
-    if "Hbar" in gains:
-        tde_kw["hbar"] = _tuple(gains["Hbar"])
-    tde = TDE(
-        delay_steps=spec.get("delay_steps", 1), estimator=spec.get("estimator", "velocity"),
-        **tde_kw,
-    )  # fmt: skip
-    surf_kw = {k.lower(): _tuple(gains[k]) for k in ("K1", "K2") if k in gains}
-    surface = SlidingSurface(**surf_kw)
+    tde = TDE(**_renamed({**spec, **gains}, {"Hbar": "hbar", "delay_steps": "delay_steps",
+                                              "estimator": "estimator"}))  # fmt: skip
+    surface = SlidingSurface(**_renamed(gains, {"K1": "k1", "K2": "k2"}))
     return tde, surface, _internal(spec), gains, _tuple(spec.get("torque_limit"))
 
 
@@ -106,15 +105,12 @@ def _internal(spec: Mapping[str, Any]) -> Any:
 
     pi = dict(spec.get("internal_force", {}))
     _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
-    return InternalForcePI(
-        kp=_tuple(pi.get("Kp", 10.0)), ki=_tuple(pi.get("Ki", 100.0)),
-        f_id=_tuple(pi["f_Id"]) if "f_Id" in pi else None, mode=pi.get("mode", "algebraic"),
-    )  # fmt: skip
+    return InternalForcePI(**_renamed(pi, {"Kp": "kp", "Ki": "ki", "f_Id": "f_id", "mode": "mode"}))
 
 
 def _ismc(switching: str) -> Builder:
     def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-        from .ismc import PHI_DEFAULT, TDEISMC
+        from .ismc import TDEISMC
 
         if ref is None:
             raise ValueError(f"controller ismc_{switching} needs a reference")
@@ -124,8 +120,7 @@ def _ismc(switching: str) -> Builder:
         tde, surface, internal, gains, tmax = _common(spec, extra)
         return TDEISMC(
             model=model, reference=ref, internal=internal, tde=tde, surface=surface,
-            g=_tuple(gains.get("G", 3.0)), switching=switching,
-            phi=gains.get("Phi", PHI_DEFAULT), tau_max=tmax,
+            switching=switching, tau_max=tmax, **_renamed(gains, {"G": "g", "Phi": "phi"}),
         )  # fmt: skip
 
     return build
@@ -137,7 +132,7 @@ register("ismc_sat")(_ismc("sat"))
 
 @register("afismc")
 def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-    from .afismc import LAMBDA1_PAPER, TDEAFISMC, FuzzySets
+    from .afismc import TDEAFISMC, FuzzySets
 
     if ref is None:
         raise ValueError("controller afismc needs a reference")
@@ -146,8 +141,8 @@ def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
     _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
     return TDEAFISMC(
         model=model, reference=ref, internal=internal, tde=tde, surface=surface,
-        lambda1=_tuple(gains.get("Lambda1", LAMBDA1_PAPER)),
-        lambda2=_tuple(gains.get("Lambda2", 3.0)), fuzzy=FuzzySets(**fz), tau_max=tmax,
+        fuzzy=FuzzySets(**fz), tau_max=tmax,
+        **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}),
     )  # fmt: skip
 
 
@@ -161,7 +156,7 @@ def _baseline(cls_name: str) -> Builder:
         gains = dict(spec.get("gains", {}))
         _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
         cls = getattr(baselines, cls_name)
-        kw = {k.lower(): _tuple(v) for k, v in gains.items()}
+        kw = _renamed(gains, {"Kp": "kp", "Kd": "kd"})
         return cls(model=model, reference=ref, internal=_internal(spec), **kw)
 
     return build

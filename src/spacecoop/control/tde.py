@@ -1,13 +1,20 @@
 """Time-delay estimation (Eq. 23-25) and the integral sliding surface (Eq. 29): the parts
-shared by the ISMC and AFISMC controllers."""
+shared by the ISMC and AFISMC controllers.
+
+The compiled part is :func:`tde_sample` (history of the measured state) and
+:func:`tde_joint` (one joint's ``s``, ``N_hat`` and equivalent torque); a law built on them
+adds its switching term and calls :func:`tde_store` (see :mod:`.ismc`, :mod:`.afismc`).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from .packing import per_joint
+from .._jit import kernel
+from .gains import per_joint
 
 #: Table 3: Hbar = diag(hbar, hbar), hbar = diag(0.26, 0.57, 0.15, 0.25, 0.02, 0.02).
 HBAR_PAPER = (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) * 2
@@ -15,6 +22,130 @@ HBAR_PAPER = (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) * 2
 K1_PAPER = (20.0, 30.0, 20.0, 20.0, 20.0, 20.0) * 2
 K2_PAPER = (25.0, 35.0, 25.0, 25.0, 25.0, 25.0) * 2
 ESTIMATORS = {"velocity": 0, "position": 1}
+EST_VELOCITY, EST_POSITION = ESTIMATORS["velocity"], ESTIMATORS["position"]
+
+
+class TDEParams(NamedTuple):
+    """Compiled parameters of TDE + sliding surface (Eq. 25, 29)."""
+
+    hbar: np.ndarray  # (n,) diagonal of Hbar [kg m^2]
+    k1: np.ndarray  # (n,) K1 [1/s]
+    k2: np.ndarray  # (n,) K2 [1/s^2]
+    delay: int  # delta in control periods
+    estimator: int  # EST_VELOCITY or EST_POSITION
+
+
+class TDEState(NamedTuple):
+    """Compiled state of TDE + sliding surface; histories are rings of D = delay + 2 rows."""
+
+    int_e: np.ndarray  # (n,) trapezoidal integral of e
+    e0: np.ndarray  # (n,) e(0)
+    ed0: np.ndarray  # (n,) e_dot(0)
+    e_prev: np.ndarray  # (n,) e at the previous sample
+    hq: np.ndarray  # (D, n) theta history
+    hqd: np.ndarray  # (D, n) theta_dot history
+    htau: np.ndarray  # (D, n) tau_p history
+
+
+def tde_state(n: int, delay: int) -> TDEState:
+    """A fresh :class:`TDEState` (no history)."""
+    D = delay + 2
+    return TDEState(
+        np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+        np.zeros((D, n)), np.zeros((D, n)), np.zeros((D, n)),
+    )  # fmt: skip
+
+
+@kernel
+def tde_sample(st, kg, x):
+    """Store the measured ``theta``, ``theta_dot`` of run sample ``kg`` in the histories."""
+    n = st.hq.shape[1]
+    D = st.hq.shape[0]
+    nq = 7 + n
+    slot = kg % D
+    for j in range(n):
+        st.hq[slot, j] = x[7 + j]
+        st.hqd[slot, j] = x[nq + 6 + j]
+
+
+@kernel
+def tde_joint(p, st, k, kg, dt, x, ref, j):
+    """Joint ``j`` at sample ``k`` (run sample ``kg``): ``(s, N_hat, u)`` with the integral
+    sliding variable ``s``, the TDE ``N_hat`` and the equivalent torque ``u = Hbar
+    (theta_ddot_d + K1 e_dot + K2 e) + N_hat`` (Eq. 30 without its switching term)."""
+    n = st.hq.shape[1]
+    D = st.hq.shape[0]
+    nq = 7 + n
+    d = p.delay
+    est = p.estimator
+    have = kg - d >= 0 if est == EST_VELOCITY else kg - d - 1 >= 0
+    s1 = (kg - d) % D
+    s0 = (kg - d - 1) % D
+    s2 = (kg - d + 1) % D
+    thd = ref.q[k, j]
+    thdd = ref.qd[k, j]
+    thddd = ref.qdd[k, j]
+    e = thd - x[7 + j]
+    ed = thdd - x[nq + 6 + j]
+    if kg == 0:
+        st.e0[j] = e
+        st.ed0[j] = ed
+        st.int_e[j] = 0.0
+    else:
+        st.int_e[j] += 0.5 * dt * (e + st.e_prev[j])  # trapezoidal integral of e
+    st.e_prev[j] = e
+    hbar = p.hbar[j]
+    k1 = p.k1[j]
+    k2 = p.k2[j]
+    # Eq. 29 (Eq. 28a-c integrated: s = s_o + z, z(0) = -Lambda e(0) - e_dot(0)), grouped so
+    # that s(0) = 0 exactly, not to round-off
+    s = (ed - st.ed0[j]) + k1 * (e - st.e0[j]) + k2 * st.int_e[j]
+    if have:
+        if est == EST_VELOCITY:
+            # forward difference over the period the torque acted (zero-order hold)
+            acc = (st.hqd[s2, j] - st.hqd[s1, j]) / dt
+            told = st.htau[s1, j]
+        else:
+            th2 = st.hq[s2, j]
+            th1 = st.hq[s1, j]
+            th0 = st.hq[s0, j]
+            acc = (th2 - 2.0 * th1 + th0) / (dt * dt)
+            told = 0.5 * (st.htau[s0, j] + st.htau[s1, j])
+        # Eq. 25: N_hat = tau_p(t - delta) - Hbar theta_ddot(t - delta), the delayed N_bar of
+        # Eq. 23-24 (Hbar theta_ddot + N_bar = tau_p); bounded error for Hbar per Eq. 26
+        nhat = told - hbar * acc
+    else:
+        # warm start from the nominal model until delta of history exists
+        nhat = ref.tau_ff[k, j] - hbar * thddd
+    # Eq. 30 (and 38) without the switching term: Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat;
+    # with it the loop is Eq. 27, Hbar theta_ddot + N_hat + Delta = tau_p
+    u = hbar * (thddd + k1 * ed + k2 * e) + nhat
+    return s, nhat, u
+
+
+@kernel
+def tde_store(st, kg, j, s, nhat, u, tau, log):
+    """Joint ``j``'s torque ``u`` into ``tau`` and the tau_p history; ``s``, ``N_hat`` and
+    ``tau_p`` into the log row (columns of :func:`tde_log_layout`)."""
+    n = tau.shape[0]
+    tau[j] = u
+    st.htau[kg % st.htau.shape[0], j] = u
+    o_s, o_nhat, o_taup = 0, n, 2 * n  # tde_log_layout
+    log[o_s + j] = s
+    log[o_nhat + j] = nhat
+    log[o_taup + j] = u
+
+
+def tde_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+    """Logged internals of the TDE laws: name -> (column, shape, unit); tau_I and e_f are
+    written by the closed loop (:class:`.closed_loop.Loop`'s log columns)."""
+    return {
+        "s": (0, (n,), "rad/s"),
+        "N_hat": (n, (n,), "N m"),
+        "tau_p": (2 * n, (n,), "N m"),
+        "tau_I": (3 * n, (n,), "N m"),
+        "e_f": (4 * n, (6 * m,), "N, N m"),
+    }
 
 
 @dataclass(frozen=True)
@@ -55,6 +186,13 @@ class TDE:
 
     def hbar_for(self, n: int) -> np.ndarray:
         return per_joint(self.hbar, n, "TDE.hbar")
+
+    def params(self, surface: SlidingSurface, n: int) -> TDEParams:
+        """The compiled bundle of this TDE and ``surface`` for ``n`` joints."""
+        k1, k2 = surface.gains(n)
+        return TDEParams(
+            self.hbar_for(n), k1, k2, int(self.delay_steps), ESTIMATORS[self.estimator]
+        )
 
 
 def delay_steps_of(delay_s: float, dt: float) -> int:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .._jit import kernel
 from .closed_chain_kernels import constrained_dynamics, grasp_wrenches, internal_force
-from .compiled import CompiledModel
+from .compiled import CompiledModel, scratch
 from .entry import prepare
 from .tree import _vec
 
@@ -59,9 +59,12 @@ class ClosedChainState:
 
 
 @kernel
-def _closed_chain_entry(mf, mi, clf, q, v, tau, alpha, beta, ws, a, lam, W, WI, pe, pt, Vt):
+def _closed_chain_entry(model, q, v, tau, alpha, beta, ws, out):
+    """Eq. 14-19 at one state: ``out = (nu_dot, lam, W, WI, pe, pt, Vt)`` filled."""
+    a, lam, W, WI, pe, pt, Vt = out
+    mf, mi, _ = model
     vw = prepare(mf, mi, q, ws)
-    status = constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, a, lam)
+    status = constrained_dynamics(model, q, v, tau, alpha, beta, vw, a, lam)
     if status != 0:
         return status
     grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt)
@@ -105,9 +108,8 @@ def closed_chain_dynamics(
     pt = np.empty(3)
     Vt = np.empty(6)
     status = _closed_chain_entry(
-        model.mf, model.mi, model.clf, _vec(q, model.nq, "q"), _vec(v, nv, "v"),
-        _vec(tau, nv, "tau"), float(baumgarte[0]), float(baumgarte[1]), model.ws,
-        a, lam, W, WI, pe, pt, Vt,
+        model.arrays, _vec(q, model.nq, "q"), _vec(v, nv, "v"), _vec(tau, nv, "tau"),
+        float(baumgarte[0]), float(baumgarte[1]), scratch(model), (a, lam, W, WI, pe, pt, Vt),
     )  # fmt: skip
     if status == 1:
         raise np.linalg.LinAlgError("mass matrix is not positive definite")

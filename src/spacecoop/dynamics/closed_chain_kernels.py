@@ -25,6 +25,24 @@ from .._jit import borrowing
 from .entry import tree_terms
 from .factor import ltl_solve
 from .kernels import accelerations, inertia_times
+from .layout import (
+    A_PEE,
+    B_COM,
+    B_ICOM,
+    B_MASS,
+    C_P,
+    C_R,
+    CLF_SIZE,
+    MI_NA,
+    MI_NB,
+    MI_TARGET,
+    T_PG,
+    T_RG,
+    arm_end,
+    arm_first,
+    arm_offset,
+    target_offset,
+)
 
 
 @borrowing
@@ -34,18 +52,17 @@ def loop_error(mi, Rw, pw, clf, a, e):
     ``clf[12 a : 12 a + 12]`` is arm a's last kernel frame in arm 1's last kernel frame at
     the grasp (rotation row-major, then translation). Returns the position error norm [m].
     """
-    nb = mi[0]
-    l0 = mi[5 + nb]
-    la = mi[5 + nb + a]
-    o = 12 * a
+    l0 = arm_end(mi, 0)
+    la = arm_end(mi, a)
+    o = CLF_SIZE * a
     # desired pose of arm a's last frame: R_d = R_0 C_R, p_d = p_0 + R_0 C_p
     ex = pw[la, 0] - pw[l0, 0]
     ey = pw[la, 1] - pw[l0, 1]
     ez = pw[la, 2] - pw[l0, 2]
     for j in range(3):
-        ex -= Rw[l0, 0, j] * clf[o + 9 + j]
-        ey -= Rw[l0, 1, j] * clf[o + 9 + j]
-        ez -= Rw[l0, 2, j] * clf[o + 9 + j]
+        ex -= Rw[l0, 0, j] * clf[o + C_P + j]
+        ey -= Rw[l0, 1, j] * clf[o + C_P + j]
+        ez -= Rw[l0, 2, j] * clf[o + C_P + j]
     # rotation error R_a R_d^T; only its skew part is needed (small-angle vee)
     r = e  # use the output as scratch for the six off-diagonal entries
     idx = 0
@@ -56,8 +73,8 @@ def loop_error(mi, Rw, pw, clf, a, e):
             # (R_a R_d^T)[i, j] = sum_c R_a[i, c] R_d[j, c], R_d[j, c] = sum_k R_0[j, k] C[k, c]
             acc = 0.0
             for c in range(3):
-                rd = Rw[l0, j, 0] * clf[o + c] + Rw[l0, j, 1] * clf[o + 3 + c]
-                rd += Rw[l0, j, 2] * clf[o + 6 + c]
+                rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
+                rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
                 acc += Rw[la, i, c] * rd
             r[idx] = acc
             idx += 1
@@ -108,9 +125,13 @@ def _dense_chol_solve(A, b):
 
 
 @borrowing
-def _store6(zi, y, i, b, d, a0, a1, a2, a3, a4, a5, ay):
+def _store6(zi, y, i, b, d, acc):
     """Scale the six accumulated columns (and, in the first block, ``y``) by ``d`` and store
-    them in row ``i`` (the last step of one row of the L^-T multi-solve)."""
+    them in row ``i`` (the last step of one row of the L^-T multi-solve).
+
+    Deliberately unrolled over the six columns of a loop (``acc`` = the six accumulators and
+    y's), as :func:`_dot6`: the accumulators stay in registers."""
+    a0, a1, a2, a3, a4, a5, ay = acc
     zi[b] = a0 * d
     zi[b + 1] = a1 * d
     zi[b + 2] = a2 * d
@@ -122,8 +143,10 @@ def _store6(zi, y, i, b, d, a0, a1, a2, a3, a4, a5, ay):
 
 
 @borrowing
-def _dot6(L, Z, y, i, b, k0, k1, a0, a1, a2, a3, a4, a5, ay):
-    """Accumulators minus ``sum_{k0 <= k < k1} L[k, i] (Z[k, b:b+6], y[k])``."""
+def _dot6(L, Z, y, i, b, k0, k1, acc):
+    """Accumulators ``acc`` (six columns, then y's) minus ``sum_{k0 <= k < k1} L[k, i]
+    (Z[k, b:b+6], y[k])``; deliberately unrolled over the six columns (registers)."""
+    a0, a1, a2, a3, a4, a5, ay = acc
     for k in range(max(k0, 0), k1):
         lki = L[k, i]
         zk = Z[k]
@@ -139,7 +162,6 @@ def _dot6(L, Z, y, i, b, k0, k1, a0, a1, a2, a3, a4, a5, ay):
 
 @borrowing
 def _upper_solve_multi(mi, L, rinv, y, Z):
-    b = 0
     """``L^T X = X`` in place for the column ``y`` and the columns of ``Z`` (nv x nc).
 
     ``rinv`` holds ``1 / L[i, i]``. Dot-product form: ``x_i`` is its right-hand side minus
@@ -147,47 +169,43 @@ def _upper_solve_multi(mi, L, rinv, y, Z):
     coordinate, every arm coordinate and the later base ones), accumulated in registers
     for a block of six columns (one loop) and ``y``. The arms' chains are independent.
     """
-    nb = mi[0]
-    na = mi[1]
+    b = 0
+    na = mi[MI_NA]
     nc = Z.shape[1]
     for b in range(0, nc, 6):
         b = max(b, 0)
         for arm in range(na):
-            c = max(6 + mi[4 + nb + arm], 0)
-            e = max(6 + mi[5 + nb + arm], c)
+            c = max(6 + arm_first(mi, arm), 0)
+            e = max(6 + arm_end(mi, arm), c)
             for i in range(e - 1, c - 1, -1):
                 zi = Z[i]
-                a0, a1, a2, a3, a4, a5, ay = _dot6(
+                acc = _dot6(
                     L, Z, y, i, b, i + 1, e,
-                    zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i],
+                    (zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i]),
                 )  # fmt: skip
-                _store6(zi, y, i, b, rinv[i], a0, a1, a2, a3, a4, a5, ay)
+                _store6(zi, y, i, b, rinv[i], acc)
         for i in range(5, -1, -1):
             zi = Z[i]
-            a0, a1, a2, a3, a4, a5, ay = _dot6(
+            acc = _dot6(
                 L, Z, y, i, b, i + 1, 6,
-                zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i],
+                (zi[b], zi[b + 1], zi[b + 2], zi[b + 3], zi[b + 4], zi[b + 5], y[i]),
             )  # fmt: skip
             for arm in range(na):
-                a0, a1, a2, a3, a4, a5, ay = _dot6(
-                    L, Z, y, i, b, 6 + mi[4 + nb + arm], 6 + mi[5 + nb + arm],
-                    a0, a1, a2, a3, a4, a5, ay,
-                )  # fmt: skip
-            _store6(zi, y, i, b, rinv[i], a0, a1, a2, a3, a4, a5, ay)
+                acc = _dot6(L, Z, y, i, b, 6 + arm_first(mi, arm), 6 + arm_end(mi, arm), acc)
+            _store6(zi, y, i, b, rinv[i], acc)
 
 
 @borrowing
 def _lower_solve(mi, L, rinv, x):
     """``L x = x`` in place with ``rinv = 1 / diag(L)`` (base chain first, then each arm)."""
-    nb = mi[0]
     for i in range(6):
         acc = x[i]
         for j in range(i):
             acc -= L[i, j] * x[j]
         x[i] = acc * rinv[i]
-    for arm in range(mi[1]):
-        c = 6 + mi[4 + nb + arm]
-        for i in range(c, 6 + mi[5 + nb + arm]):
+    for arm in range(mi[MI_NA]):
+        c = 6 + arm_first(mi, arm)
+        for i in range(c, 6 + arm_end(mi, arm)):
             acc = x[i]
             for j in range(6):
                 acc -= L[i, j] * x[j]
@@ -197,24 +215,27 @@ def _lower_solve(mi, L, rinv, x):
 
 
 @borrowing
-def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
-    """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)).
+def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
+    """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)), Eq. 14-16.
+
+    ``model`` is the :class:`.layout.Model` ``(mf, mi, clf)``.
 
     ``vw`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
     ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
     constraint Jacobian is singular (the Schur complement is not positive definite).
     ``nu_dot`` is also left in vw's ``t2``; vw's ``Jc`` and ``Y`` are scratch.
     """
-    nb = mi[0]
-    na = mi[1]
+    mf, mi, clf = model
+    nb = mi[MI_NB]
+    na = mi[MI_NA]
     nv = 6 + nb
-    Rw, pw, S, V, Ab = vw[0], vw[1], vw[2], vw[3], vw[6]
-    M, t2 = vw[13], vw[15]
-    Jc, Y, Sc, l1 = vw[18], vw[19], vw[20], vw[21]
-    sc = vw[24]
+    Rw, pw, S, V, Ab = vw.Rw, vw.pw, vw.S, vw.V, vw.Ab
+    M, t2 = vw.M, vw.t2
+    Jc, Y, Sc, l1 = vw.Jc, vw.Y, vw.Sc, vw.l1
+    sc = vw.sc
     if not tree_terms(mf, mi, q, v, vw):
         return 1
-    t1 = vw[14]
+    t1 = vw.t1
     if na < 2:
         for i in range(nv):
             out[i] = tau[i] - t1[i]
@@ -236,13 +257,13 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
     for k in range(nv):
         for r in range(nc):
             Z[k, r] = 0.0
-    first0 = mi[4 + nb]
-    l0 = mi[5 + nb]
+    first0 = arm_first(mi, 0)
+    l0 = arm_end(mi, 0)
     e = sc[0:6]
     for a in range(1, na):
         r0 = 6 * (a - 1)
-        la = mi[5 + nb + a]
-        firsta = mi[4 + nb + a]
+        la = arm_end(mi, a)
+        firsta = arm_first(mi, a)
         for k in range(firsta, la):
             for r in range(6):
                 Z[6 + k, r0 + r] = S[k + 1, r]
@@ -287,14 +308,14 @@ def constrained_dynamics(mf, mi, clf, q, v, tau, alpha, beta, vw, out, lam):
 @borrowing
 def target_rotation(mf, mi, Rw, Rt):
     """Target attitude ``R_t = R_l0 R_g`` (arm 1's last kernel frame times the grasp)."""
-    nb = mi[0]
-    l0 = mi[5 + nb]
-    ot = 13 + 37 * nb + 12 * mi[1]
+    nb = mi[MI_NB]
+    l0 = arm_end(mi, 0)
+    ot = target_offset(nb, mi[MI_NA])
     for i in range(3):
         for j in range(3):
             acc = 0.0
             for k in range(3):
-                acc += Rw[l0, i, k] * mf[ot + 13 + 3 * k + j]
+                acc += Rw[l0, i, k] * mf[ot + T_RG + 3 * k + j]
             Rt[i, j] = acc
 
 
@@ -306,28 +327,28 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     Fills ``W`` (m, 6) [force; moment about the EE origin], ``pe`` (m, 3) the EE origins,
     ``pt`` (3) the target origin and ``Vt`` (6) the target twist [v of its origin; w].
     """
-    nb = mi[0]
-    na = mi[1]
-    Rw, pw, S, V, A, Ab, sc = vw[0], vw[1], vw[2], vw[3], vw[4], vw[6], vw[24]
+    nb = mi[MI_NB]
+    na = mi[MI_NA]
+    Rw, pw, S, V, A, Ab, sc = vw.Rw, vw.pw, vw.S, vw.V, vw.A, vw.Ab, vw.sc
     accelerations(mi, q, a, S, Ab, A)
-    l0 = mi[5 + nb]
+    l0 = arm_end(mi, 0)
     for arm in range(na):
-        la = mi[5 + nb + arm]
-        o = 13 + 37 * nb + 12 * arm
+        la = arm_end(mi, arm)
+        o = arm_offset(nb, arm)
         for i in range(3):
             acc = pw[la, i]
             for j in range(3):
-                acc += Rw[la, i, j] * mf[o + 9 + j]
+                acc += Rw[la, i, j] * mf[o + A_PEE + j]
             pe[arm, i] = acc
     # target Newton-Euler at O: sum of EE wrenches = I_t A_t + V_t x* (I_t V_t)
-    ot = 13 + 37 * nb + 12 * na
-    mt = mf[ot]
+    ot = target_offset(nb, na)
+    mt = mf[ot + B_MASS]
     for i in range(6):
         W[0, i] = 0.0
     for i in range(3):
         acc = pw[l0, i]
         for j in range(3):
-            acc += Rw[l0, i, j] * mf[ot + 22 + j]
+            acc += Rw[l0, i, j] * mf[ot + T_PG + j]
         pt[i] = acc
     for i in range(3):
         Vt[i] = V[l0, i]
@@ -336,15 +357,16 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     Vt[0] += wy * pt[2] - wz * pt[1]
     Vt[1] += wz * pt[0] - wx * pt[2]
     Vt[2] += wx * pt[1] - wy * pt[0]
-    if mi[2] == 1 and mt > 0.0:
+    if mi[MI_TARGET] == 1 and mt > 0.0:
         h = sc[6:9]
         Ibt = sc[9:18].reshape((3, 3))
         Rt = sc[18:27].reshape((3, 3))
         # CoM c = p_t + R_t com
         target_rotation(mf, mi, Rw, Rt)
-        cx = pt[0] + Rt[0, 0] * mf[ot + 1] + Rt[0, 1] * mf[ot + 2] + Rt[0, 2] * mf[ot + 3]
-        cy = pt[1] + Rt[1, 0] * mf[ot + 1] + Rt[1, 1] * mf[ot + 2] + Rt[1, 2] * mf[ot + 3]
-        cz = pt[2] + Rt[2, 0] * mf[ot + 1] + Rt[2, 1] * mf[ot + 2] + Rt[2, 2] * mf[ot + 3]
+        oc = ot + B_COM
+        cx = pt[0] + Rt[0, 0] * mf[oc] + Rt[0, 1] * mf[oc + 1] + Rt[0, 2] * mf[oc + 2]
+        cy = pt[1] + Rt[1, 0] * mf[oc] + Rt[1, 1] * mf[oc + 1] + Rt[1, 2] * mf[oc + 2]
+        cz = pt[2] + Rt[2, 0] * mf[oc] + Rt[2, 1] * mf[oc + 1] + Rt[2, 2] * mf[oc + 2]
         c = (cx, cy, cz)
         cc = cx * cx + cy * cy + cz * cz
         h[0] = mt * cx
@@ -355,7 +377,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
                 acc = 0.0
                 for k in range(3):
                     for m in range(3):
-                        acc += Rt[i, k] * mf[ot + 4 + 3 * k + m] * Rt[j, m]
+                        acc += Rt[i, k] * mf[ot + B_ICOM + 3 * k + m] * Rt[j, m]
                 acc -= mt * c[i] * c[j]
                 if i == j:
                     acc += mt * cc
@@ -406,6 +428,7 @@ def internal_force(W, pe, pt, out):
         Ny += W[a, 4] + rz * fx - rx * fz
         Nz += W[a, 5] + rx * fy - ry * fx
     inv = 1.0 / na
+    # Eq. 17: f_E = J_te^{T+} J_te^T f (the equal share of the net wrench); Eq. 18: f_I = f - f_E
     for a in range(na):
         rx, ry, rz = pe[a, 0] - pt[0], pe[a, 1] - pt[1], pe[a, 2] - pt[2]
         out[a, 0] = W[a, 0] - Fx * inv

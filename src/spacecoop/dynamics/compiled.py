@@ -8,6 +8,7 @@ effector to the target frame at the system's initial configuration.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,6 +85,11 @@ class CompiledModel:
     clf : ndarray, shape (12 m,)
         Loop closures: arm a's last kernel frame in arm 1's last kernel frame at the grasp
         (rotation row-major, translation), read by the closed-chain kernels.
+    arrays : layout.Model
+        ``(mf, mi, clf)`` as the kernels take them.
+
+    The model is constant: it holds no scratch (see :func:`scratch` and
+    :meth:`new_workspace`), so one model serves any number of threads.
     """
 
     system: System
@@ -93,31 +99,33 @@ class CompiledModel:
     grasps: np.ndarray
     target_pose0: np.ndarray
     clf: np.ndarray
-    ws: np.ndarray = field(repr=False, compare=False)
 
     # sizes are plain ints (read on every wrapper call; indexing ``mi`` costs ~0.2 us each)
     n_joints: int = field(init=False)
     n_arms: int = field(init=False)
     nq: int = field(init=False)
     nv: int = field(init=False)
+    ws_size: int = field(init=False)
+    arrays: L.Model = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        nb, na = int(self.mi[0]), int(self.mi[1])
+        nb, na = int(self.mi[L.MI_NB]), int(self.mi[L.MI_NA])
         object.__setattr__(self, "n_joints", nb)
         object.__setattr__(self, "n_arms", na)
         # configuration: base position (3), quaternion w x y z (4), joints
         object.__setattr__(self, "nq", 7 + nb)
         # velocity: base [v_b; w] (6), joint rates
         object.__setattr__(self, "nv", 6 + nb)
+        object.__setattr__(self, "ws_size", L.ws_size(nb, na))
+        object.__setattr__(self, "arrays", L.Model(self.mf, self.mi, self.clf))
 
     def arm_joints(self, a: int) -> slice:
         """Joint indices (0-based, joints only) of arm ``a``."""
-        nb = self.n_joints
-        return slice(int(self.mi[4 + nb + a]), int(self.mi[5 + nb + a]))
+        return slice(int(L.arm_first(self.mi, a)), int(L.arm_end(self.mi, a)))
 
     def new_workspace(self) -> np.ndarray:
-        """A fresh scratch array (one per thread)."""
-        return np.zeros(L.ws_size(self.n_joints, self.n_arms))
+        """A fresh scratch array for the kernels (one per run or thread)."""
+        return np.zeros(self.ws_size)
 
     def initial_configuration(self) -> np.ndarray:
         """Base at the inertial origin, identity attitude, joints at ``system.q0``."""
@@ -125,6 +133,22 @@ class CompiledModel:
         q[3] = 1.0
         q[7:] = self.system.q0
         return q
+
+
+_local = threading.local()
+
+
+def scratch(model: CompiledModel) -> np.ndarray:
+    """This thread's scratch array of ``model``'s size, reused by the typed wrappers.
+
+    Per thread, so that wrappers called from several threads never share scratch; the
+    kernels overwrite it on every call, nothing in it outlives a call.
+    """
+    pool = _local.__dict__.setdefault("pool", {})
+    ws = pool.get(model.ws_size)
+    if ws is None:
+        ws = pool[model.ws_size] = np.zeros(model.ws_size)
+    return ws
 
 
 def _kernel_frames(system: System):
@@ -181,18 +205,19 @@ def compile_system(
     na = system.n_arms
     mf = np.zeros(L.mf_size(nb, na))
     mi = np.zeros(L.mi_size(nb, na), dtype=np.int64)
-    mi[0], mi[1] = nb, na
+    mi[L.MI_NB], mi[L.MI_NA] = nb, na
     base = system.base
-    mf[0] = base.mass
-    mf[1:4] = base.com
-    mf[4:13] = np.asarray(base.inertia).ravel()
+    mf[L.B_MASS] = base.mass
+    mf[L.B_COM : L.B_COM + 3] = base.com
+    mf[L.B_ICOM : L.B_ICOM + 9] = np.asarray(base.inertia).ravel()
     starts = [0]
     for arm in system.arms:
         starts.append(starts[-1] + len(arm.links))
     for a in range(na):
         for k in range(starts[a], starts[a + 1]):
-            mi[4 + k] = 0 if k == starts[a] else k  # parent body (1-based link k-1 -> k)
-    mi[4 + nb : 4 + nb + na + 1] = starts
+            # parent body (1-based link k-1 -> k)
+            mi[L.MI_HEADER + k] = 0 if k == starts[a] else k
+    mi[L.MI_HEADER + nb : L.MI_HEADER + nb + na + 1] = starts
 
     poses = _kernel_poses(links, system, np.asarray(system.q0, dtype=float))
     ee_poses = [poses[starts[a + 1] - 1] @ ees[a] for a in range(na)]
@@ -215,12 +240,12 @@ def compile_system(
         )
         links[last][4:7] = [m, c, Ic]
         o = L.target_offset(nb, na)
-        mf[o] = tgt.mass
-        mf[o + 1 : o + 4] = tgt.com
-        mf[o + 4 : o + 13] = np.asarray(tgt.inertia).ravel()
-        mf[o + 13 : o + 22] = R_g.ravel()
-        mf[o + 22 : o + 25] = p_g
-        mi[2] = 1
+        mf[o + L.B_MASS] = tgt.mass
+        mf[o + L.B_COM : o + L.B_COM + 3] = tgt.com
+        mf[o + L.B_ICOM : o + L.B_ICOM + 9] = np.asarray(tgt.inertia).ravel()
+        mf[o + L.T_RG : o + L.T_RG + 9] = R_g.ravel()
+        mf[o + L.T_PG : o + L.T_PG + 3] = p_g
+        mi[L.MI_TARGET] = 1
 
     for k, (R_t, p_t, R_b, p_b, m, c, Ic) in enumerate(links):
         o = L.link_offset(k)
@@ -233,14 +258,15 @@ def compile_system(
         mf[o + L.L_PLINK : o + L.L_PLINK + 3] = p_b
     for a, T in enumerate(ees):
         o = L.arm_offset(nb, a)
-        mf[o : o + 9] = T[:3, :3].ravel()
-        mf[o + 9 : o + 12] = T[:3, 3]
-    clf = np.zeros(12 * na)
+        mf[o + L.A_REE : o + L.A_REE + 9] = T[:3, :3].ravel()
+        mf[o + L.A_PEE : o + L.A_PEE + 3] = T[:3, 3]
+    clf = np.zeros(L.CLF_SIZE * na)
     T0inv = np.linalg.inv(poses[starts[1] - 1])
     for a in range(na):
         C = T0inv @ poses[starts[a + 1] - 1]
-        clf[12 * a : 12 * a + 9] = C[:3, :3].ravel()
-        clf[12 * a + 9 : 12 * a + 12] = C[:3, 3]
+        o = L.CLF_SIZE * a
+        clf[o + L.C_R : o + L.C_R + 9] = C[:3, :3].ravel()
+        clf[o + L.C_P : o + L.C_P + 3] = C[:3, 3]
     clf.setflags(write=False)
     mf.setflags(write=False)
     mi.setflags(write=False)
@@ -252,5 +278,4 @@ def compile_system(
         grasps=grasps,
         target_pose0=target_pose,
         clf=clf,
-        ws=np.zeros(L.ws_size(nb, na)),
     )

@@ -22,12 +22,13 @@ from .kernels import (
     velocities,
     views,
 )
+from .layout import A_PEE, MI_NA, MI_NB, arm_end, arm_first, arm_offset
 
 
 @borrowing
 def prepare_views(mf, mi, q, vw):
     """Forward kinematics, joint axes and world inertias into the views ``vw``."""
-    Rw, pw, S, Im, Ih, Ib = vw[0], vw[1], vw[2], vw[7], vw[8], vw[9]
+    Rw, pw, S, Im, Ih, Ib = vw.Rw, vw.pw, vw.S, vw.Im, vw.Ih, vw.Ib
     fk(mf, mi, q, Rw, pw)
     axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib)
 
@@ -35,7 +36,7 @@ def prepare_views(mf, mi, q, vw):
 @kernel
 def prepare(mf, mi, q, ws):
     """Carve the views out of ``ws`` and fill them as :func:`prepare_views`; return them."""
-    vw = views(mi[0], mi[1], ws)
+    vw = views(mi[MI_NB], mi[MI_NA], ws)
     prepare_views(mf, mi, q, vw)
     return vw
 
@@ -44,7 +45,7 @@ def prepare(mf, mi, q, ws):
 def mass_matrix_entry(mf, mi, q, out, ws):
     """Mass matrix of the open tree into ``out`` (nv x nv)."""
     vw = prepare(mf, mi, q, ws)
-    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
+    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw.S, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb, vw.sc
     composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
     crba(mi, q, S, Cm, Ch, Cb, out, sc)
 
@@ -53,7 +54,7 @@ def mass_matrix_entry(mf, mi, q, out, ws):
 def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
     """Generalized forces ``M a + C`` into ``out`` (RNEA)."""
     vw = prepare(mf, mi, q, ws)
-    S, V, A, F, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[4], vw[5], vw[6], vw[7], vw[8], vw[9], vw[24]
+    S, V, A, F, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.A, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
     velocities(mi, q, v, S, V, Ab)
     accelerations(mi, q, a, S, Ab, A)
     body_forces(mi, V, A, Im, Ih, Ib, F, sc)
@@ -64,7 +65,7 @@ def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
 def bias_entry(mf, mi, q, v, out, ws):
     """Coriolis and centrifugal forces ``C(q, v)`` (RNEA with zero acceleration)."""
     vw = prepare(mf, mi, q, ws)
-    S, V, F, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[5], vw[6], vw[7], vw[8], vw[9], vw[24]
+    S, V, F, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
     velocities(mi, q, v, S, V, Ab)
     body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
     project_forces(mi, q, S, F, out)
@@ -76,8 +77,8 @@ def tree_terms(mf, mi, q, v, vw):
 
     Returns False if the mass matrix is not positive definite.
     """
-    S, V, F, Ab, Im, Ih, Ib = vw[2], vw[3], vw[5], vw[6], vw[7], vw[8], vw[9]
-    Cm, Ch, Cb, M, t1, sc = vw[10], vw[11], vw[12], vw[13], vw[14], vw[24]
+    S, V, F, Ab, Im, Ih, Ib = vw.S, vw.V, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib
+    Cm, Ch, Cb, M, t1, sc = vw.Cm, vw.Ch, vw.Cb, vw.M, vw.t1, vw.sc
     velocities(mi, q, v, S, V, Ab)
     body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
     project_forces(mi, q, S, F, t1)
@@ -92,7 +93,7 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
     vw = prepare(mf, mi, q, ws)
     if not tree_terms(mf, mi, q, v, vw):
         return False
-    M, t1 = vw[13], vw[14]
+    M, t1 = vw.M, vw.t1
     for i in range(out.shape[0]):
         out[i] = tau[i] - t1[i]
     ltl_solve(mi, M, out)
@@ -103,12 +104,12 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
 def momentum_entry(mf, mi, q, v, out, ws):
     """Total linear and angular momentum about the inertial origin, ``sum_k I_k V_k``."""
     vw = prepare(mf, mi, q, ws)
-    S, V, Ab, Im, Ih, Ib, sc = vw[2], vw[3], vw[6], vw[7], vw[8], vw[9], vw[24]
+    S, V, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
     velocities(mi, q, v, S, V, Ab)
     tmp = sc[0:6]
     for i in range(6):
         out[i] = 0.0
-    for b in range(mi[0] + 1):
+    for b in range(mi[MI_NB] + 1):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
         for i in range(6):
             out[i] += tmp[i]
@@ -147,11 +148,11 @@ def _chol6_solve(A, B, ncol):
 @borrowing
 def momentum_matrices_into(mi, q, vw, H1, H2):
     """``H1`` (6x6) and ``H2`` (6xn) of Eq. 1-7: momentum about O = H1 nu_b + H2 qd."""
-    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw[2], vw[7], vw[8], vw[9], vw[10], vw[11], vw[12], vw[24]
+    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw.S, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb, vw.sc
     composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
     base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)
     col = sc[12:18]
-    for k in range(mi[0]):
+    for k in range(mi[MI_NB]):
         inertia_times(Cm[k + 1], Ch[k + 1], Cb[k + 1], S[k + 1], col)
         for i in range(6):
             H2[i, k] = col[i]
@@ -165,15 +166,15 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
     ``[v_e; w_e]`` (velocity of the end-effector origin, inertial frame).
     Returns False if H1 is singular.
     """
-    nb = mi[0]
-    na = mi[1]
-    Rw, pw, S, Cm, Ch, Cb = vw[0], vw[1], vw[2], vw[10], vw[11], vw[12]
+    nb = mi[MI_NB]
+    na = mi[MI_NA]
+    Rw, pw, S, Cm, Ch, Cb = vw.Rw, vw.pw, vw.S, vw.Cm, vw.Ch, vw.Cb
     momentum_matrices_into(mi, q, vw, H1, H2)
     # H1 = C0 S0, so H1^-1 = S0^-1 C0^-1 with S0^-1 = [[E, -[p_b]x], [0, E]]
     for i in range(6):
         for k in range(nb):
             Jbm[i, k] = -H2[i, k]
-    A = vw[24][18:54].reshape((6, 6))
+    A = vw.sc[18:54].reshape((6, 6))
     for i in range(6):
         for j in range(6):
             A[i, j] = 0.0
@@ -202,19 +203,19 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         Jbm[1, k] -= pz * wx - px * wz
         Jbm[2, k] -= px * wy - py * wx
     for a in range(na):
-        last = mi[5 + nb + a]  # first link of the next arm = last link (0-based) + 1
-        o = 13 + 37 * nb + 12 * a
+        last = arm_end(mi, a)  # first link of the next arm = last link (0-based) + 1
+        o = arm_offset(nb, a)
         ex = pw[last, 0]
         ey = pw[last, 1]
         ez = pw[last, 2]
         for j in range(3):
-            ex += Rw[last, 0, j] * mf[o + 9 + j]
+            ex += Rw[last, 0, j] * mf[o + A_PEE + j]
         for j in range(3):
-            ey += Rw[last, 1, j] * mf[o + 9 + j]
+            ey += Rw[last, 1, j] * mf[o + A_PEE + j]
         for j in range(3):
-            ez += Rw[last, 2, j] * mf[o + 9 + j]
+            ez += Rw[last, 2, j] * mf[o + A_PEE + j]
         rx, ry, rz = ex - px, ey - py, ez - pz
-        first = mi[4 + nb + a]
+        first = arm_first(mi, a)
         r0 = 6 * a
         for k in range(nb):
             wx, wy, wz = Jbm[3, k], Jbm[4, k], Jbm[5, k]
@@ -251,7 +252,7 @@ def gjm_entry(mf, mi, q, H1, H2, Jbm, Jg, ws):
 def kinematics_entry(mf, mi, q, Rw_out, pw_out, S_out, ws):
     """Kernel-frame poses and joint axes (world, at O) for the typed kinematics layer."""
     vw = prepare(mf, mi, q, ws)
-    Rw, pw, S = vw[0], vw[1], vw[2]
+    Rw, pw, S = vw.Rw, vw.pw, vw.S
     Rw_out[:] = Rw
     pw_out[:] = pw
     S_out[:] = S

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from .._jit import borrowing
+from .layout import MI_NA, arm_end, arm_first, parent
 
 
 @borrowing
@@ -25,7 +26,7 @@ def dof_parent(mi, d):
     """Parent of generalized coordinate ``d`` in the tree (-1 for the first base DOF)."""
     if d < 6:
         return d - 1
-    par = mi[4 + d - 6]
+    par = parent(mi, d - 6)
     return 5 if par == 0 else 5 + par
 
 
@@ -40,11 +41,10 @@ def chain_start(mi, d):
     """
     if d < 6:
         return 0
-    nb = mi[0]
     k = d - 6
-    for a in range(mi[1]):
-        if mi[4 + nb + a] <= k < mi[5 + nb + a]:
-            return 6 + mi[4 + nb + a]
+    for a in range(mi[MI_NA]):
+        if arm_first(mi, a) <= k < arm_end(mi, a):
+            return 6 + arm_first(mi, a)
     return 6
 
 
@@ -63,11 +63,10 @@ def ltl(mi, M):
     ``k`` loop). Indices are clamped non-negative so numba drops its wraparound checks.
     """
     n = M.shape[0]
-    nb = mi[0]
-    na = mi[1]
+    na = mi[MI_NA]
     for arm in range(na - 1, -1, -1):
-        c = max(6 + mi[4 + nb + arm], 6)
-        e = max(6 + mi[5 + nb + arm], c)
+        c = max(6 + arm_first(mi, arm), 6)
+        e = max(6 + arm_end(mi, arm), c)
         for i in range(e - 1, c - 1, -1):
             i = max(i, 0)
             row = M[i]

@@ -40,11 +40,24 @@ from .factor import (  # noqa: F401
     ltl_solve_lower,
     ltl_solve_upper,
 )
+from .layout import (
+    B_COM,
+    B_ICOM,
+    B_MASS,
+    L_PTREE,
+    L_RTREE,
+    MI_NB,
+    Data,
+    body_inertia_offset,
+    link_offset,
+    parent,
+)
 
 
 @kernel
 def views(nb, na, ws):
-    """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`).
+    """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`) as a
+    :class:`.layout.Data`.
 
     Buffers of one shape are carved with a single reshape (each reshape costs ~20 ns in
     numba, and this runs once per kernel call).
@@ -76,7 +89,7 @@ def views(nb, na, ws):
     S, V, A, F, Ab = B6[0], B6[1], B6[2], B6[3], B6[4]
     pw, Ih, Ch = B3[0], B3[1], B3[2]
     Im, Cm = B1[0], B1[1]
-    return (
+    return Data(
         Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M,
         T[0], T[1], T[2], T[3], JY[0], JY[1], Sc, Lc[0], Lc[1], Lc[2], sc,
     )  # fmt: skip
@@ -120,14 +133,15 @@ def configuration_rate(q, vb, qd, out):
 @borrowing
 def fk(mf, mi, q, Rw, pw):
     """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
     pw[0, 0] = q[0]
     pw[0, 1] = q[1]
     pw[0, 2] = q[2]
     for k in range(nb):
-        par = mi[4 + k]
-        o = 13 + 37 * k
+        par = parent(mi, k)
+        o = link_offset(k) + L_RTREE
+        op = link_offset(k) + L_PTREE
         c = math.cos(q[7 + k])
         s = math.sin(q[7 + k])
         for i in range(3):
@@ -140,35 +154,37 @@ def fk(mf, mi, q, Rw, pw):
             Rw[k + 1, i, 0] = c * j0 + s * j1
             Rw[k + 1, i, 1] = c * j1 - s * j0
             Rw[k + 1, i, 2] = j2
-            pw[k + 1, i] = pw[par, i] + r0 * mf[o + 9] + r1 * mf[o + 10] + r2 * mf[o + 11]
+            pw[k + 1, i] = pw[par, i] + r0 * mf[op] + r1 * mf[op + 1] + r2 * mf[op + 2]
 
 
 @borrowing
 def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
     """Joint motion subspaces ``S[k]`` (row 0 unused) and world spatial inertias."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     for b in range(nb + 1):
-        o = 0 if b == 0 else 13 + 37 * (b - 1) + 12
-        m = mf[o]
+        o = body_inertia_offset(b)
+        m = mf[o + B_MASS]
+        oc = o + B_COM
+        oi = o + B_ICOM
         R = Rw[b]  # noqa: N806
-        cx = pw[b, 0] + R[0, 0] * mf[o + 1] + R[0, 1] * mf[o + 2] + R[0, 2] * mf[o + 3]
-        cy = pw[b, 1] + R[1, 0] * mf[o + 1] + R[1, 1] * mf[o + 2] + R[1, 2] * mf[o + 3]
-        cz = pw[b, 2] + R[2, 0] * mf[o + 1] + R[2, 1] * mf[o + 2] + R[2, 2] * mf[o + 3]
+        cx = pw[b, 0] + R[0, 0] * mf[oc] + R[0, 1] * mf[oc + 1] + R[0, 2] * mf[oc + 2]
+        cy = pw[b, 1] + R[1, 0] * mf[oc] + R[1, 1] * mf[oc + 1] + R[1, 2] * mf[oc + 2]
+        cz = pw[b, 2] + R[2, 0] * mf[oc] + R[2, 1] * mf[oc + 1] + R[2, 2] * mf[oc + 2]
         Im[b] = m
         Ih[b, 0] = m * cx
         Ih[b, 1] = m * cy
         Ih[b, 2] = m * cz
         cc = cx * cx + cy * cy + cz * cz
         # Ib = R Icom R^T + m (|c|^2 E - c c^T); T = R Icom first (27 products), then T R^T
-        t00 = R[0, 0] * mf[o + 4] + R[0, 1] * mf[o + 7] + R[0, 2] * mf[o + 10]
-        t01 = R[0, 0] * mf[o + 5] + R[0, 1] * mf[o + 8] + R[0, 2] * mf[o + 11]
-        t02 = R[0, 0] * mf[o + 6] + R[0, 1] * mf[o + 9] + R[0, 2] * mf[o + 12]
-        t10 = R[1, 0] * mf[o + 4] + R[1, 1] * mf[o + 7] + R[1, 2] * mf[o + 10]
-        t11 = R[1, 0] * mf[o + 5] + R[1, 1] * mf[o + 8] + R[1, 2] * mf[o + 11]
-        t12 = R[1, 0] * mf[o + 6] + R[1, 1] * mf[o + 9] + R[1, 2] * mf[o + 12]
-        t20 = R[2, 0] * mf[o + 4] + R[2, 1] * mf[o + 7] + R[2, 2] * mf[o + 10]
-        t21 = R[2, 0] * mf[o + 5] + R[2, 1] * mf[o + 8] + R[2, 2] * mf[o + 11]
-        t22 = R[2, 0] * mf[o + 6] + R[2, 1] * mf[o + 9] + R[2, 2] * mf[o + 12]
+        t00 = R[0, 0] * mf[oi] + R[0, 1] * mf[oi + 3] + R[0, 2] * mf[oi + 6]
+        t01 = R[0, 0] * mf[oi + 1] + R[0, 1] * mf[oi + 4] + R[0, 2] * mf[oi + 7]
+        t02 = R[0, 0] * mf[oi + 2] + R[0, 1] * mf[oi + 5] + R[0, 2] * mf[oi + 8]
+        t10 = R[1, 0] * mf[oi] + R[1, 1] * mf[oi + 3] + R[1, 2] * mf[oi + 6]
+        t11 = R[1, 0] * mf[oi + 1] + R[1, 1] * mf[oi + 4] + R[1, 2] * mf[oi + 7]
+        t12 = R[1, 0] * mf[oi + 2] + R[1, 1] * mf[oi + 5] + R[1, 2] * mf[oi + 8]
+        t20 = R[2, 0] * mf[oi] + R[2, 1] * mf[oi + 3] + R[2, 2] * mf[oi + 6]
+        t21 = R[2, 0] * mf[oi + 1] + R[2, 1] * mf[oi + 4] + R[2, 2] * mf[oi + 7]
+        t22 = R[2, 0] * mf[oi + 2] + R[2, 1] * mf[oi + 5] + R[2, 2] * mf[oi + 8]
         i00 = t00 * R[0, 0] + t01 * R[0, 1] + t02 * R[0, 2] + m * (cc - cx * cx)
         i11 = t10 * R[1, 0] + t11 * R[1, 1] + t12 * R[1, 2] + m * (cc - cy * cy)
         i22 = t20 * R[2, 0] + t21 * R[2, 1] + t22 * R[2, 2] + m * (cc - cz * cz)
@@ -233,7 +249,7 @@ def velocities(mi, q, v, S, V, Ab):
     zero: ``Ab_0 = [v_b x w; 0]`` (the derivative of the base map) and
     ``Ab_k = Ab_parent + (V_parent x s_k) qd_k``.
     """
-    nb = mi[0]
+    nb = mi[MI_NB]
     base_motion(q, v, V[0])
     vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
     Ab[0, 0] = vy * wz - vz * wy
@@ -243,7 +259,7 @@ def velocities(mi, q, v, S, V, Ab):
     Ab[0, 4] = 0.0
     Ab[0, 5] = 0.0
     for k in range(nb):
-        par = mi[4 + k]
+        par = parent(mi, k)
         b = k + 1
         qd = v[6 + k]
         Vp = V[par]
@@ -269,12 +285,12 @@ def velocities(mi, q, v, S, V, Ab):
 @borrowing
 def accelerations(mi, q, a, S, Ab, A):
     """Body spatial accelerations for generalized accelerations ``a`` (velocity terms in Ab)."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     base_motion(q, a, A[0])
     for i in range(6):
         A[0, i] += Ab[0, i]
     for k in range(nb):
-        par = mi[4 + k]
+        par = parent(mi, k)
         b = k + 1
         for i in range(6):
             A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
@@ -283,7 +299,7 @@ def accelerations(mi, q, a, S, Ab, A):
 @borrowing
 def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
     """Newton-Euler force on each body: ``F = I A + V x* (I V)`` (world coordinates)."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     tmp = sc[0:6]
     for b in range(nb + 1):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
@@ -306,10 +322,10 @@ def project_forces(mi, q, S, F, tau):
     ``tau_k = s_k . F_k`` (subtree force); the base gets the force and the moment about the
     base origin, ``S0^T F_0 = [f; n_O - p_b x f]``. ``F`` is overwritten by subtree sums.
     """
-    nb = mi[0]
+    nb = mi[MI_NB]
     for k in range(nb - 1, -1, -1):
         b = k + 1
-        par = mi[4 + k]
+        par = parent(mi, k)
         acc = 0.0
         for i in range(6):
             acc += S[b, i] * F[b, i]
@@ -328,7 +344,7 @@ def project_forces(mi, q, S, F, tau):
 @borrowing
 def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
     """Composite (subtree) inertias; ``C[0]`` is the whole system's."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     for b in range(nb + 1):
         Cm[b] = Im[b]
         for i in range(3):
@@ -337,7 +353,7 @@ def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
                 Cb[b, i, j] = Ib[b, i, j]
     for k in range(nb - 1, -1, -1):
         b = k + 1
-        par = mi[4 + k]
+        par = parent(mi, k)
         Cm[par] += Cm[b]
         for i in range(3):
             Ch[par, i] += Ch[b, i]
@@ -375,7 +391,7 @@ def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
 @borrowing
 def crba(mi, q, S, Cm, Ch, Cb, M, sc):
     """Joint-space mass matrix of the free-floating tree by CRBA (composites given)."""
-    nb = mi[0]
+    nb = mi[MI_NB]
     px, py, pz = q[0], q[1], q[2]
     nv = M.shape[0]
     for i in range(nv):
@@ -389,14 +405,14 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         for i in range(6):
             acc += S[b, i] * Fi[i]
         M[6 + k, 6 + k] = acc
-        j = mi[4 + k]
+        j = parent(mi, k)
         while j > 0:
             acc = 0.0
             for i in range(6):
                 acc += S[j, i] * Fi[i]
             M[6 + k, 5 + j] = acc
             M[5 + j, 6 + k] = acc
-            j = mi[4 + j - 1]
+            j = parent(mi, j - 1)
         fx, fy, fz = Fi[0], Fi[1], Fi[2]
         bcol = (
             fx,

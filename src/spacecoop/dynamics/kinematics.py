@@ -10,7 +10,7 @@ import numpy as np
 
 from . import entry
 from . import layout as L
-from .compiled import CompiledModel
+from .compiled import CompiledModel, scratch
 from .kernels import quat_to_rot
 from .tree import _vec
 
@@ -25,7 +25,7 @@ def _kernel_state(model: CompiledModel, q: np.ndarray):
     Rw = np.empty((n1, 3, 3))
     pw = np.empty((n1, 3))
     S = np.empty((n1, 6))
-    entry.kinematics_entry(model.mf, model.mi, _vec(q, model.nq, "q"), Rw, pw, S, model.ws)
+    entry.kinematics_entry(model.mf, model.mi, _vec(q, model.nq, "q"), Rw, pw, S, scratch(model))
     return Rw, pw, S
 
 
@@ -36,8 +36,10 @@ def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     return T
 
 
-def _block(mf: np.ndarray, o: int) -> np.ndarray:
-    return _hom(mf[o : o + 9].reshape(3, 3), mf[o + 9 : o + 12])
+def _block(mf: np.ndarray, o_rot: int, o_pos: int) -> np.ndarray:
+    """The transform stored as a row-major rotation at ``o_rot`` and a translation at
+    ``o_pos`` of ``mf`` (offsets from :mod:`.layout`)."""
+    return _hom(mf[o_rot : o_rot + 9].reshape(3, 3), mf[o_pos : o_pos + 3])
 
 
 def base_pose(q: np.ndarray) -> np.ndarray:
@@ -52,8 +54,8 @@ def link_poses(model: CompiledModel, q: np.ndarray) -> np.ndarray:
     Rw, pw, _ = _kernel_state(model, q)
     out = np.empty((model.n_joints, 4, 4))
     for k in range(model.n_joints):
-        o = L.link_offset(k) + L.L_RLINK
-        out[k] = _hom(Rw[k + 1], pw[k + 1]) @ _block(model.mf, o)
+        o = L.link_offset(k)
+        out[k] = _hom(Rw[k + 1], pw[k + 1]) @ _block(model.mf, o + L.L_RLINK, o + L.L_PLINK)
     return out
 
 
@@ -61,7 +63,8 @@ def _ee_from(model: CompiledModel, Rw: np.ndarray, pw: np.ndarray) -> np.ndarray
     out = np.empty((model.n_arms, 4, 4))
     for a in range(model.n_arms):
         last = model.arm_joints(a).stop
-        out[a] = _hom(Rw[last], pw[last]) @ _block(model.mf, L.arm_offset(model.n_joints, a))
+        o = L.arm_offset(model.n_joints, a)
+        out[a] = _hom(Rw[last], pw[last]) @ _block(model.mf, o + L.A_REE, o + L.A_PEE)
     return out
 
 
@@ -101,7 +104,7 @@ def momentum(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Total momentum ``[P; L_O]``: linear, then angular about the inertial origin."""
     out = np.empty(6)
     entry.momentum_entry(
-        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, model.ws
+        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, scratch(model)
     )
     return out
 
@@ -123,7 +126,9 @@ def gjm(model: CompiledModel, q: np.ndarray) -> dict[str, np.ndarray]:
     H2 = np.empty((6, n))
     Jbm = np.empty((6, n))
     Jg = np.empty((6 * model.n_arms, n))
-    ok = entry.gjm_entry(model.mf, model.mi, _vec(q, model.nq, "q"), H1, H2, Jbm, Jg, model.ws)
+    ok = entry.gjm_entry(
+        model.mf, model.mi, _vec(q, model.nq, "q"), H1, H2, Jbm, Jg, scratch(model)
+    )
     if not ok:
         raise np.linalg.LinAlgError("the system's composite inertia is singular")
     return {"H1": H1, "H2": H2, "Jbm": Jbm, "Jg": Jg}

@@ -39,11 +39,42 @@ Rotations are stored row-major.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import borrowing
+
 BASE_SIZE = 13
 LINK_SIZE = 37
 ARM_SIZE = 12
 TARGET_SIZE = 25
 MI_HEADER = 4
+
+# ``mi`` header entries
+MI_NB = 0
+MI_NA = 1
+MI_TARGET = 2
+
+# offsets inside a body's inertia block (base: at 0; link k: at link_offset(k) + L_MASS;
+# target: at target_offset)
+B_MASS = 0
+B_COM = 1
+B_ICOM = 4
+
+# offsets inside an arm block: end-effector frame in the last link's kernel frame
+A_REE = 0
+A_PEE = 9
+
+# offsets inside the target block (after its inertia block): target frame in arm 1's last
+# kernel frame
+T_RG = 13
+T_PG = 22
+
+# loop-closure block of arm a in ``clf``: rotation (row-major), translation
+CLF_SIZE = 12
+C_R = 0
+C_P = 9
 
 # offsets inside a link block
 L_RTREE = 0
@@ -55,19 +86,50 @@ L_RLINK = 25
 L_PLINK = 34
 
 
-def link_offset(k: int) -> int:
+# The index functions below are compiled (numba inlines them into the kernels) and also
+# callable from Python, so that every offset into ``mf``/``mi`` is written here only.
+
+
+@borrowing
+def link_offset(k):
     """Offset of link ``k`` (0-based) in ``mf``."""
     return BASE_SIZE + LINK_SIZE * k
 
 
-def arm_offset(nb: int, a: int) -> int:
+@borrowing
+def body_inertia_offset(b):
+    """Offset of body ``b``'s inertia block (mass, com, Icom) in ``mf``; 0 is the base."""
+    return 0 if b == 0 else BASE_SIZE + LINK_SIZE * (b - 1) + L_MASS
+
+
+@borrowing
+def arm_offset(nb, a):
     """Offset of arm ``a`` (0-based) in ``mf``."""
     return BASE_SIZE + LINK_SIZE * nb + ARM_SIZE * a
 
 
-def target_offset(nb: int, na: int) -> int:
+@borrowing
+def target_offset(nb, na):
     """Offset of the target block in ``mf``."""
     return BASE_SIZE + LINK_SIZE * nb + ARM_SIZE * na
+
+
+@borrowing
+def parent(mi, k):
+    """Parent body of link ``k`` (0-based): 0 = base, else the 1-based link index."""
+    return mi[MI_HEADER + k]
+
+
+@borrowing
+def arm_first(mi, a):
+    """First link (0-based) of arm ``a``."""
+    return mi[MI_HEADER + mi[MI_NB] + a]
+
+
+@borrowing
+def arm_end(mi, a):
+    """One past arm ``a``'s last link (0-based) = the last link's body index."""
+    return mi[MI_HEADER + mi[MI_NB] + a + 1]
 
 
 def mf_size(nb: int, na: int) -> int:
@@ -86,3 +148,43 @@ def ws_size(nb: int, na: int) -> int:
     nc = 6 * max(na - 1, 0)
     per_body = 9 + 3 + 6 + 6 + 6 + 6 + 1 + 3 + 9 + 1 + 3 + 9 + 6
     return (nb + 1) * per_body + nv * nv + 4 * nv + nc * nv * 2 + nc * nc + 3 * nc + 64
+
+
+class Model(NamedTuple):
+    """A compiled system's constant arrays as the kernels take them (never written)."""
+
+    mf: np.ndarray  # (mf_size,) float64, see the module docstring
+    mi: np.ndarray  # (mi_size,) int64
+    clf: np.ndarray  # (12 m,) loop closures
+
+
+class Data(NamedTuple):
+    """Scratch of the tree and closed-chain kernels, carved out of one flat array by
+    :func:`spacecoop.dynamics.kernels.views` (one per run or thread; nothing here outlives
+    a kernel call). Bodies are indexed 0 (base) .. nb; spatial vectors at the origin."""
+
+    Rw: np.ndarray  # (nb+1, 3, 3) kernel-frame attitudes
+    pw: np.ndarray  # (nb+1, 3) kernel-frame origins
+    S: np.ndarray  # (nb+1, 6) joint motion subspaces (row 0 unused)
+    V: np.ndarray  # (nb+1, 6) body velocities
+    A: np.ndarray  # (nb+1, 6) body accelerations
+    F: np.ndarray  # (nb+1, 6) body forces
+    Ab: np.ndarray  # (nb+1, 6) velocity-product accelerations
+    Im: np.ndarray  # (nb+1,) masses
+    Ih: np.ndarray  # (nb+1, 3) first moments m c
+    Ib: np.ndarray  # (nb+1, 3, 3) rotational inertias about the origin
+    Cm: np.ndarray  # (nb+1,) composite masses
+    Ch: np.ndarray  # (nb+1, 3) composite first moments
+    Cb: np.ndarray  # (nb+1, 3, 3) composite rotational inertias
+    M: np.ndarray  # (nv, nv) mass matrix, factorised in place as L^T L
+    t1: np.ndarray  # (nv,) bias C(q, v)
+    t2: np.ndarray  # (nv,) nu_dot of the last closed-chain solve
+    t3: np.ndarray  # (nv,)
+    t4: np.ndarray  # (nv,)
+    Jc: np.ndarray  # (nc, nv) constraint columns (scratch)
+    Y: np.ndarray  # (nc, nv) scratch
+    Sc: np.ndarray  # (nc, nc) Schur complement
+    l1: np.ndarray  # (nc,) loop right-hand side, then multipliers
+    l2: np.ndarray  # (nc,)
+    l3: np.ndarray  # (nc,)
+    sc: np.ndarray  # (64,) small scratch

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import entry
-from .compiled import CompiledModel
+from .compiled import CompiledModel, scratch
 
 
 def _vec(x: np.ndarray, n: int, name: str) -> np.ndarray:
@@ -26,7 +26,7 @@ def _vec(x: np.ndarray, n: int, name: str) -> np.ndarray:
 def mass_matrix(model: CompiledModel, q: np.ndarray) -> np.ndarray:
     """Joint-space mass matrix ``M(q)`` (nv x nv), by the composite-rigid-body algorithm."""
     out = np.empty((model.nv, model.nv))
-    entry.mass_matrix_entry(model.mf, model.mi, _vec(q, model.nq, "q"), out, model.ws)
+    entry.mass_matrix_entry(model.mf, model.mi, _vec(q, model.nq, "q"), out, scratch(model))
     return out
 
 
@@ -34,7 +34,7 @@ def bias_forces(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarra
     """Coriolis and centrifugal forces ``C(q, nu)`` (recursive Newton-Euler, zero accel.)."""
     out = np.empty(model.nv)
     entry.bias_entry(
-        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, model.ws
+        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, scratch(model)
     )
     return out
 
@@ -51,7 +51,7 @@ def inverse_dynamics(
         _vec(v, model.nv, "v"),
         _vec(a, model.nv, "a"),
         out,
-        model.ws,
+        scratch(model),
     )
     return out
 
@@ -74,7 +74,7 @@ def forward_dynamics(
         _vec(v, model.nv, "v"),
         _vec(tau, model.nv, "tau"),
         out,
-        model.ws,
+        scratch(model),
     )
     if not ok:
         raise np.linalg.LinAlgError("mass matrix is not positive definite")

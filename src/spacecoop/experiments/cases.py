@@ -234,7 +234,8 @@ class Case:
         )
         on = self.plant_system if self.reference["plan_on"] == "plant" else self.controller_system
         reference = planned_reference(on, n_samples, dt, self.reference["trajectory"])
-        spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
+        # the frozen table goes to the builder as it is (tuples for lists): no thaw round trip
+        spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)
         except ValueError as exc:

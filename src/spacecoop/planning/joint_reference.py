@@ -119,11 +119,12 @@ def plan_joint_reference(
     QDD = np.zeros((K_, model.n_joints))
     VB = np.zeros((K_, 6))
     smin = np.ones(K_)
-    done, status = K.plan(
-        model.mf, model.mi, q0, t, traj.params(), T0[:3, 3].copy(), T0[:3, :3].copy(),
-        np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps),
-        model.new_workspace(), Q, QD, QDD, VB, smin, 10, POSE_TOLERANCE,
+    pm = K.PlanModel(
+        model.arrays, traj.params(), T0[:3, 3].copy(), T0[:3, :3].copy(),
+        np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps), 10, POSE_TOLERANCE,
     )  # fmt: skip
+    data = K.plan_data(model.n_joints, model.n_arms, model.new_workspace())
+    done, status = K.plan(pm, data, q0, t, (Q, QD, QDD, VB, smin))
     bad = np.flatnonzero(smin[: done + 1] < SINGULAR_RATIO)
     if status != K.OK or bad.size:
         k = min(int(bad[0]) if bad.size else done, K_ - 1)

@@ -9,29 +9,72 @@ prescribes on the desired target pose; the base moves with ``nu_b = J_bm theta_d
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
+from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, views
+from ..dynamics.layout import A_PEE, A_REE, MI_NA, MI_NB, Data, Model, arm_end, arm_offset
 
 OK, SINGULAR, NOT_FINITE = 0, 1, 2
 
 
+class PlanModel(NamedTuple):
+    """Constants of one planning run."""
+
+    model: Model  # the compiled system planned on
+    hp: np.ndarray  # (A, w, c, z0) of the helix (Eq. 50)
+    p0: np.ndarray  # (3,) target start position
+    R0: np.ndarray  # (3, 3) target start attitude
+    G: np.ndarray  # (m, 4, 4) target frame in each end-effector frame
+    clik: float  # pose-error correction gain [1/s]
+    n_sub: int  # RK4 steps per sample interval
+    check_every: int  # samples between singular-value checks of J_g
+    tol: float  # largest end-effector position error [m] before the run stops
+
+
+class PlanData(NamedTuple):
+    """Scratch of the planner (one per run or thread)."""
+
+    vw: Data
+    H1: np.ndarray  # (6, 6)
+    H2: np.ndarray  # (6, n)
+    Jbm: np.ndarray  # (6, n)
+    Jg: np.ndarray  # (6m, n)
+    rhs: np.ndarray  # (6m,)
+    err: np.ndarray  # (1,) largest end-effector position error of the last rates call
+    qd: np.ndarray  # (n,) joint rates of the last configuration_rates call
+    vb: np.ndarray  # (6,) base twist of the last configuration_rates call
+
+
+def plan_data(nb: int, na: int, ws: np.ndarray) -> PlanData:
+    """Fresh planner scratch for ``nb`` joints and ``na`` arms over the flat array ``ws``."""
+    return PlanData(
+        views(nb, na, ws), np.empty((6, 6)), np.empty((6, nb)), np.empty((6, nb)),
+        np.empty((6 * na, nb)), np.empty(6 * na), np.zeros(1), np.empty(nb), np.empty(6),
+    )  # fmt: skip
+
+
 @kernel
-def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err):
+def rates(pm, d, q, t, qd, vb):
     """Joint rates ``qd`` and base twist ``vb`` of the reference at configuration ``q``.
 
-    ``hp`` = (A, w, c, z0) of the helix; ``p0``/``R0`` the target's start pose; ``G`` (m, 4, 4)
-    the target frame in each end-effector frame; ``clik`` the correction gain [1/s].
+    ``pm.hp`` = (A, w, c, z0) of the helix; ``pm.p0``/``pm.R0`` the target's start pose;
+    ``pm.G`` (m, 4, 4) the target frame in each end-effector frame; ``pm.clik`` the
+    correction gain [1/s]. Eq. 8-9 stacked for all arms, solved for ``qd``.
     """
-    nb = mi[0]
-    na = mi[1]
+    mf, mi, _ = pm.model
+    hp, p0, R0, G, clik = pm.hp, pm.p0, pm.R0, pm.G, pm.clik
+    vw, Jbm, Jg, rhs, err = d.vw, d.Jbm, d.Jg, d.rhs, d.err
+    nb = mi[MI_NB]
+    na = mi[MI_NA]
     prepare_views(mf, mi, q, vw)
-    if not gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
+    if not gjm_into(mf, mi, q, vw, d.H1, d.H2, Jbm, Jg):
         return SINGULAR
-    Rw, pw = vw[0], vw[1]
+    Rw, pw = vw.Rw, vw.pw
     A, w, c = hp[0], hp[1], hp[2]
     pd = np.empty(3)
     pd[0] = p0[0] + A * math.sin(w * t)
@@ -46,17 +89,17 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
     ped = np.empty(3)
     err[0] = 0.0
     for a in range(na):
-        last = mi[5 + nb + a]
-        o = 13 + 37 * nb + 12 * a
+        last = arm_end(mi, a)
+        o = arm_offset(nb, a)
         for i in range(3):
             for j in range(3):
                 acc = 0.0
                 for k in range(3):
-                    acc += Rw[last, i, k] * mf[o + 3 * k + j]
+                    acc += Rw[last, i, k] * mf[o + A_REE + 3 * k + j]
                 Re[i, j] = acc
             acc = pw[last, i]
             for k in range(3):
-                acc += Rw[last, i, k] * mf[o + 9 + k]
+                acc += Rw[last, i, k] * mf[o + A_PEE + k]
             pe[i] = acc
         # desired EE pose: T_t,d G^-1, with R_t,d = R0 (constant attitude)
         for i in range(3):
@@ -116,8 +159,23 @@ def rates(mf, mi, q, t, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, e
 
 
 @kernel
-def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, check_every, tol):
-    """Integrate the reference over the sample times ``t``; fill Q (K, nq), QD, VB.
+def configuration_rates(pm, d, q, t, out):
+    """``q_dot`` of the reference flow at ``(q, t)`` into ``out`` (nq): the RK4 right-hand
+    side; leaves the joint rates and base twist in ``d.qd``, ``d.vb``."""
+    s = rates(pm, d, q, t, d.qd, d.vb)
+    if s != OK:
+        return s
+    configuration_rate(q, d.vb, d.qd, out)
+    return OK
+
+
+register_rate(PlanModel, configuration_rates)
+
+
+@kernel
+def plan(pm, d, q0, t, out):
+    """Integrate the reference over the sample times ``t``; fill ``out = (Q (K, nq), QD,
+    QDD, VB, SMIN)``.
 
     Every ``check_every`` samples the smallest singular value of J_g relative to its largest
     is stored in SMIN (others are left at 1). ``QDD`` receives the joint accelerations as the
@@ -127,24 +185,17 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
     grasp-consistent pose (the rates no longer follow the trajectory: a singularity).
     Returns (samples done, status).
     """
-    nb = mi[0]
-    na = mi[1]
+    Q, QD, QDD, VB, SMIN = out
+    mi = pm.model.mi
+    n_sub, check_every, tol = pm.n_sub, pm.check_every, pm.tol
+    Jg, err = d.Jg, d.err
+    nb = mi[MI_NB]
     nq = 7 + nb
-    vw = views(nb, na, ws)
-    H1 = np.empty((6, 6))
-    H2 = np.empty((6, nb))
-    Jbm = np.empty((6, nb))
-    Jg = np.empty((6 * na, nb))
-    rhs = np.empty(6 * na)
-    qd = np.empty(nb)
-    vb = np.empty(6)
-    k1 = np.empty(nq)
-    k2 = np.empty(nq)
-    k3 = np.empty(nq)
-    k4 = np.empty(nq)
+    qd, vb = d.qd, d.vb
+    Kst = np.empty((4, nq))
+    k1 = Kst[0]
     qt = np.empty(nq)
     q = q0.copy()
-    err = np.zeros(1)
     qa = np.empty(nb)
     va = np.empty(6)
     qb = np.empty(nb)
@@ -152,7 +203,7 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
     eps = 1e-6
     K = t.shape[0]
     for k in range(K):
-        s = rates(mf, mi, q, t[k], hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err)
+        s = rates(pm, d, q, t[k], qd, vb)
         if s != OK:
             return k, s
         if not err[0] <= tol:
@@ -161,16 +212,12 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
         configuration_rate(q, vb, qd, k1)
         for i in range(nq):
             qt[i] = q[i] + eps * k1[i]
-        s = rates(
-            mf, mi, qt, t[k] + eps, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qa, va, err
-        )
+        s = rates(pm, d, qt, t[k] + eps, qa, va)
         if s != OK:
             return k, s
         for i in range(nq):
             qt[i] = q[i] - eps * k1[i]
-        s = rates(
-            mf, mi, qt, t[k] - eps, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qb, vbb, err
-        )
+        s = rates(pm, d, qt, t[k] - eps, qb, vbb)
         if s != OK:
             return k, s
         for j in range(nb):
@@ -191,37 +238,11 @@ def plan(mf, mi, q0, t, hp, p0, R0, G, clik, n_sub, ws, Q, QD, QDD, VB, SMIN, ch
         for sub in range(n_sub):
             ts = tk + sub * h
             if sub > 0:
-                s = rates(mf, mi, q, ts, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err)
+                s = rates(pm, d, q, ts, qd, vb)
                 if s != OK:
                     return k, s
-            configuration_rate(q, vb, qd, k1)
-            for i in range(nq):
-                qt[i] = q[i] + 0.5 * h * k1[i]
-            s = rates(
-                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
-            )
+            configuration_rate(q, vb, qd, Kst[0])
+            s = rk4(pm, d, q, ts, h, Kst, qt)
             if s != OK:
                 return k, s
-            configuration_rate(qt, vb, qd, k2)
-            for i in range(nq):
-                qt[i] = q[i] + 0.5 * h * k2[i]
-            s = rates(
-                mf, mi, qt, ts + 0.5 * h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
-            )
-            if s != OK:
-                return k, s
-            configuration_rate(qt, vb, qd, k3)
-            for i in range(nq):
-                qt[i] = q[i] + h * k3[i]
-            s = rates(
-                mf, mi, qt, ts + h, hp, p0, R0, G, clik, vw, H1, H2, Jbm, Jg, rhs, qd, vb, err
-            )
-            if s != OK:
-                return k, s
-            configuration_rate(qt, vb, qd, k4)
-            for i in range(nq):
-                q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            nrm = math.sqrt(q[3] ** 2 + q[4] ** 2 + q[5] ** 2 + q[6] ** 2)
-            for i in range(3, 7):
-                q[i] /= nrm
     return K, OK

@@ -1,13 +1,27 @@
-"""Compiled simulation loop: plant derivative, fixed-step integrators, sampling, checks.
+"""Compiled plant: derivative, fixed-step integrators, sampling, checks, open-loop run.
 
 State ``x = [q (7 + n); nu (6 + n)]`` (see :mod:`spacecoop.dynamics.tree`). The control
 torque is held constant over each control period (zero-order hold); the period is split
 into ``n_sub`` integrator steps.
+
+The plant is two bundles, as Pinocchio's ``Model``/``Data`` and MuJoCo's ``mjModel``/
+``mjData``: :class:`PlantModel` (constants: the compiled system, friction, disturbance,
+Baumgarte gains, integrator settings, safety limits) and :class:`PlantData` (scratch, one
+per run or thread). Outputs of a run segment go to a :class:`Samples` bundle of views of the
+result arrays. Nothing here knows a control law: closed loops are composed in
+:mod:`spacecoop.control.closed_loop` from :func:`derivative`, :func:`sample` and
+:func:`advance`; :func:`run_torques` is the open loop (given torques per period).
+
+Sample k holds the state at ``t_k``, the torque applied over ``[t_k, t_k + dt)``
+(zero-order hold) and the wrenches under that torque.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
+
+import numpy as np
 
 from .._jit import borrowing
 from ..dynamics.closed_chain_kernels import (
@@ -18,9 +32,71 @@ from ..dynamics.closed_chain_kernels import (
     target_rotation,
 )
 from ..dynamics.entry import prepare_views
-from ..dynamics.kernels import configuration_rate, inertia_times
+from ..dynamics.integrate import register_rate, rk4
+from ..dynamics.kernels import configuration_rate, inertia_times, views
+from ..dynamics.layout import MI_NA, MI_NB, Data, Model
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
+INTEGRATORS = {"rk4": 0, "heun": 1}
+RK4, HEUN = INTEGRATORS["rk4"], INTEGRATORS["heun"]
+
+
+class PlantModel(NamedTuple):
+    """Constants of a simulated plant for one run (never written by the kernels)."""
+
+    model: Model  # the plant's compiled system
+    friction: int  # FRICTION_* of .forces
+    fp: np.ndarray  # (n, 5) friction parameters
+    amp: np.ndarray  # (n,) disturbance amplitudes (Eq. 53)
+    dw: np.ndarray  # (k,) disturbance frequencies [rad/s]
+    dph: np.ndarray  # (k,) disturbance phases [rad]
+    alpha: float  # Baumgarte gains [1/s]
+    beta: float
+    dt: float  # control period [s] (zero-order hold)
+    n_sub: int  # integrator steps per period
+    method: int  # RK4 or HEUN
+    loop_tol: float  # largest grasp position error [m]
+    blowup: float  # largest absolute state entry
+
+
+class PlantData(NamedTuple):
+    """Scratch of the plant kernels (one per run or thread)."""
+
+    vw: Data  # tree and closed-chain scratch
+    gen: np.ndarray  # (6 + 3 n,) generalized forces, friction and disturbance torques
+    lam: np.ndarray  # (6 (m - 1),) loop forces of the last derivative
+    K: np.ndarray  # (4, nx) integrator stages; K[0] = f(x, t) of the last derivative
+    xt: np.ndarray  # (nx,) stage state
+    tau: np.ndarray  # (n,) the torque held over the current period
+    pe: np.ndarray  # (m, 3) end-effector origins of the last record
+    pt: np.ndarray  # (3,) target origin
+    Vt: np.ndarray  # (6,) target twist
+
+
+class Samples(NamedTuple):
+    """Per-sample outputs of a run segment (views of the result arrays, first axis k)."""
+
+    t: np.ndarray  # (K,)
+    x: np.ndarray  # (K, nx)
+    tau: np.ndarray  # (K, n)
+    W: np.ndarray  # (K, m, 6) end-effector wrenches
+    WI: np.ndarray  # (K, m, 6) internal force
+    pt: np.ndarray  # (K, 3) target position
+    qt: np.ndarray  # (K, 4) target quaternion
+    Vt: np.ndarray  # (K, 6) target twist
+    h: np.ndarray  # (K, 6) momentum
+    lc: np.ndarray  # (K,) loop closure error
+    log: np.ndarray  # (K, w) controller internals
+
+
+def plant_data(nb: int, na: int, ws: np.ndarray) -> PlantData:
+    """Fresh plant scratch for ``nb`` joints and ``na`` arms over the flat array ``ws``."""
+    nx = 13 + 2 * nb
+    return PlantData(
+        views(nb, na, ws), np.zeros(6 + 3 * nb), np.zeros(6 * max(na - 1, 0)),
+        np.zeros((4, nx)), np.zeros(nx), np.zeros(nb), np.zeros((na, 3)), np.zeros(3),
+        np.zeros(6),
+    )  # fmt: skip
 
 
 @borrowing
@@ -50,25 +126,31 @@ def disturbance_torque(t, amp, dw, dph, out):
 
 
 @borrowing
-def derivative(mf, mi, clf, x, t, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, dx):
-    """``dx = f(x)`` of the closed chain under joint torques ``tau``; returns a status code."""
-    nb = mi[0]
+def derivative(pm, pd, x, t, tau, dx):
+    """``dx = f(x, t)`` of the closed chain under joint torques ``tau`` (Eq. 14-16, 20);
+    returns a status code. Leaves the loop forces in ``pd.lam`` and ``nu_dot`` in
+    ``pd.vw.t2`` for :func:`record`."""
+    mf, mi, clf = pm.model
+    nb = mi[MI_NB]
     nq = 7 + nb
     nv = 6 + nb
     q = x[:nq]
     v = x[nq:]
+    vw = pd.vw
+    gen = pd.gen
     prepare_views(mf, mi, q, vw)
     tf = gen[nv : nv + nb]
     td = gen[nv + nb : nv + 2 * nb]
-    friction_torque(fk_, fp, v[6:], tf)
-    disturbance_torque(t, amp, dw, dph, td)
+    friction_torque(pm.friction, pm.fp, v[6:], tf)
+    disturbance_torque(t, pm.amp, pm.dw, pm.dph, td)
     g = gen[:nv]
     for i in range(6):
         g[i] = 0.0
+    # Eq. 20: the plant sees tau - tau_f - tau_d
     for j in range(nb):
         g[6 + j] = tau[j] - tf[j] - td[j]
     a = dx[nq:]
-    status = constrained_dynamics(mf, mi, clf, q, v, g, alpha, beta, vw, a, lam)
+    status = constrained_dynamics(pm.model, q, v, g, pm.alpha, pm.beta, vw, a, pd.lam)
     if status == 1:
         return NOT_PD
     if status == 2:
@@ -119,20 +201,29 @@ def rot_to_quat(R, out):
 
 
 @borrowing
-def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
-    """Outputs at a sample, from the derivative evaluation just done at ``x`` (same views).
+def record(pm, pd, x, out, k):
+    """Outputs of sample ``k`` from the derivative evaluation just done at ``x``.
 
-    Fills wrenches ``W`` and internal force ``WI`` (m, 6), target position/quaternion/twist,
-    momentum ``h`` (6); returns the largest grasp position error [m].
+    Fills wrenches and internal force (Eq. 17-19), target position, quaternion and twist,
+    momentum of ``out`` at row ``k``; returns the largest grasp position error [m].
     """
-    nb = mi[0]
-    na = mi[1]
+    mf, mi, clf = pm.model
+    nb = mi[MI_NB]
+    na = mi[MI_NA]
     nq = 7 + nb
     q = x[:nq]
-    Rw, pw, V, Im, Ih, Ib, sc = vw[0], vw[1], vw[3], vw[7], vw[8], vw[9], vw[24]
-    a = vw[15]  # constrained_dynamics leaves nu_dot in t2
-    grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt)
-    internal_force(W, pe, pt, WI)
+    vw = pd.vw
+    Rw, pw, V, Im, Ih, Ib, sc = vw.Rw, vw.pw, vw.V, vw.Im, vw.Ih, vw.Ib, vw.sc
+    a = vw.t2  # constrained_dynamics leaves nu_dot in t2
+    W = out.W[k]
+    pe = pd.pe
+    grasp_wrenches(mf, mi, q, a, pd.lam, vw, W, pe, pd.pt, pd.Vt)
+    internal_force(W, pe, pd.pt, out.WI[k])
+    for i in range(3):
+        out.pt[k, i] = pd.pt[i]
+    for i in range(6):
+        out.Vt[k, i] = pd.Vt[i]
+    h = out.h[k]
     tmp = sc[40:46]
     for i in range(6):
         h[i] = 0.0
@@ -142,11 +233,25 @@ def record(mf, mi, clf, x, lam, vw, W, WI, pt, qt, Vt, h, pe):
             h[i] += tmp[i]
     Rt = sc[46:55].reshape((3, 3))
     target_rotation(mf, mi, Rw, Rt)
-    rot_to_quat(Rt, qt)
+    rot_to_quat(Rt, out.qt[k])
     err = 0.0
     e = sc[55:61]
     for arm in range(1, na):
         err = max(err, loop_error(mi, Rw, pw, clf, arm, e))
+    return err
+
+
+@borrowing
+def sample(pm, pd, x, t, tau, out, k):
+    """Store sample ``k`` (time, state, torque and the outputs of :func:`record`); return
+    the loop-closure error [m]. Call right after :func:`derivative` at ``(x, t)``."""
+    err = record(pm, pd, x, out, k)
+    out.t[k] = t
+    for i in range(x.shape[0]):
+        out.x[k, i] = x[i]
+    for j in range(tau.shape[0]):
+        out.tau[k, j] = tau[j]
+    out.lc[k] = err
     return err
 
 
@@ -157,76 +262,77 @@ def _axpy(out, x, h, k):
 
 
 @borrowing
-def step(
-    mf, mi, clf, x, t, h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K, xt, method
-):
-    """One integrator step of size ``h`` in place (``K``: (4, nx) stage buffer, ``K[0]``
-    already holds f(x, t)). ``method`` 0: classic RK4; 1: Heun (explicit trapezoid, RK2).
-    Renormalises the base quaternion. Returns a status code."""
+def plant_rate(pm, pd, x, t, dx):
+    """:func:`derivative` under the held torque ``pd.tau`` (the RK4 right-hand side)."""
+    return derivative(pm, pd, x, t, pd.tau, dx)
+
+
+register_rate(PlantModel, plant_rate)
+
+
+@borrowing
+def step(pm, pd, x, t, h, tau):
+    """One integrator step of size ``h`` in place (``pd.K[0]`` already holds f(x, t)).
+
+    ``pm.method`` RK4: classic Runge-Kutta (:func:`spacecoop.dynamics.integrate.rk4`, the
+    planner's too); HEUN: explicit trapezoid (RK2). Renormalises the base quaternion.
+    Returns a status code.
+    """
+    for j in range(tau.shape[0]):
+        pd.tau[j] = tau[j]
+    if pm.method == RK4:
+        return rk4(pm, pd, x, t, h, pd.K, pd.xt)
     nx = x.shape[0]
-    if method == 0:
-        _axpy(xt, x, 0.5 * h, K[0])
-        s = derivative(
-            mf,
-            mi,
-            clf,
-            xt,
-            t + 0.5 * h,
-            tau,
-            alpha,
-            beta,
-            fk_,
-            fp,
-            amp,
-            dw,
-            dph,
-            vw,
-            gen,
-            lam,
-            K[1],
-        )
-        if s != OK:
-            return s
-        _axpy(xt, x, 0.5 * h, K[1])
-        s = derivative(
-            mf,
-            mi,
-            clf,
-            xt,
-            t + 0.5 * h,
-            tau,
-            alpha,
-            beta,
-            fk_,
-            fp,
-            amp,
-            dw,
-            dph,
-            vw,
-            gen,
-            lam,
-            K[2],
-        )
-        if s != OK:
-            return s
-        _axpy(xt, x, h, K[2])
-        s = derivative(
-            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K[3]
-        )
-        if s != OK:
-            return s
-        for i in range(nx):
-            x[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
-    else:
-        _axpy(xt, x, h, K[0])
-        s = derivative(
-            mf, mi, clf, xt, t + h, tau, alpha, beta, fk_, fp, amp, dw, dph, vw, gen, lam, K[1]
-        )
-        if s != OK:
-            return s
-        for i in range(nx):
-            x[i] += 0.5 * h * (K[0, i] + K[1, i])
+    K = pd.K
+    xt = pd.xt
+    _axpy(xt, x, h, K[0])
+    s = derivative(pm, pd, xt, t + h, tau, K[1])
+    if s != OK:
+        return s
+    for i in range(nx):
+        x[i] += 0.5 * h * (K[0, i] + K[1, i])
     nrm = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
     for i in range(3, 7):
         x[i] /= nrm
     return OK
+
+
+@borrowing
+def advance(pm, pd, x, t, tau):
+    """Integrate one control period from ``t`` under the held ``tau`` (``pd.K[0]`` holds
+    f(x, t)); then check the state. Returns a status code."""
+    h = pm.dt / pm.n_sub
+    for sub in range(pm.n_sub):
+        if sub > 0:
+            s = derivative(pm, pd, x, t + sub * h, tau, pd.K[0])
+            if s != OK:
+                return s
+        s = step(pm, pd, x, t + sub * h, h, tau)
+        if s != OK:
+            return s
+    for i in range(x.shape[0]):
+        if not (math.isfinite(x[i]) and abs(x[i]) < pm.blowup):
+            return BLOWUP
+    return OK
+
+
+@borrowing
+def run_torques(pm, pd, x, k0, taus, out):
+    """Open loop: hold ``taus[k]`` over period ``k0 + k`` for every row of ``taus``, from
+    ``x`` (advanced in place); fill ``out``. Returns ``(periods done, status)``."""
+    for k in range(taus.shape[0]):
+        t = (k0 + k) * pm.dt
+        tau = taus[k]
+        for j in range(tau.shape[0]):
+            if not math.isfinite(tau[j]):
+                return k, BAD_TORQUE
+        s = derivative(pm, pd, x, t, tau, pd.K[0])
+        if s != OK:
+            return k, s
+        err = sample(pm, pd, x, t, tau, out, k)
+        if not err <= pm.loop_tol:
+            return k + 1, LOOP_OPEN
+        s = advance(pm, pd, x, t, tau)
+        if s != OK:
+            return k + 1, s
+    return taus.shape[0], OK

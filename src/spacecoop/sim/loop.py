@@ -12,22 +12,22 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..control.base import CompiledLaw, Controller, Measurement, config_of
-from ..control.kernels import KIND_GIVEN
 from . import kernels as K
-from . import run_kernel
+from .kernels import INTEGRATORS, PlantData, PlantModel, Samples
 from .plant import Plant
+from .protocol import CompiledController, Controller, Measurement, config_of
 from .result import SimulationResult
 
-INTEGRATORS = {"rk4": 0, "heun": 1}
+#: Status codes the controller side may return (:mod:`spacecoop.control.closed_loop`).
+BAD_KIND, SINGULAR_GJM = 9, 10
 _REASONS = {
     K.BAD_TORQUE: "the controller returned a non-finite torque",
     K.BLOWUP: "the state blew up (non-finite or beyond the plant's blow-up bound)",
     K.LOOP_OPEN: "a grasp loop opened beyond the plant's loop tolerance",
     K.SINGULAR: "the grasp constraints became singular (J_c M^-1 J_c^T not invertible)",
     K.NOT_PD: "the mass matrix is not positive definite",
-    9: "unknown compiled control law",
-    10: "the controller model's GJM or closed chain is singular at the measured state",
+    BAD_KIND: "unknown compiled control law",
+    SINGULAR_GJM: "the controller model's GJM or closed chain is singular at the measured state",
 }
 
 
@@ -105,7 +105,7 @@ def simulate(
     if x.shape != (model.nq + model.nv,):
         raise ValueError(f"x0 must have shape ({model.nq + model.nv},); got {x.shape}")
     t = np.arange(n_steps) * dt_control
-    law: CompiledLaw | None = None
+    law: CompiledController | None = None
     if compiled and hasattr(controller, "compiled"):
         law = controller.compiled(model, dt_control, t)
     else:
@@ -115,58 +115,46 @@ def simulate(
     res = SimulationResult.allocate(
         n_steps, n, m, controller_shapes={k: s for k, (_, s, _) in log.items()}
     )
-    X = np.zeros((n_steps, x.size))
-    W = np.zeros((n_steps, m, 6))
-    WI = np.zeros((n_steps, m, 6))
-    LOG = np.zeros((n_steps, law.log_size if law is not None else 0))
-    fk_, fp = plant.friction.pack(n)
-    amp, dw, dph = plant.disturbance.pack(n)
-    alpha, beta = plant.baumgarte
-    ws = model.new_workspace()
+    out = Samples(
+        res.t, np.zeros((n_steps, x.size)), res.tau, np.zeros((n_steps, m, 6)),
+        np.zeros((n_steps, m, 6)), res.target_position, res.target_quaternion,
+        res.target_twist, res.momentum, res.loop_closure,
+        np.zeros((n_steps, law.log_size if law is not None else 0)),
+    )  # fmt: skip
+    pm = plant_model(plant, dt_control, n_sub, integrator)
+    pd = plant_data(plant)
     t_wall = time.perf_counter()
 
-    wi_prev = np.zeros(6 * m)
-
-    def run(k0: int, count: int, lw: CompiledLaw) -> tuple[int, int]:
-        sl = slice(k0, k0 + count)
-        cm = lw.model
-        return run_kernel.run(
-            model.mf, model.mi, model.clf, x, k0, dt_control, n_sub, count,
-            INTEGRATORS[integrator], alpha, beta, fk_, fp, amp, dw, dph,
-            lw.kind, cm.mf, cm.mi, cm.clf, lw.params, lw.state, lw.ref, wi_prev,
-            plant.loop_tolerance, plant.blowup, ws, cm.ws,
-            res.t[sl], X[sl], res.tau[sl], W[sl], WI[sl], res.target_position[sl],
-            res.target_quaternion[sl], res.target_twist[sl], res.momentum[sl],
-            res.loop_closure[sl], LOG[sl],
-        )  # fmt: skip
+    def segment(k0: int, count: int) -> Samples:
+        return Samples(*(a[k0 : k0 + count] for a in out))
 
     done, status = 0, K.OK
     if law is not None:
         chunk = max(1, n_steps // 50) if progress else n_steps
         while done < n_steps and status == K.OK:
             count = min(chunk, n_steps - done)
-            k, status = run(done, count, law)
+            k, status = law.run(pm, pd, x, done, segment(done, count))
             done += k
             if progress:
                 progress(done / n_steps)
     else:
-        given = CompiledLaw(KIND_GIVEN, model, np.zeros(n), np.zeros(1), np.zeros((n_steps, 1)))
         nq = model.nq
+        tau = np.zeros((1, n))
         for k0 in range(n_steps):
             meas = Measurement(
                 t=k0 * dt_control, q=x[7:nq].copy(), qd=x[nq + 6 :].copy(),
                 base_position=x[:3].copy(), base_quaternion=x[3:7].copy(),
-                base_twist=x[nq : nq + 6].copy(), wrenches=W[max(k0 - 1, 0)].copy(),
+                base_twist=x[nq : nq + 6].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
             )  # fmt: skip
-            given.params[:] = np.asarray(controller.step(meas), dtype=float)
-            k, status = run(k0, 1, given)
+            tau[0] = np.asarray(controller.step(meas), dtype=float)
+            k, status = K.run_torques(pm, pd, x, k0, tau, segment(k0, 1))
             done += k
             if status != K.OK:
                 break
             if progress and k0 % max(1, n_steps // 50) == 0:
                 progress(done / n_steps)
     wall = time.perf_counter() - t_wall
-    _fill(res, X[:done], W[:done], WI[:done], LOG[:done], log, model, done)
+    _fill(res, out.x[:done], out.W[:done], out.WI[:done], out.log[:done], log, model, done)
     cfg = {
         "spacecoop_version": __version__,
         "plant": plant.config(),
@@ -188,6 +176,26 @@ def simulate(
         part = dataclasses.replace(res.truncated(done), status="diverged", message=msg, **fields)
         raise SimulationDiverged(msg, part)
     return dataclasses.replace(res, **fields)
+
+
+def plant_model(plant: Plant, dt: float, n_sub: int, integrator: str) -> PlantModel:
+    """The compiled constants of ``plant`` for a run at control period ``dt`` [s] with
+    ``n_sub`` integrator steps of ``integrator`` per period."""
+    n = plant.model.n_joints
+    kind, fp = plant.friction.pack(n)
+    amp, dw, dph = plant.disturbance.pack(n)
+    alpha, beta = plant.baumgarte
+    return PlantModel(
+        plant.model.arrays, int(kind), fp, amp, dw, dph, float(alpha), float(beta),
+        float(dt), int(n_sub), INTEGRATORS[integrator], float(plant.loop_tolerance),
+        float(plant.blowup),
+    )  # fmt: skip
+
+
+def plant_data(plant: Plant) -> PlantData:
+    """Fresh compiled scratch for a run of ``plant`` (one per run or thread)."""
+    cm = plant.model
+    return K.plant_data(cm.n_joints, cm.n_arms, cm.new_workspace())
 
 
 def _fill(res, X, W, WI, LOG, log, model, done) -> None:

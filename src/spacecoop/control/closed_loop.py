@@ -1,0 +1,270 @@
+"""The compiled closed loop: sample -> law -> internal-force PI -> torque -> plant step.
+
+One control period of :func:`run` (paper Eq. 22: ``tau = tau_p + tau_I``):
+
+1. the law (a compiled function of its own module, passed in as ``law``) computes the
+   trajectory torques ``tau_p`` from the sampled state and its reference rows;
+2. with the internal-force loop on, the controller model's GJM at the measured state gives
+   ``tau_I = J_g^T u`` with ``u`` from the PI of Eq. 39 (:mod:`.internal_force`);
+3. optional torque limits clip ``tau``;
+4. the plant (:mod:`spacecoop.sim.kernels`) samples its outputs and integrates the period.
+
+The loop's state lives in bundles -- the law's own ``state``, the PI integral and the last
+measured internal force in :class:`LoopState`, the plant's state in ``x`` -- so a run can be
+split into segments (:meth:`.base.CompiledLaw.run`) with the reference given per segment.
+The simulator (:mod:`spacecoop.sim`) knows none of this: it calls ``CompiledLaw.run``.
+
+A law is ``law(c, k, kg, x, ref, tau, log) -> status`` with ``c`` the :class:`Ctl` bundle
+(its ``params`` and ``state`` are the law's own named bundles), ``k`` the sample in the
+segment, ``kg`` the sample of the run, ``ref`` the segment's :class:`Ref` rows and ``log``
+sample k's row of the controller log. A new law is one module defining its bundles and
+this function and calling :func:`register_law` with them, plus its builder in
+:mod:`.registry`. The loop finds the law from the type of ``c.params`` when it is compiled
+(:func:`apply_law`): one compiled loop per law, cached by numba like any kernel (a law
+passed in as a function value would make the loop uncacheable).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba.extending import overload
+
+from .._jit import kernel
+from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force
+from ..dynamics.entry import gjm_into, prepare_views
+from ..dynamics.layout import Data, Model
+from ..sim.kernels import BAD_TORQUE, LOOP_OPEN, OK, advance, derivative, sample
+from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
+
+#: Status codes of the controller side (the plant's are 0-5 in :mod:`spacecoop.sim.kernels`).
+SINGULAR_GJM = 10
+
+
+class Ref(NamedTuple):
+    """Reference rows, one per control sample (a segment of the run or all of it)."""
+
+    q: np.ndarray  # (K, n) theta_d [rad]
+    qd: np.ndarray  # (K, n) theta_dot_d [rad/s]
+    qdd: np.ndarray  # (K, n) theta_ddot_d [rad/s^2]
+    tau_ff: np.ndarray  # (K, n) nominal torques (TDE warm start) [N m]
+
+
+class Loop(NamedTuple):
+    """Parameters of the closed loop around every law."""
+
+    pi_mode: int  # PI_OFF, PI_ALGEBRAIC or PI_CAUSAL of .internal_force
+    kp: np.ndarray  # (6m,) Eq. 39 gains
+    ki: np.ndarray  # (6m,)
+    f_d: np.ndarray  # (6m,) internal-force reference [N, N m]
+    limit: bool  # clip to +-tau_max
+    tau_max: np.ndarray  # (n,) [N m]
+    reuse: bool  # the algebraic loop's tau_p evaluation is the first RK4 stage
+    log_tau_i: int  # log column of tau_I (n wide), -1: not logged
+    log_e_f: int  # log column of e_f (6m wide), -1: not logged
+
+
+class LoopState(NamedTuple):
+    """State of the closed loop around the law (carried across segments)."""
+
+    z: np.ndarray  # (6m,) PI integral of e_f
+    wi_prev: np.ndarray  # (6m,) last measured internal force
+    hits: np.ndarray  # (1,) samples with a clipped torque
+
+
+class Ctl(NamedTuple):
+    """Everything the compiled controller needs: its law's bundles, the loop around it, its
+    own model of the robot and scratch (one per run or thread)."""
+
+    params: Any  # the law's parameter bundle (a NamedTuple of its module)
+    state: Any  # the law's state bundle
+    loop: Loop
+    lstate: LoopState
+    model: Model  # the controller's model (may differ from the plant's)
+    vw: Data  # scratch on the controller's model
+    Jg: np.ndarray  # (6m, n) GJM at the measured state
+    H1: np.ndarray  # (6, 6) scratch of the GJM
+    H2: np.ndarray  # (6, n)
+    Jbm: np.ndarray  # (6, n)
+    dt: float  # control period [s]
+
+
+_LAWS: dict[type, Any] = {}
+
+
+def register_law(params_type: type, law: Any) -> None:
+    """Bind a law's parameter bundle class to its compiled function (one entry per law)."""
+    _LAWS[params_type] = law
+
+
+def apply_law(c, k, kg, x, ref, tau, log):  # pragma: no cover - compiled code only
+    """``c``'s law: the function registered for the type of ``c.params``."""
+    raise NotImplementedError("apply_law is only callable from compiled code")
+
+
+_JIT_OPTIONS: Any = {"cache": True, "nogil": True}  # numba's stubs do not list "cache"
+
+
+@overload(apply_law, jit_options=_JIT_OPTIONS)
+def _apply_law(c, k, kg, x, ref, tau, log):
+    params = c.types[c.fields.index("params")]
+    cls = getattr(params, "instance_class", None)
+    if cls not in _LAWS:
+        raise TypeError(f"no control law registered for parameters {params}")
+    law = _LAWS[cls]
+
+    def impl(c, k, kg, x, ref, tau, log):
+        return law(c, k, kg, x, ref, tau, log)
+
+    return impl
+
+
+def reference_rows(n_samples: int, n: int) -> Ref:
+    """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints."""
+    return Ref(*(np.zeros((n_samples, n)) for _ in range(4)))
+
+
+def ref_segment(ref: Ref, k0: int, count: int) -> Ref:
+    """Rows ``k0 .. k0 + count`` of ``ref``."""
+    return Ref(*(a[k0 : k0 + count] for a in ref))
+
+
+@kernel
+def gjm_transpose_times(Jg, u, out, add):
+    """``out (+)= J_g^T u`` (Eq. 39's ``tau_I``)."""
+    nr, n = Jg.shape
+    for j in range(n):
+        acc = 0.0
+        for r in range(nr):
+            acc += Jg[r, j] * u[r]
+        out[j] = out[j] + acc if add else acc
+
+
+@kernel
+def limit_torques(loop, lstate, tau):
+    """Clip to +-tau_max when the limit is on; count the clipped samples."""
+    if not loop.limit:
+        return
+    hit = False
+    for j in range(tau.shape[0]):
+        tm = loop.tau_max[j]
+        if tau[j] > tm:
+            tau[j] = tm
+            hit = True
+        elif tau[j] < -tm:
+            tau[j] = -tm
+            hit = True
+    if hit:
+        lstate.hits[0] += 1.0
+
+
+@kernel
+def law_step(c, k, kg, x, ref, tau, log):
+    """``tau_p`` of ``c``'s law at sample ``k`` (run sample ``kg``); with the internal-force
+    loop on, the controller model's GJM at ``x`` is left in ``c.Jg``. Returns a status."""
+    s = apply_law(c, k, kg, x, ref, tau, log)
+    if s != OK:
+        return s
+    if c.loop.pi_mode != PI_OFF:
+        mf, mi, _ = c.model
+        q = x[: 7 + tau.shape[0]]
+        prepare_views(mf, mi, q, c.vw)
+        if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg):
+            return SINGULAR_GJM
+    return OK
+
+
+@kernel
+def run(c, pm, pd, x, k0, ref, out):
+    """Run ``out.t.shape[0]`` control periods from ``x`` (advanced in place), starting at
+    run sample ``k0``; ``ref`` holds the segment's reference rows. Returns
+    ``(periods done, status)``; every sample before the one that failed is filled."""
+    mf, mi, clf = pm.model
+    nb = out.tau.shape[1]
+    na = out.W.shape[1]
+    nm = 6 * na
+    loop = c.loop
+    ls = c.lstate
+    tau = np.zeros(nb)
+    u = np.zeros(nm)
+    ef = np.zeros(nm)
+    g = np.zeros(nm)
+    Wg = np.zeros((na, 6))
+    WIg = np.zeros((na, 6))
+    pe = np.zeros((na, 3))
+    pt = np.zeros(3)
+    Vt = np.zeros(6)
+    n_steps = out.t.shape[0]
+    for k in range(n_steps):
+        kg = k0 + k
+        t = kg * pm.dt
+        log = out.log[k]
+        s = law_step(c, k, kg, x, ref, tau, log)
+        if s != OK:
+            return k, s
+        for j in range(nb):
+            if not math.isfinite(tau[j]):
+                return k, BAD_TORQUE
+        reuse = False
+        if loop.pi_mode != PI_OFF:
+            if loop.pi_mode == PI_ALGEBRAIC:
+                # the internal force tau_p alone would produce at this instant
+                s = derivative(pm, pd, x, t, tau, pd.K[0])
+                if s != OK:
+                    return k, s
+                grasp_wrenches(mf, mi, x[: 7 + nb], pd.vw.t2, pd.lam, pd.vw, Wg, pe, pt, Vt)
+                internal_force(Wg, pe, pt, WIg)
+                for a in range(na):
+                    for i in range(6):
+                        g[6 * a + i] = WIg[a, i]
+            else:
+                for i in range(nm):
+                    g[i] = ls.wi_prev[i]
+            pi_update(loop, ls, g, c.dt, u, ef)
+            if loop.pi_mode == PI_ALGEBRAIC:
+                # keep u internal at the current geometry (pe, pt of the evaluation above):
+                # then J_g^T u moves nothing and adds exactly u to the internal force
+                for a in range(na):
+                    for i in range(6):
+                        Wg[a, i] = u[6 * a + i]
+                internal_force(Wg, pe, pt, WIg)
+                for a in range(na):
+                    for i in range(6):
+                        u[6 * a + i] = WIg[a, i]
+            ot = loop.log_tau_i
+            if ot >= 0:
+                for j in range(nb):
+                    log[ot + j] = tau[j]
+            gjm_transpose_times(c.Jg, u, tau, True)  # Eq. 22: tau = tau_p + tau_I
+            if ot >= 0:
+                for j in range(nb):
+                    log[ot + j] = tau[j] - log[ot + j]
+            if loop.log_e_f >= 0:
+                for i in range(nm):
+                    log[loop.log_e_f + i] = ef[i]
+            # with the controller's kinematics equal to the plant's, J_g^T u = J_m^T u is an
+            # internal load: accelerations and the other wrenches are those under tau_p, so
+            # the evaluation above is the first RK4 stage (saves one derivative per period)
+            reuse = loop.reuse
+        if not reuse:
+            limit_torques(loop, ls, tau)
+            s = derivative(pm, pd, x, t, tau, pd.K[0])
+            if s != OK:
+                return k, s
+        err = sample(pm, pd, x, t, tau, out, k)
+        if reuse:
+            for a in range(na):
+                for i in range(6):
+                    out.W[k, a, i] += u[6 * a + i]
+                    out.WI[k, a, i] += u[6 * a + i]
+        for a in range(na):
+            for i in range(6):
+                ls.wi_prev[6 * a + i] = out.WI[k, a, i]
+        if not err <= pm.loop_tol:
+            return k + 1, LOOP_OPEN
+        s = advance(pm, pd, x, t, tau)
+        if s != OK:
+            return k + 1, s
+    return n_steps, OK

@@ -1,0 +1,101 @@
+"""Computed-torque control (CTC) on the controller's nominal closed-chain model (baseline)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .._jit import kernel
+from ..dynamics.closed_chain_kernels import constrained_dynamics
+from ..dynamics.entry import prepare_views
+from ..dynamics.layout import MI_NA
+from .closed_loop import SINGULAR_GJM, register_law
+from .gains import per_joint
+from .packed import PackedController
+from .pd import baseline_log_layout
+
+#: CTC gains: critically damped at 10 rad/s.
+KP_CTC, KD_CTC = 100.0, 20.0
+
+
+class CTCParams(NamedTuple):
+    """Compiled parameters of computed torque."""
+
+    kp: np.ndarray  # (n,) [1/s^2]
+    kd: np.ndarray  # (n,) [1/s]
+    log_e: int  # log column of e
+    log_tau: int  # log column of tau_p
+
+
+@kernel
+def ctc_law(c, k, kg, x, ref, tau, log):
+    """``theta_ddot* = theta_ddot_d + Kd e_dot + Kp e`` on the nominal closed chain.
+
+    The joint accelerations are affine in the torques, ``theta_ddot = A tau + b``, with ``A``
+    and ``b`` from n + 1 closed-chain solves of the nominal model (Eq. 14-16 without
+    Baumgarte terms), and ``tau_p`` is the least-squares (minimum-norm) solution, which
+    carries no internal force.
+    """
+    p = c.params
+    mf, mi, clf = c.model
+    vw = c.vw
+    n = tau.shape[0]
+    nq = 7 + n
+    nv = 6 + n
+    q = x[:nq]
+    v = x[nq:]
+    prepare_views(mf, mi, q, vw)
+    g = np.zeros(nv)
+    a = np.zeros(nv)
+    lam = np.zeros(6 * max(mi[MI_NA] - 1, 0))
+    b = np.zeros(n)
+    A = np.zeros((n, n))
+    if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
+        return SINGULAR_GJM
+    for i in range(n):
+        b[i] = a[6 + i]
+    for j in range(n):
+        g[6 + j] = 1.0
+        if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
+            return SINGULAR_GJM
+        g[6 + j] = 0.0
+        for i in range(n):
+            A[i, j] = a[6 + i] - b[i]
+    rhs = np.zeros(n)
+    for i in range(n):
+        e = ref.q[k, i] - x[7 + i]
+        ed = ref.qd[k, i] - x[nq + 6 + i]
+        rhs[i] = ref.qdd[k, i] + p.kd[i] * ed + p.kp[i] * e - b[i]
+        log[p.log_e + i] = e
+    sol = np.linalg.lstsq(A, rhs, 1e-10)[0]
+    for i in range(n):
+        tau[i] = sol[i]
+        log[p.log_tau + i] = sol[i]
+    return 0
+
+
+register_law(CTCParams, ctc_law)
+
+
+@dataclass
+class ComputedTorque(PackedController):
+    """Computed-torque control (CTC) on the controller's nominal closed-chain model.
+
+    ``tau_p`` is the minimum-norm torque that makes the nominal closed chain follow
+    ``theta_ddot_d + Kd e_dot + Kp e`` (least squares over the loop-consistent
+    accelerations); its accuracy depends entirely on the model (paper Section 1).
+    Defaults Kp = 100, Kd = 20 (critically damped, 10 rad/s).
+    """
+
+    kp: float | tuple[float, ...] = KP_CTC
+    kd: float | tuple[float, ...] = KD_CTC
+
+    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
+        lay = self._logs(n, m)
+        kp, kd = per_joint(self.kp, n, "Kp"), per_joint(self.kd, n, "Kd")
+        return CTCParams(kp, kd, lay["e"][0], lay["tau_p"][0]), (), 0
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        return baseline_log_layout(n, m)
