@@ -54,3 +54,10 @@ kernel = njit(cache=True, nogil=True, fastmath=False)
 #: no NaN/inf assumptions): one rounding fewer per fused pair, ~0.2 us of the derivative.
 _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}  # a private numba option, not in its stubs
 borrowing = njit(cache=True, nogil=True, fastmath={"contract"}, **_NO_REFCOUNT)
+
+
+#: ``@exact`` is ``@borrowing`` without ``contract``: no reference counting (the function
+#: neither allocates nor returns an array) and the arithmetic of ``@kernel``. For the control
+#: laws, which read many arrays out of their bundles every sample (each read would otherwise
+#: cost an atomic incref/decref pair) and whose results the registered runs pin down.
+exact = njit(cache=True, nogil=True, fastmath=False, **_NO_REFCOUNT)

@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
 from .packed import PackedController
@@ -79,7 +79,7 @@ class AFISMCState(NamedTuple):
     P: np.ndarray  # (p,) scratch: the basis at the current s
 
 
-@kernel
+@exact
 def fuzzy_basis(s, centres, sigma, out):
     """Normalised Gaussian basis of Eq. 35 (memberships) and Eq. 36 (normalisation) for one
     joint's sliding variable ``s``.
@@ -104,7 +104,7 @@ def fuzzy_basis(s, centres, sigma, out):
         out[l] /= tot
 
 
-@kernel
+@exact
 def afismc_law(c, k, kg, x, ref, tau, log):
     """Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1 f_hat(s | r)
     + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` (Eq. 34) and ``r_i' = s_i P_i(s_i)``."""

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from .._jit import kernel
+from .._jit import exact, kernel
 from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.layout import Data, Model
@@ -131,7 +131,7 @@ def ref_segment(ref: Ref, k0: int, count: int) -> Ref:
     return Ref(*(a[k0 : k0 + count] for a in ref))
 
 
-@kernel
+@exact
 def gjm_transpose_times(Jg, u, out, add):
     """``out (+)= J_g^T u`` (Eq. 39's ``tau_I``)."""
     nr, n = Jg.shape
@@ -142,7 +142,7 @@ def gjm_transpose_times(Jg, u, out, add):
         out[j] = out[j] + acc if add else acc
 
 
-@kernel
+@exact
 def limit_torques(loop, lstate, tau):
     """Clip to +-tau_max when the limit is on; count the clipped samples."""
     if not loop.limit:
@@ -197,10 +197,14 @@ def run(c, pm, pd, x, k0, ref, out):
     pt = np.zeros(3)
     Vt = np.zeros(6)
     n_steps = out.t.shape[0]
+    # arrays taken out of the bundles once: in a reference-counted kernel every attribute
+    # read inside the loop would cost an incref/decref pair
+    LOG, W, WI, wi_prev, Jg, K0 = out.log, out.W, out.WI, ls.wi_prev, c.Jg, pd.K[0]
+    pi_mode, o_ti, o_ef, dt, tol = loop.pi_mode, loop.log_tau_i, loop.log_e_f, pm.dt, pm.loop_tol
     for k in range(n_steps):
         kg = k0 + k
-        t = kg * pm.dt
-        log = out.log[k]
+        t = kg * dt
+        log = LOG[k]
         s = law_step(c, k, kg, x, ref, tau, log)
         if s != OK:
             return k, s
@@ -208,10 +212,10 @@ def run(c, pm, pd, x, k0, ref, out):
             if not math.isfinite(tau[j]):
                 return k, BAD_TORQUE
         reuse = False
-        if loop.pi_mode != PI_OFF:
-            if loop.pi_mode == PI_ALGEBRAIC:
+        if pi_mode != PI_OFF:
+            if pi_mode == PI_ALGEBRAIC:
                 # the internal force tau_p alone would produce at this instant
-                s = derivative(pm, pd, x, t, tau, pd.K[0])
+                s = derivative(pm, pd, x, t, tau, K0)
                 if s != OK:
                     return k, s
                 grasp_wrenches(mf, mi, x[: 7 + nb], pd.vw.t2, pd.lam, pd.vw, Wg, pe, pt, Vt)
@@ -221,9 +225,9 @@ def run(c, pm, pd, x, k0, ref, out):
                         g[6 * a + i] = WIg[a, i]
             else:
                 for i in range(nm):
-                    g[i] = ls.wi_prev[i]
+                    g[i] = wi_prev[i]
             pi_update(loop, ls, g, c.dt, u, ef)
-            if loop.pi_mode == PI_ALGEBRAIC:
+            if pi_mode == PI_ALGEBRAIC:
                 # keep u internal at the current geometry (pe, pt of the evaluation above):
                 # then J_g^T u moves nothing and adds exactly u to the internal force
                 for a in range(na):
@@ -233,36 +237,35 @@ def run(c, pm, pd, x, k0, ref, out):
                 for a in range(na):
                     for i in range(6):
                         u[6 * a + i] = WIg[a, i]
-            ot = loop.log_tau_i
-            if ot >= 0:
+            if o_ti >= 0:
                 for j in range(nb):
-                    log[ot + j] = tau[j]
-            gjm_transpose_times(c.Jg, u, tau, True)  # Eq. 22: tau = tau_p + tau_I
-            if ot >= 0:
+                    log[o_ti + j] = tau[j]
+            gjm_transpose_times(Jg, u, tau, True)  # Eq. 22: tau = tau_p + tau_I
+            if o_ti >= 0:
                 for j in range(nb):
-                    log[ot + j] = tau[j] - log[ot + j]
-            if loop.log_e_f >= 0:
+                    log[o_ti + j] = tau[j] - log[o_ti + j]
+            if o_ef >= 0:
                 for i in range(nm):
-                    log[loop.log_e_f + i] = ef[i]
+                    log[o_ef + i] = ef[i]
             # with the controller's kinematics equal to the plant's, J_g^T u = J_m^T u is an
             # internal load: accelerations and the other wrenches are those under tau_p, so
             # the evaluation above is the first RK4 stage (saves one derivative per period)
             reuse = loop.reuse
         if not reuse:
             limit_torques(loop, ls, tau)
-            s = derivative(pm, pd, x, t, tau, pd.K[0])
+            s = derivative(pm, pd, x, t, tau, K0)
             if s != OK:
                 return k, s
         err = sample(pm, pd, x, t, tau, out, k)
         if reuse:
             for a in range(na):
                 for i in range(6):
-                    out.W[k, a, i] += u[6 * a + i]
-                    out.WI[k, a, i] += u[6 * a + i]
+                    W[k, a, i] += u[6 * a + i]
+                    WI[k, a, i] += u[6 * a + i]
         for a in range(na):
             for i in range(6):
-                ls.wi_prev[6 * a + i] = out.WI[k, a, i]
-        if not err <= pm.loop_tol:
+                wi_prev[6 * a + i] = WI[k, a, i]
+        if not err <= tol:
             return k + 1, LOOP_OPEN
         s = advance(pm, pd, x, t, tau)
         if s != OK:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from .gains import per_joint
 
 PI_OFF, PI_ALGEBRAIC, PI_CAUSAL = 0, 1, 2
@@ -68,7 +68,7 @@ class InternalForcePI:
         return kp, ki, fd
 
 
-@kernel
+@exact
 def pi_update(loop, ls, g, dt, u, ef):
     """Internal-force PI of Eq. 39; ``g`` the internal force the loop sees, ``u`` the
     internal wrench to apply (``tau_I = J_g^T u``), ``ef`` the resulting error.

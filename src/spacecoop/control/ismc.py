@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
 from .packed import PackedController
@@ -42,7 +42,7 @@ class ISMCParams(NamedTuple):
     phi: float  # boundary layer of sat [rad/s]
 
 
-@kernel
+@exact
 def ismc_law(c, k, kg, x, ref, tau, log):
     """Eq. 30: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + G sw(s)``."""
     p = c.params

@@ -9,7 +9,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from ..dynamics.compiled import CompiledModel
 from .base import CompiledLaw, Measurement
 from .closed_loop import Ref, register_law
@@ -32,7 +32,7 @@ class PDParams(NamedTuple):
     log_tau: int  # log column of tau_p (n wide), -1: not logged
 
 
-@kernel
+@exact
 def pd_law(c, k, kg, x, ref, tau, log):
     """``tau_p = Kp e + Kd e_dot`` on the reference rows."""
     p = c.params

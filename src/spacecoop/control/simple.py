@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from ..dynamics.compiled import CompiledModel
 from .base import CompiledLaw, Measurement
 from .closed_loop import reference_rows, register_law
@@ -23,7 +23,7 @@ class ZeroParams(NamedTuple):
     n: int  # joints
 
 
-@kernel
+@exact
 def zero_law(c, k, kg, x, ref, tau, log):
     """Every joint torque zero."""
     for j in range(tau.shape[0]):

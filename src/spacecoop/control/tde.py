@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import exact
 from .gains import per_joint
 
 #: Table 3: Hbar = diag(hbar, hbar), hbar = diag(0.26, 0.57, 0.15, 0.25, 0.02, 0.02).
@@ -56,7 +56,7 @@ def tde_state(n: int, delay: int) -> TDEState:
     )  # fmt: skip
 
 
-@kernel
+@exact
 def tde_sample(st, kg, x):
     """Store the measured ``theta``, ``theta_dot`` of run sample ``kg`` in the histories."""
     n = st.hq.shape[1]
@@ -68,7 +68,7 @@ def tde_sample(st, kg, x):
         st.hqd[slot, j] = x[nq + 6 + j]
 
 
-@kernel
+@exact
 def tde_joint(p, st, k, kg, dt, x, ref, j):
     """Joint ``j`` at sample ``k`` (run sample ``kg``): ``(s, N_hat, u)`` with the integral
     sliding variable ``s``, the TDE ``N_hat`` and the equivalent torque ``u = Hbar
@@ -123,7 +123,7 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     return s, nhat, u
 
 
-@kernel
+@exact
 def tde_store(st, kg, j, s, nhat, u, tau, log):
     """Joint ``j``'s torque ``u`` into ``tau`` and the tau_p history; ``s``, ``N_hat`` and
     ``tau_p`` into the log row (columns of :func:`tde_log_layout`)."""
