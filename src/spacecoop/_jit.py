@@ -46,8 +46,10 @@ numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]
 
 #: ``@kernel`` compiles a function in nopython mode with an on-disk cache (``cache=True``),
 #: so a second process loads the machine code instead of recompiling; ``nogil`` lets
-#: threads run kernels in parallel.
-kernel = njit(cache=True, nogil=True)
+#: threads run kernels in parallel. ``fastmath=False`` is explicit: numba otherwise lets a
+#: callee inherit its first caller's fastmath, and a dispatcher keeps one version per
+#: signature, so the arithmetic would depend on which caller compiled it first.
+kernel = njit(cache=True, nogil=True, fastmath=False)
 
 #: ``@borrowing`` is ``@kernel`` without numba's reference counting (``_nrt=False``), for
 #: the hot kernels that only *borrow* arrays: they neither allocate nor return an array, so
@@ -62,13 +64,20 @@ _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}  # a private numba option, not in
 borrowing = njit(cache=True, nogil=True, fastmath={"contract"}, **_NO_REFCOUNT)
 
 
+#: ``@exact`` is ``@borrowing`` without ``contract``: no reference counting (the function
+#: neither allocates nor returns an array) and the arithmetic of ``@kernel``. For the control
+#: laws, which read many arrays out of their bundles every sample (each read would otherwise
+#: cost an atomic incref/decref pair) and whose results the registered runs pin down.
+exact = njit(cache=True, nogil=True, fastmath=False, **_NO_REFCOUNT)
+
+
 #: Measured on the 2-core reference machine (README "Validation and speed"): compiling every
 #: kernel of a run into an empty cache, planning included.
 COMPILE_SECONDS = 60
 
 
 def cache_ready() -> bool:
-    """Whether the disk cache holds the compiled run loop (``run_kernel.run``), so a run loads
-    the kernels instead of compiling them (about :data:`COMPILE_SECONDS`)."""
+    """Whether the disk cache holds the compiled run loop (``control.closed_loop.run``), so a
+    run loads the kernels instead of compiling them (about :data:`COMPILE_SECONDS`)."""
     root = Path(numba.config.CACHE_DIR)  # type: ignore[attr-defined]
-    return root.is_dir() and any(root.rglob("run_kernel.run-*.nbi"))
+    return root.is_dir() and any(root.rglob("closed_loop.run-*.nbi"))

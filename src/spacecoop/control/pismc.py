@@ -58,8 +58,8 @@ from ..model.system import System
 from ..planning.joint_reference import JointReference
 from .afismc import LAMBDA2_PAPER, FuzzySets
 from .base import Measurement
+from .gains import per_joint
 from .internal_force import paper_f_id
-from .packing import per_joint
 from .tde import HBAR_PAPER, K1_PAPER, K2_PAPER
 
 #: Case B's Lambda1 (Section 4.2) on every joint.

@@ -376,7 +376,8 @@ class Case:
         elif reference.q.shape[0] != n_samples:
             raise ValueError(f"{self.source}: the reference given has {reference.q.shape[0]} "
                              f"samples; the run needs {n_samples}")  # fmt: skip
-        spec = {k: v for k, v in _thaw(self.controller).items() if k != "model"}
+        # the frozen table goes to the builder as it is (tuples for lists): no thaw round trip
+        spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)
             if hasattr(controller, "compiled"):  # packing validates the gains: now, not mid-run

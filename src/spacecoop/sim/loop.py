@@ -12,22 +12,22 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..control.base import CompiledLaw, Controller, Measurement, config_of
-from ..control.kernels import KIND_GIVEN
 from . import kernels as K
-from . import run_kernel
+from .kernels import INTEGRATORS, PlantData, PlantModel, Samples
 from .plant import Plant
+from .protocol import CompiledController, Controller, Measurement, config_of
 from .result import SimulationResult
 
-INTEGRATORS = {"rk4": 0, "heun": 1}
+#: Status codes the controller side may return (:mod:`spacecoop.control.closed_loop`).
+BAD_KIND, SINGULAR_GJM = 9, 10
 _REASONS = {
     K.BAD_TORQUE: "the controller returned a non-finite torque",
     K.BLOWUP: "the state blew up (non-finite or beyond the plant's blow-up bound)",
     K.LOOP_OPEN: "a grasp loop opened beyond the plant's loop tolerance",
     K.SINGULAR: "the grasp constraints became singular (J_c M^-1 J_c^T not invertible)",
     K.NOT_PD: "the mass matrix is not positive definite",
-    9: "unknown compiled control law",
-    10: "the controller model's GJM or closed chain is singular at the measured state",
+    BAD_KIND: "unknown compiled control law",
+    SINGULAR_GJM: "the controller model's GJM or closed chain is singular at the measured state",
 }
 
 
@@ -112,7 +112,7 @@ def simulate(
     if x.shape != (model.nq + model.nv,):
         raise ValueError(f"x0 must have shape ({model.nq + model.nv},); got {x.shape}")
     t = np.arange(n_steps) * dt_control
-    law: CompiledLaw | None = None
+    law: CompiledController | None = None
     if compiled and hasattr(controller, "compiled"):
         law = controller.compiled(model, dt_control, t)
     else:
@@ -125,70 +125,64 @@ def simulate(
     if sink is not None:
         sink.declare(shapes, units={f"controller/{k}": u for k, (_, _, u) in log.items()})
     res = SimulationResult.allocate(rows, n, m, controller_shapes=shapes)
-    X = np.zeros((rows, x.size))
-    W = np.zeros((rows, m, 6))
-    WI = np.zeros((rows, m, 6))
-    LOG = np.zeros((rows, law.log_size if law is not None else 0))
-    off = 0  # global index of the buffers' first row
+    out = Samples(
+        res.t, np.zeros((rows, x.size)), res.tau, np.zeros((rows, m, 6)),
+        np.zeros((rows, m, 6)), res.target_position, res.target_quaternion,
+        res.target_twist, res.momentum, res.loop_closure,
+        np.zeros((rows, law.log_size if law is not None else 0)),
+    )  # fmt: skip
+    off = 0  # run sample index of the buffers' first row
     writing = [0.0]  # wall time spent in the sink [s], not part of the simulation time
-    fk_, fp = plant.friction.pack(n)
-    amp, dw, dph = plant.disturbance.pack(n)
-    alpha, beta = plant.baumgarte
-    ws = model.new_workspace()
+    pm = plant_model(plant, dt_control, n_sub, integrator)
+    pd = plant_data(plant)
     t_wall = time.perf_counter()
 
-    wi_prev = np.zeros(6 * m)
-
-    def run(k0: int, count: int, lw: CompiledLaw) -> tuple[int, int]:
-        sl = slice(k0 - off, k0 - off + count)
-        cm = lw.model
-        return run_kernel.run(
-            model.mf, model.mi, model.clf, x, k0, dt_control, n_sub, count,
-            INTEGRATORS[integrator], alpha, beta, fk_, fp, amp, dw, dph,
-            lw.kind, cm.mf, cm.mi, cm.clf, lw.params, lw.state, lw.ref, wi_prev,
-            plant.loop_tolerance, plant.blowup, ws, cm.ws,
-            res.t[sl], X[sl], res.tau[sl], W[sl], WI[sl], res.target_position[sl],
-            res.target_quaternion[sl], res.target_twist[sl], res.momentum[sl],
-            res.loop_closure[sl], LOG[sl],
-        )  # fmt: skip
+    def segment(k0: int, count: int) -> Samples:
+        """Buffer rows of run samples ``k0 .. k0 + count``."""
+        return Samples(*(a[k0 - off : k0 - off + count] for a in out))
 
     done, status = 0, K.OK
+    loop_error = float("nan")  # grasp position error of the sample where a loop opened [m]
     if law is not None:
         chunk = max(1, n_steps // 50) if progress else n_steps
         while done < n_steps and status == K.OK:
             count = min(chunk, n_steps - done, rows - (done - off))
-            k, status = run(done, count, law)
+            k, status = law.run(pm, pd, x, done, segment(done, count))
             done += k
+            if status == K.LOOP_OPEN:  # read before the block is handed to the sink
+                loop_error = float(out.lc[done - 1 - off])
             if sink is not None and (done - off == rows or done == n_steps or status != K.OK):
-                writing[0] += _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+                writing[0] += _flush(sink, res, out, log, model, done - off)
                 off = done
             if progress:
                 progress(done / n_steps)
     else:
-        given = CompiledLaw(KIND_GIVEN, model, np.zeros(n), np.zeros(1), np.zeros((n_steps, 1)))
         nq = model.nq
+        tau = np.zeros((1, n))
         for k0 in range(n_steps):
             meas = Measurement(
                 t=k0 * dt_control, q=x[7:nq].copy(), qd=x[nq + 6 :].copy(),
                 base_position=x[:3].copy(), base_quaternion=x[3:7].copy(),
-                base_twist=x[nq : nq + 6].copy(), wrenches=W[max(k0 - 1, 0)].copy(),
+                base_twist=x[nq : nq + 6].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
             )  # fmt: skip
-            given.params[:] = np.asarray(controller.step(meas), dtype=float)
-            k, status = run(k0, 1, given)
+            tau[0] = np.asarray(controller.step(meas), dtype=float)
+            k, status = K.run_torques(pm, pd, x, k0, tau, segment(k0, 1))
             done += k
+            if status == K.LOOP_OPEN:
+                loop_error = float(out.lc[done - 1 - off])
             if status != K.OK:
                 break
             if progress and k0 % max(1, n_steps // 50) == 0:
                 progress(done / n_steps)
     wall = time.perf_counter() - t_wall - writing[0]
     if sink is not None and done > off:  # the Python path: streamed once, at the end
-        writing[0] += _flush(sink, res, X, W, WI, LOG, log, model, done - off)
+        writing[0] += _flush(sink, res, out, log, model, done - off)
         off = done
     if sink is not None:
         done_rows = 0
     else:
         done_rows = done
-        _fill(res, X[:done], W[:done], WI[:done], LOG[:done], log, model, done)
+        _fill(res, out.x[:done], out.W[:done], out.WI[:done], out.log[:done], log, model, done)
     cfg = {
         "spacecoop_version": __version__,
         "plant": plant.config(),
@@ -214,10 +208,7 @@ def simulate(
         k_fail = done - 1 if status == K.LOOP_OPEN else done
         msg = f"{_REASONS.get(status, 'failed')} at t = {k_fail * dt_control:.6g} s"
         if status == K.LOOP_OPEN:
-            msg += (
-                f"; grasp position error {res.loop_closure[k_fail]:.3g} m > "
-                f"{plant.loop_tolerance:g} m"
-            )
+            msg += f"; grasp position error {loop_error:.3g} m > {plant.loop_tolerance:g} m"
         if status == K.SINGULAR:
             msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
         part = dataclasses.replace(res.truncated(done_rows), status="diverged", message=msg,
@@ -226,6 +217,26 @@ def simulate(
     if sink is not None:
         return dataclasses.replace(res.truncated(0), **fields)
     return dataclasses.replace(res, **fields)
+
+
+def plant_model(plant: Plant, dt: float, n_sub: int, integrator: str) -> PlantModel:
+    """The compiled constants of ``plant`` for a run at control period ``dt`` [s] with
+    ``n_sub`` integrator steps of ``integrator`` per period."""
+    n = plant.model.n_joints
+    kind, fp = plant.friction.pack(n)
+    amp, dw, dph = plant.disturbance.pack(n)
+    alpha, beta = plant.baumgarte
+    return PlantModel(
+        plant.model.arrays, int(kind), fp, amp, dw, dph, float(alpha), float(beta),
+        float(dt), int(n_sub), INTEGRATORS[integrator], float(plant.loop_tolerance),
+        float(plant.blowup),
+    )  # fmt: skip
+
+
+def plant_data(plant: Plant) -> PlantData:
+    """Fresh compiled scratch for a run of ``plant`` (one per run or thread)."""
+    cm = plant.model
+    return K.plant_data(cm.n_joints, cm.n_arms, cm.new_workspace())
 
 
 def _fill(res, X, W, WI, LOG, log, model, done) -> None:
@@ -242,10 +253,10 @@ def _fill(res, X, W, WI, LOG, log, model, done) -> None:
         res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
 
 
-def _flush(sink, res, X, W, WI, LOG, log, model, k) -> float:
+def _flush(sink, res, out, log, model, k) -> float:
     """Hand the first ``k`` rows of the buffers to ``sink`` as one block; the wall time [s]."""
     t0 = time.perf_counter()
-    _fill(res, X[:k], W[:k], WI[:k], LOG[:k], log, model, k)
+    _fill(res, out.x[:k], out.W[:k], out.WI[:k], out.log[:k], log, model, k)
     sink.append(res.truncated(k))
     return time.perf_counter() - t0
 
