@@ -75,14 +75,7 @@ def case_rms(name: str, duration: float) -> tuple[str, str, np.ndarray]:
     module-level function so that a spawned worker process can import it."""
     from spacecoop.experiments.cases import load_case
     from spacecoop.experiments.metrics import pose_errors, summary
-    from spacecoop.experiments.runner import with_reference
-    from spacecoop.sim import SimulationDiverged, simulate
+    from spacecoop.experiments.runner import simulate_case
 
-    case = load_case(name)
-    plant, controller, reference, _, kwargs = case.build(duration)
-    try:
-        result = simulate(plant, controller, **kwargs)
-    except SimulationDiverged as exc:
-        result = exc.result
-    result = with_reference(result, reference, case.f_Id)
+    result = simulate_case(load_case(name), duration)
     return result.status, result.message, summary(pose_errors(result))["rms"]

@@ -31,8 +31,7 @@ import pytest
 from spacecoop.experiments.cases import case_names, load_case
 from spacecoop.experiments.metrics import AXES, metrics_rows
 from spacecoop.experiments.reproduce import PHI_BASE, phi_variants
-from spacecoop.experiments.runner import with_reference
-from spacecoop.sim.loop import SimulationDiverged, simulate
+from spacecoop.experiments.runner import simulate_case
 
 DATA = Path(__file__).parent / "data" / "metrics_main.csv"
 WARM = Path(__file__).parent / "data" / "metrics_main_warm.csv"
@@ -52,12 +51,7 @@ def _cases():
 
 def run_metrics(case) -> list[dict[str, object]]:
     """The two Eq. 51 rows of one case, as the runner computes them (no files written)."""
-    plant, controller, reference, _, kwargs = case.build()
-    try:
-        result = simulate(plant, controller, **kwargs)
-    except SimulationDiverged as exc:
-        result = exc.result
-    result = with_reference(result, reference, case.f_Id)
+    result = simulate_case(case)
     rows = metrics_rows(result, case=case.code, method=case.method, friction=case.friction)
     return [{"name": case.name, **row} for row in rows]
 

@@ -18,7 +18,7 @@ from PIL import Image
 from spacecoop.cli import main
 from spacecoop.experiments.cases import case_names, load_case
 from spacecoop.experiments.figures import dwarfed
-from spacecoop.experiments.runner import with_reference
+from spacecoop.experiments.runner import simulate_case
 from spacecoop.experiments.viz.scene import (
     arrow_segments,
     body_box,
@@ -31,7 +31,6 @@ from spacecoop.model.io import dumps_system, loads_system
 from spacecoop.model.presets import load_preset
 from spacecoop.model.system import Base, ValidationError
 from spacecoop.sim import SimulationResult
-from spacecoop.sim.loop import SimulationDiverged, simulate
 
 
 @pytest.fixture(scope="module")
@@ -199,12 +198,7 @@ def test_viewer_shows_where_a_diverged_run_stopped(
 @pytest.mark.parametrize("name", case_names())
 def test_scene_of_every_registered_case(name: str) -> None:
     case = load_case(name)
-    plant, controller, reference, _, kwargs = case.build(0.02)
-    try:
-        res = simulate(plant, controller, **kwargs)
-    except SimulationDiverged as exc:
-        res = exc.result
-    res = with_reference(res, reference, case.f_Id)
+    res = simulate_case(case, 0.02)
     scene = build_scene(res, frames=5)
     assert np.isfinite(scene.arms).all() and np.isfinite(scene.base).all()
     fig = scene_figure(scene)

@@ -161,6 +161,26 @@ def with_reference(
     return dataclasses.replace(result, reference={**result.reference, **ref}, units=units)
 
 
+def simulate_case(
+    case: Case,
+    duration: float | None = None,
+    *,
+    built: tuple[Plant, Any, JointReference, np.ndarray, dict[str, Any]] | None = None,
+) -> SimulationResult:
+    """Run ``case`` in memory (no files) and return its result with the reference signals.
+
+    ``built`` is what :meth:`Case.build` returned, for a caller that adjusts it first (a
+    study's initial-state error); by default the case is built for ``duration``. A run that
+    diverges is returned as its partial result (``status = "diverged"``), not raised.
+    """
+    plant, controller, reference, _, kwargs = built or case.build(duration)
+    try:
+        result = simulate(plant, controller, **kwargs)
+    except SimulationDiverged as exc:
+        result = exc.result
+    return with_reference(result, reference, case.f_Id)
+
+
 def warm_up(plant: Plant, dt: float) -> float:
     """Compile the run kernels (or load them from the disk cache) with three control periods
     of a zero-gain joint PD on ``plant``, so that a run's reported simulation time excludes

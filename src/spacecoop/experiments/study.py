@@ -56,7 +56,6 @@ import numpy as np
 
 from ..dynamics import gjm
 from ..planning import JointReference
-from ..sim.loop import SimulationDiverged, simulate
 from ..sim.plant import Plant
 from ..sim.result import SimulationResult
 from . import metrics
@@ -64,7 +63,7 @@ from ._study_schema import GridAxis, Perturbation, parse_study
 from .cases import Case, load_case, planned_reference
 from .paper import AXES
 from .perturb import consistent_rate_error, sample_plant
-from .runner import with_reference
+from .runner import simulate_case
 
 __all__ = [
     "METRICS",
@@ -425,9 +424,8 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
                 Plant(s.system, friction=s.friction, disturbance=s.disturbance),
                 s.rate_error,
             )
-        plant, controller, ref, x0, kwargs = case.build(
-            spec.duration, plant=plant, reference=reference
-        )
+        built = case.build(spec.duration, plant=plant, reference=reference)
+        plant, _, _, x0, kwargs = built
         if rate is not None and np.any(rate):
             nq = plant.model.nq
             d = consistent_rate_error(plant.model, x0[:nq], rate)
@@ -435,11 +433,7 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
             x0[nq : nq + 6] += gjm(plant.model, x0[:nq])["Jbm"] @ d  # zero momentum kept
             x0[nq + 6 :] += d
             kwargs["x0"] = x0
-        try:
-            result = simulate(plant, controller, **kwargs)
-        except SimulationDiverged as exc:
-            result = exc.result
-        result = with_reference(result, ref, case.f_Id)
+        result = simulate_case(case, built=built)
         status, message = result.status, result.message
         values = run_metrics(result, case.f_Id)
         values["samples"] = result.n_samples
