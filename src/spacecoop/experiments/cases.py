@@ -67,13 +67,14 @@ def _case_dir(group: str = "paper") -> Path:
 
 
 #: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs (what
-#: ``reproduce`` runs) and the 300-s long-horizon runs of issue 12 (run one by one, or with
-#: :func:`spacecoop.experiments.windows.run_long`).
-GROUPS = {"paper": "", "long": "long"}
+#: ``reproduce`` runs), the 300-s long-horizon runs of issue 12 (run one by one, or with
+#: :func:`spacecoop.experiments.windows.run_long`) and "beyond": spacecoop's own controllers
+#: on the paper's 10-s cases (no paper row to compare with).
+GROUPS = {"paper": "", "long": "long", "beyond": "beyond"}
 
 
 def case_names(group: str = "paper") -> list[str]:
-    """Names of the registered cases of ``group`` ("paper", "long" or "all"), sorted.
+    """Names of the registered cases of ``group`` ("paper", "long", "beyond" or "all"), sorted.
 
     Returns
     -------
