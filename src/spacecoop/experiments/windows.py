@@ -14,24 +14,31 @@ grasp along those directions. Nothing here runs a simulation.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from ..dynamics.closure import closure_basis
 from ..dynamics.compiled import CompiledModel, compile_system
 from ..sim.result import SimulationResult
-from .metrics import pose_errors
+from .metrics import quaternion_error_rotvec
+from .paper import AXES
 
 __all__ = [
+    "S_STRIDE",
+    "WINDOW_S",
+    "LongRun",
     "WindowMetrics",
     "closure_basis",
     "inconsistent_norms",
     "run_long",
+    "summarise_runs",
     "window_metrics",
     "windows_rows",
+    "write_windows_csv",
 ]
 
 
@@ -83,9 +90,13 @@ class WindowMetrics:
         RMS over the window of the norm of the internal-force error ``f_Id - f_I`` [N, N m
         mixed, as Eq. 39 stacks them].
     s_rms, s_inconsistent_rms : (W,)
-        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without ``s``).
+        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without a joint-space
+        ``s``, e.g. for a law whose surface is not per joint).
     divergence_time : float or None
         Time of the last sample if the run stopped early, else None.
+    n_samples, n_s : (W,) int
+        Samples per window, and of them those where ``s`` was evaluated (every ``stride``-th
+        sample of the run); they weight the windows in :meth:`overall`.
     """
 
     t0: np.ndarray
@@ -94,60 +105,166 @@ class WindowMetrics:
     s_rms: np.ndarray
     s_inconsistent_rms: np.ndarray
     divergence_time: float | None
+    n_samples: np.ndarray
+    n_s: np.ndarray
+
+    def overall(self) -> WindowMetrics:
+        """The RMS over all windows together (one window starting at ``t0[0]``): each window's
+        mean square weighted by its sample count, so it equals the RMS over those samples."""
+
+        def pool(rms: np.ndarray, n: np.ndarray) -> np.ndarray:
+            w = n.reshape(-1, *([1] * (rms.ndim - 1))).astype(float)
+            sq = np.where(w > 0, np.square(rms), 0.0) * w
+            total = float(n.sum())
+            return np.sqrt(sq.sum(axis=0) / total) if total > 0 else np.full(rms.shape[1:], np.nan)
+
+        return WindowMetrics(
+            t0=self.t0[:1], pose_rms=pool(self.pose_rms, self.n_samples)[None, :],
+            force_rms=np.atleast_1d(pool(self.force_rms, self.n_samples)),
+            s_rms=np.atleast_1d(pool(self.s_rms, self.n_s)),
+            s_inconsistent_rms=np.atleast_1d(pool(self.s_inconsistent_rms, self.n_s)),
+            divergence_time=self.divergence_time, n_samples=self.n_samples.sum(keepdims=True),
+            n_s=self.n_s.sum(keepdims=True),
+        )  # fmt: skip
 
 
 def _rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
+#: What the windows read, by HDF5 dataset path (:mod:`spacecoop.sim.result`); ``s`` is
+#: optional (a law without a sliding variable has none).
+_DATASETS = (
+    "target/position", "target/quaternion", "force/internal", "base/position",
+    "base/quaternion", "joints/q", "reference/target_position", "reference/target_quaternion",
+    "reference/internal_force",
+)  # fmt: skip
+_S = "controller/s"
+_Reader = Callable[[str, int, int], np.ndarray]
+
+
+def _in_memory(result: SimulationResult) -> tuple[np.ndarray, str, _Reader, tuple[int, ...]]:
+    for key in ("target_position", "target_quaternion", "internal_force"):
+        if key not in result.reference:
+            raise ValueError(f"window metrics need the reference signal {key!r} in the result "
+                             "(see spacecoop.experiments.runner.with_reference)")  # fmt: skip
+    arrays = {
+        "target/position": result.target_position, "target/quaternion": result.target_quaternion,
+        "force/internal": result.internal_force, "base/position": result.base_position,
+        "base/quaternion": result.base_quaternion, "joints/q": result.q,
+        **{f"reference/{k}": np.asarray(v) for k, v in result.reference.items()},
+        **{f"controller/{k}": np.asarray(v) for k, v in result.controller.items()},
+    }  # fmt: skip
+    s_shape = arrays[_S].shape if _S in arrays else ()
+    return result.t, result.status, lambda key, a, b: arrays[key][a:b], s_shape
+
+
+def _windows(
+    t: np.ndarray,
+    status: str,
+    read: _Reader,
+    s_shape: tuple[int, ...],
+    model: CompiledModel,
+    width: float,
+    stride: int,
+    offset: float,
+) -> WindowMetrics:
+    """The windows of one run whose samples ``read(dataset, k0, k1)`` returns slice by slice:
+    only one window's samples are in memory at a time."""
+    if not (np.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a positive number of seconds; got {width!r}")
+    if stride < 1:
+        raise ValueError(f"stride must be a positive integer; got {stride!r}")
+    K = t.size
+    # |P s| needs one basis per joint-space s; a task-space s (another length) has no such part
+    joint_s = len(s_shape) == 2 and s_shape[1] == model.n_joints
+    starts = np.arange(offset, t[-1] + 0.5 * (t[1] - t[0]) if K > 1 else offset + 1e-12, width)
+    pose, force, srms, sinc, counts, s_counts = [], [], [], [], [], []
+    for a in starts:
+        # the 1e-12 s guard keeps a sample at exactly a window edge in the later window
+        k0, k1 = (int(np.searchsorted(t, b - 1e-12)) for b in (a, a + width))
+        counts.append(k1 - k0)
+        if k1 <= k0:
+            pose.append(np.full(6, np.nan))
+            force.append(np.nan), srms.append(np.nan), sinc.append(np.nan), s_counts.append(0)
+            continue
+        e = np.empty((k1 - k0, 6))
+        e[:, :3] = read("reference/target_position", k0, k1) - read("target/position", k0, k1)
+        e[:, 3:] = quaternion_error_rotvec(read("reference/target_quaternion", k0, k1),
+                                           read("target/quaternion", k0, k1))  # fmt: skip
+        fe = read("reference/internal_force", k0, k1) - read("force/internal", k0, k1)
+        pose.append(_rms(e))
+        force.append(float(_rms(np.linalg.norm(fe, axis=1))))
+        first = k0 + (-k0) % stride  # the run's every stride-th sample, whatever the window
+        if not s_shape or first >= k1:
+            srms.append(np.nan), sinc.append(np.nan), s_counts.append(0)
+            continue
+        s = read(_S, k0, k1)[first - k0 :: stride]
+        s_counts.append(s.shape[0])
+        srms.append(float(_rms(np.linalg.norm(s.reshape(s.shape[0], -1), axis=1))))
+        if not joint_s:
+            sinc.append(np.nan)
+            continue
+        sl = slice(first - k0, None, stride)
+        q_full = np.concatenate([read(p, k0, k1)[sl] for p in ("base/position",
+                                 "base/quaternion", "joints/q")], axis=1)  # fmt: skip
+        _, norms = inconsistent_norms(model, q_full, s)
+        sinc.append(float(_rms(norms)))
+    div = float(t[-1]) if status != "ok" and K else None
+    return WindowMetrics(
+        t0=starts, pose_rms=np.array(pose).reshape(-1, 6), force_rms=np.array(force),
+        s_rms=np.array(srms), s_inconsistent_rms=np.array(sinc), divergence_time=div,
+        n_samples=np.array(counts, dtype=int), n_s=np.array(s_counts, dtype=int),
+    )  # fmt: skip
+
+
 def window_metrics(
-    result: SimulationResult,
+    result: SimulationResult | str | os.PathLike[str],
     model: CompiledModel,
     *,
     width: float = 10.0,
     stride: int = 10,
     offset: float = 0.0,
 ) -> WindowMetrics:
-    """Metrics of ``result`` per ``width``-second window, the first starting at ``offset``.
+    """Metrics of a run per ``width``-second window, the first starting at ``offset``.
 
-    Needs ``result.reference`` (``target_position``, ``target_quaternion``,
-    ``internal_force``), see :func:`~spacecoop.experiments.runner.with_reference`; the
-    inconsistent part of ``controller/s`` is evaluated every ``stride`` samples on ``model``.
+    Parameters
+    ----------
+    result : SimulationResult or path
+        A result with its reference signals (``target_position``, ``target_quaternion``,
+        ``internal_force``, see :func:`~spacecoop.experiments.runner.with_reference`), or the
+        path of a run's ``result.h5``, which is then read window by window (a 300-s run never
+        needs its whole arrays in memory).
+    model : CompiledModel
+        The plant's model: the closure-inconsistent part of ``controller/s`` is evaluated
+        on it every ``stride``-th sample of the run (one GJM and one SVD each).
+    width, offset : float
+        Window width and first start [s].
+    stride : int
+
+    Raises
+    ------
+    ValueError
+        A reference signal or dataset is missing (the message names it), or a bad width or
+        stride.
     """
-    if not (np.isfinite(width) and width > 0):
-        raise ValueError(f"width must be a positive number of seconds; got {width!r}")
-    K = result.n_samples
-    t = result.t
-    e = pose_errors(result)
-    ef = np.asarray(result.reference["internal_force"]) - result.internal_force
-    fe = np.linalg.norm(ef, axis=1)
-    s = result.controller.get("s")
-    if s is not None:
-        q_full = np.concatenate([result.base_position, result.base_quaternion, result.q], axis=1)
-        idx, sin = inconsistent_norms(model, q_full, s, stride)
-        sn = np.linalg.norm(s[idx], axis=1)
-    else:
-        idx, sin, sn = np.zeros(0, int), np.zeros(0), np.zeros(0)
-    starts = np.arange(offset, t[-1] + 0.5 * (t[1] - t[0]) if K > 1 else offset + 1e-12, width)
-    pose, force, srms, sinc = [], [], [], []
-    for a in starts:
-        sel = (t >= a - 1e-12) & (t < a + width - 1e-12)
-        pose.append(_rms(e[sel]))
-        force.append(float(_rms(fe[sel])))
-        ssel = (t[idx] >= a - 1e-12) & (t[idx] < a + width - 1e-12) if idx.size else idx
-        srms.append(float(_rms(sn[ssel])) if np.any(ssel) else np.nan)
-        sinc.append(float(_rms(sin[ssel])) if np.any(ssel) else np.nan)
-    div = float(t[-1]) if result.status != "ok" else None
-    return WindowMetrics(
-        t0=starts, pose_rms=np.array(pose), force_rms=np.array(force), s_rms=np.array(srms),
-        s_inconsistent_rms=np.array(sinc), divergence_time=div,
-    )  # fmt: skip
+    if isinstance(result, SimulationResult):
+        return _windows(*_in_memory(result), model, width, stride, offset)
+    path = Path(result)
+    with h5py.File(path, "r") as f:
+        for dpath in ("t", *_DATASETS):
+            if not isinstance(f.get(dpath), h5py.Dataset):
+                raise ValueError(f"{path} has no dataset {dpath!r}; window metrics need it")
+        s = f.get(_S)
+        s_shape = tuple(s.shape) if isinstance(s, h5py.Dataset) else ()
+        status = f.attrs.get("status", "ok")
+        status = status.decode() if isinstance(status, bytes) else str(status)
+        return _windows(f["t"][()], status, lambda key, a, b: f[key][a:b], s_shape, model,
+                        width, stride, offset)  # fmt: skip
 
 
 def windows_rows(name: str, wm: WindowMetrics) -> list[dict[str, float | str]]:
     """One CSV row per window: case, t0, pose RMS per axis, force RMS, |s| and |P s| RMS."""
-    from .paper import AXES
-
     rows: list[dict[str, float | str]] = []
     for i, t0 in enumerate(wm.t0):
         row: dict[str, float | str] = {"case": name, "t0_s": float(t0)}
@@ -156,6 +273,97 @@ def windows_rows(name: str, wm: WindowMetrics) -> list[dict[str, float | str]]:
                    s_inconsistent_rms=float(wm.s_inconsistent_rms[i]))  # fmt: skip
         rows.append(row)
     return rows
+
+
+#: Window width [s] of the long-horizon summaries (the issue's yardstick), and the stride of
+#: the |P s| evaluation: every 50th sample (20 per second at 1 ms) keeps a 300-s run's
+#: summary at 6000 bases (GJM + SVD each, a few seconds) while a window still averages 200.
+WINDOW_S = 10.0
+S_STRIDE = 50
+
+
+@dataclass(frozen=True)
+class LongRun:
+    """One long-horizon run folder summarised per window (:func:`summarise_runs`).
+
+    Attributes
+    ----------
+    name, code, method, friction, status, message : str
+        As in the run's completion record and ``case.toml`` (``code`` e.g. "LA").
+    directory : Path
+        The run folder.
+    windows : WindowMetrics or None
+        Per :data:`WINDOW_S` window from t = 0; None for a failed run (no ``result.h5``).
+    """
+
+    name: str
+    code: str
+    method: str
+    friction: str
+    status: str
+    message: str
+    directory: Path
+    windows: WindowMetrics | None
+
+    @property
+    def first(self) -> WindowMetrics | None:
+        """The first window (the paper's 10 s)."""
+        return None if self.windows is None else _pooled(self.windows, 1)
+
+    @property
+    def whole(self) -> WindowMetrics | None:
+        """All samples of the run (to its end, or to where it diverged)."""
+        return None if self.windows is None else self.windows.overall()
+
+
+def _pooled(wm: WindowMetrics, n: int) -> WindowMetrics:
+    keep = slice(0, n)
+    return WindowMetrics(
+        t0=wm.t0[keep], pose_rms=wm.pose_rms[keep], force_rms=wm.force_rms[keep],
+        s_rms=wm.s_rms[keep], s_inconsistent_rms=wm.s_inconsistent_rms[keep],
+        divergence_time=wm.divergence_time, n_samples=wm.n_samples[keep], n_s=wm.n_s[keep],
+    ).overall()  # fmt: skip
+
+
+def summarise_runs(
+    run_dirs: Sequence[str | os.PathLike[str]],
+    *,
+    width: float = WINDOW_S,
+    stride: int = S_STRIDE,
+) -> list[LongRun]:
+    """Per-window metrics of complete run folders, each ``result.h5`` read window by window
+    on the plant model of its ``case.toml``; folders that hold no complete run are skipped."""
+    from .cases import load_case
+    from .runner import CASE_FILE, RESULT_FILE, read_outcome
+
+    out: list[LongRun] = []
+    for d in map(Path, run_dirs):
+        outcome = read_outcome(d)
+        if outcome is None:
+            continue
+        wm = None
+        if outcome.status != "failed" and (d / RESULT_FILE).is_file():
+            model = compile_system(load_case(d / CASE_FILE).plant_system)
+            wm = window_metrics(d / RESULT_FILE, model, width=width, stride=stride)
+        out.append(LongRun(name=outcome.name, code=outcome.case, method=outcome.method,
+                           friction=outcome.friction, status=outcome.status,
+                           message=outcome.message, directory=d, windows=wm))  # fmt: skip
+    return out
+
+
+def write_windows_csv(runs: Sequence[LongRun], path: str | os.PathLike[str]) -> Path:
+    """Every window of ``runs`` as CSV rows (:func:`windows_rows`), failed runs left out."""
+    import csv
+
+    rows = [row for r in runs if r.windows is not None for row in windows_rows(r.name, r.windows)]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fields = ["case", "t0_s", *AXES, "force_rms", "s_rms", "s_inconsistent_rms"]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
 
 
 def run_long(
@@ -199,26 +407,25 @@ def run_long(
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case in cases:
-        result = SimulationResult.load(out / case.name / RESULT_FILE)
+        h5 = out / case.name / RESULT_FILE
         model = compile_system(case.plant_system)
-        wm = window_metrics(result, model, stride=50)
+        wm = window_metrics(h5, model, stride=S_STRIDE)
         # the window from 1 to 11 s, the issue's yardstick for the last window
-        early = window_metrics(result.truncated(min(result.n_samples, 11000)), model, stride=50,
-                               offset=1.0)  # fmt: skip
+        early = window_metrics(h5, model, stride=S_STRIDE, offset=1.0)
         rows = windows_rows(case.name, wm)
         with (out / case.name / "windows.csv").open("w", newline="", encoding="utf-8") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        nan6 = np.full(6, np.nan)
-        have = early.t0.size > 0 and np.any(result.t >= 1.0)  # runs shorter than 1 s: NaN
-        p1, pl = (early.pose_rms[0] if have else nan6), wm.pose_rms[-1]
+        have = early.t0.size > 0 and early.n_samples[0] > 0  # runs shorter than 1 s: NaN
+        p1 = early.pose_rms[0] if have else np.full(6, np.nan)
+        pl = wm.pose_rms[-1]
         f1 = early.force_rms[0] if have else np.nan
         s1 = early.s_inconsistent_rms[0] if have else np.nan
         div = "" if wm.divergence_time is None else f"{wm.divergence_time:.1f}"
         lines.append(
-            f"| {case.name} | {result.status} | {p1[:3].max():.2e} | {pl[:3].max():.2e} "
-            f"| {p1[3:].max():.2e} | {pl[3:].max():.2e} | {f1:.3g} "
+            f"| {case.name} | {'ok' if div == '' else 'diverged'} | {p1[:3].max():.2e} "
+            f"| {pl[:3].max():.2e} | {p1[3:].max():.2e} | {pl[3:].max():.2e} | {f1:.3g} "
             f"| {wm.force_rms[-1]:.3g} | {s1:.2e} | {wm.s_inconsistent_rms[-1]:.2e} | {div} |"
         )
     path = out / "long_horizon.md"
