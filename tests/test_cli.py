@@ -208,15 +208,23 @@ def test_reproduce_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         assert (out / name / "metrics.csv").is_file()
     sweep = sorted(p.name for p in (out / "phi_sweep").iterdir())
     assert sweep == sorted(f"A-ismc_sat-none-phi{phi:g}" for phi in PHI_SWEEP)
+    # reproduce runs the groups paper, beyond and long by default; the long runs have their
+    # own folder and figures, and their Eq. 51 rows join metrics.csv with codes LA and LB
+    n_runs = len(case_names()) + len(case_names("beyond")) + len(case_names("long"))
+    for name in case_names("long"):
+        assert SimulationResult.load(out / "long" / name / "result.h5").n_samples == 50
     header, rows = read_csv(out / "metrics.csv")
-    assert header == COLUMNS and len(rows) == 27 * 2
+    assert header == COLUMNS and len(rows) == n_runs * 2
     keys = {(r["case"], r["method"], r["friction"], r["stat"]) for r in rows}
-    assert len(keys) == 54
+    assert len(keys) == n_runs * 2
     codes = {"A", "B", "C3", "C5", "BN", "C3N", "C5N"}
-    assert {r["case"] for r in rows} == codes
+    assert {r["case"] for r in rows} == codes | {"LA", "LB"}
     assert {p.name.split("_")[0] for p in (out / "figures").glob("*.png")} == codes
+    assert sorted(p.name for p in (out / "long" / "figures").iterdir()) == [
+        "LA_windows.png", "LB_windows.png"]  # fmt: skip
     text = (out / "report.md").read_text()
-    assert all(name in text for name in case_names())
+    assert all(name in text for name in case_names("all"))
+    assert "## Long horizon" in text
     assert "boundary layer Φ" in text and "A-ismc_sat-none-phi0.005" in text
     stdout = capsys.readouterr().out
     assert "total wall time" in stdout
@@ -224,7 +232,8 @@ def test_reproduce_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     (out / "report.md").unlink()
     assert main(["report", str(out)]) == 0
     rebuilt = (out / "report.md").read_text()
-    assert all(name in rebuilt for name in case_names()) and "boundary layer Φ" in rebuilt
+    assert all(name in rebuilt for name in case_names("all")) and "boundary layer Φ" in rebuilt
+    assert "## Long horizon" in rebuilt
 
 
 @pytest.mark.slow
@@ -258,7 +267,8 @@ def test_reproduce_on_a_dask_scheduler(
     from distributed import Client
 
     names = ["A-afismc-none", "C5N-ismc_sat-linear"]
-    monkeypatch.setattr(reproduce_module, "case_names", lambda: list(names))
+    monkeypatch.setattr(reproduce_module, "case_names",
+                        lambda group="paper": list(names) if group == "paper" else [])  # fmt: skip
     addr = f"tcp://127.0.0.1:{_free_port()}"
     log = (tmp_path / "dask.log").open("w")
     dask = str(Path(sys.executable).with_name("dask"))  # the dask CLI of this environment

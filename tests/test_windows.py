@@ -74,7 +74,7 @@ def test_projected_surface_stays_consistent() -> None:
 
 
 def test_long_cases_are_registered_apart_and_run_with_windows(tmp_path) -> None:
-    """The 300-s cases live in the "long" group (reproduce runs the paper group only) and
+    """The 300-s cases live in the "long" group (apart from the paper's cases) and
     run_long writes per-window CSVs and a summary (here for 0.05 s of one of them)."""
     from spacecoop.experiments.cases import case_names
     from spacecoop.experiments.windows import run_long

@@ -120,8 +120,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         out = reproduce(
             args.out, jobs=args.jobs, force=args.force, resume=args.resume,
-            duration=args.duration, cases=args.cases, executor=args.executor,
-            scheduler=args.scheduler,
+            duration=args.duration, cases=args.cases, groups=args.groups,
+            executor=args.executor, scheduler=args.scheduler,
         )  # fmt: skip
     except Interrupted as stop:
         print(f"\nspacecoop: interrupted; {len(stop.finished)} run(s) complete, "
@@ -251,7 +251,9 @@ def main(argv: list[str] | None = None) -> int:
         help="run again over an existing run folder (moved aside, not deleted)",
     )
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser("reproduce", help="run the paper's experiments (all registered cases)")
+    p = sub.add_parser(
+        "reproduce", help="run the paper's experiments, spacecoop's own and the long-horizon runs"
+    )
     p.add_argument("--out", default="results/paper", help="output folder")
     p.add_argument(
         "--force",
@@ -267,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
         "--cases",
         metavar="PATTERN",
         help="registered cases to run: comma-separated shell globs, e.g. 'A-*,B-afismc-*'",
+    )
+    p.add_argument(
+        "--groups",
+        metavar="GROUPS",
+        help="case groups to run, comma-separated from paper, beyond, long (default all)",
     )
     p.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
     p.add_argument("--duration", type=float, help="simulated time [s] of every run")

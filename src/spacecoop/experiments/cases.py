@@ -66,10 +66,10 @@ def _case_dir(group: str = "paper") -> Path:
     return root / GROUPS[group] if GROUPS[group] else root
 
 
-#: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs (what
-#: ``reproduce`` runs), the 300-s long-horizon runs of issue 12 (run one by one, or with
-#: :func:`spacecoop.experiments.windows.run_long`) and "beyond": spacecoop's own controllers
-#: on the paper's 10-s cases (no paper row to compare with).
+#: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs, the 300-s
+#: long-horizon runs of issue 12 and "beyond": spacecoop's own controllers on the paper's
+#: 10-s cases (no paper row to compare with). ``reproduce`` runs all three by default
+#: (``--groups`` selects); :func:`spacecoop.experiments.windows.run_long` the long ones alone.
 GROUPS = {"paper": "", "long": "long", "beyond": "beyond"}
 
 
@@ -153,8 +153,10 @@ class Case:
     @functools.cached_property
     def registered(self) -> bool:
         """Whether this is the registered case of its name, with its settings (the duration
-        may differ: a run records the duration it ran). Descriptions are not compared."""
-        if self.name not in case_names():
+        may differ: a run records the duration it ran). Descriptions are not compared. Any
+        group counts: a "beyond" run on case A's plant keeps code "A" (its own method's rows
+        in the paper's tables), an edited copy of it does not."""
+        if self.name not in case_names("all"):
             return False
         reg = load_case(self.name)
         mine, theirs = self.to_dict(), reg.to_dict()
@@ -174,10 +176,10 @@ class Case:
         """Name of the run (its folder): ``name``, unless the case carries a registered name
         but other settings; then the case file's name if that is free, else
         ``<name>-modified``, so an edited copy is never taken for the paper's run."""
-        if self.name not in case_names() or self.registered:
+        if self.name not in case_names("all") or self.registered:
             return self.name
         stem = self.source.stem
-        if stem != self.name and _NAME.fullmatch(stem) and stem not in case_names():
+        if stem != self.name and _NAME.fullmatch(stem) and stem not in case_names("all"):
             return stem
         return f"{self.name}-modified"
 

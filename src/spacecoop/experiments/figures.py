@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +23,12 @@ from numpy.typing import NDArray  # noqa: E402
 
 from ..sim.result import SimulationResult  # noqa: E402
 from .metrics import fft_amplitude, pose_errors  # noqa: E402
-from .paper import AXES  # noqa: E402
+from .paper import AXES, method_order  # noqa: E402
 
-__all__ = ["DPI", "DWARF_RATIO", "case_figures", "dwarfed", "method_label", "run_figures"]
+__all__ = [
+    "DPI", "DWARF_RATIO", "case_figures", "dwarfed", "long_figures", "method_label",
+    "run_figures",
+]  # fmt: skip
 
 DPI = 110
 _METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC"}
@@ -390,3 +393,87 @@ def case_figures(
     if runs:
         builders.append((f"{code}_torques.png", torques))
     return _write_all(out_dir, builders, overwrite)
+
+
+#: Panels of :func:`long_figures`: title, y label, and the per-window values of a run.
+_LONG_PANELS: tuple[tuple[str, str, Callable[[Any], NDArray[np.float64]]], ...] = (
+    ("pose position (largest of x, y, z)", "RMS per window [m]",
+     lambda wm: wm.pose_rms[:, :3].max(axis=1)),
+    ("pose rotation (largest of rx, ry, rz)", "RMS per window [rad]",
+     lambda wm: wm.pose_rms[:, 3:].max(axis=1)),
+    ("internal-force error |f_Id - f_I|", "RMS per window [N, N m]", lambda wm: wm.force_rms),
+    ("closure-inconsistent part |P s|", "RMS per window [rad/s]",
+     lambda wm: wm.s_inconsistent_rms),
+)  # fmt: skip
+
+
+def long_figures(
+    runs: Sequence[Any], out_dir: str | os.PathLike[str], *, overwrite: bool = False
+) -> dict[str, Path]:
+    """``<code>_windows.png`` per case code of long-horizon runs: the per-window RMS curves
+    (log scale) of every method, one panel per quantity, a dotted line where a run diverged.
+
+    Parameters
+    ----------
+    runs : sequence of :class:`~spacecoop.experiments.windows.LongRun`
+        Runs without windows (failed) are left out.
+    out_dir : path-like
+    overwrite : bool, default False
+
+    Returns
+    -------
+    dict of str to Path
+        Per case code, its figure.
+    """
+    by_code: dict[str, list[Any]] = {}
+    for r in runs:
+        if r.windows is not None and r.windows.t0.size:
+            by_code.setdefault(r.code, []).append(r)
+    builders: list[tuple[str, _Builder]] = []
+    for code, group in sorted(by_code.items()):
+        order = method_order(r.method for r in group)
+        group = sorted(group, key=lambda r: (order.index(r.method), r.name))
+        builders.append((f"{_slug(code)}_windows.png", _long_builder(code, group)))
+    paths = _write_all(out_dir, builders, overwrite)
+    return {code: p for code, p in zip(sorted(by_code), paths, strict=True)}
+
+
+def _long_builder(code: str, runs: Sequence[Any]) -> _Builder:
+    def build() -> Figure:
+        fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, layout="constrained")
+        for ax, (title, ylabel, values) in zip(axes.ravel(), _LONG_PANELS, strict=True):
+            drawn = False
+            for i, r in enumerate(runs):
+                wm = r.windows
+                y = np.asarray(values(wm), dtype=np.float64)
+                # a window ends where the next starts, the last at the run's last sample
+                ends = np.append(wm.t0[1:], max(float(wm.t_end), float(wm.t0[-1])))
+                mid = 0.5 * (wm.t0 + ends)
+                ok = np.isfinite(y) & (y > 0)
+                if not ok.any():
+                    continue
+                color = _color(r.method, i)
+                label = method_label(r.method)
+                if wm.divergence_time is not None:
+                    label += f" (diverged at {wm.divergence_time:.4g} s)"
+                ax.plot(mid[ok], y[ok], "o-", ms=3, color=color, label=label)
+                if wm.divergence_time is not None:
+                    ax.axvline(wm.divergence_time, color=color, ls=":", lw=1)
+                drawn = True
+            if drawn:
+                ax.set_yscale("log")
+            else:
+                ax.text(0.5, 0.5, "no run has a joint-space s" if "P s" in title else "no data",
+                        ha="center", va="center", transform=ax.transAxes)  # fmt: skip
+            ax.set_title(title, fontsize=10)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, which="both", alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("window centre t [s]")
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)))
+        fig.suptitle(f"case {code}: RMS per window over the long run")
+        return fig
+
+    return build

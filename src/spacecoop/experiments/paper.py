@@ -10,13 +10,23 @@ from __future__ import annotations
 import csv
 import functools
 import io
+from collections.abc import Iterable
 from importlib import resources
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AXES", "CITATION", "TABLES", "paper_value", "reported_errors", "twin_case"]
+__all__ = [
+    "AXES",
+    "CITATION",
+    "TABLES",
+    "method_order",
+    "paper_methods",
+    "paper_value",
+    "reported_errors",
+    "twin_case",
+]
 
 #: Error axes of Tables 4-11, in column order.
 AXES = ("x", "y", "z", "rx", "ry", "rz")
@@ -75,3 +85,17 @@ def paper_value(case: str, stat: str, method: str, friction: str) -> NDArray[np.
 def twin_case(case: str) -> str:
     """The paper case an N case is compared with ("C3N" -> "C3"); other cases unchanged."""
     return case[:-1] if len(case) > 1 and case.endswith("N") else case
+
+
+def paper_methods() -> tuple[str, ...]:
+    """The methods of Tables 4-11 in the order they first appear ("ismc_sign", ...); any
+    other method is one of spacecoop's own controllers."""
+    return tuple(dict.fromkeys(dict(row)["method"] for row in _load()))
+
+
+def method_order(methods: Iterable[str]) -> list[str]:
+    """``methods`` without repeats, the paper's first (in its order), then the others sorted:
+    the order of rows and legends wherever runs of several methods are shown."""
+    known = paper_methods()
+    unique = set(methods)
+    return [m for m in known if m in unique] + sorted(unique - set(known))

@@ -20,10 +20,21 @@ from numpy.typing import NDArray
 
 import spacecoop
 
-from .paper import AXES, CITATION, TABLES, paper_value, reported_errors, twin_case
+from .paper import (
+    AXES,
+    CITATION,
+    TABLES,
+    method_order,
+    paper_methods,
+    paper_value,
+    reported_errors,
+    twin_case,
+)  # fmt: skip
 
-__all__ = ["MARKS", "RunRecord", "report_sections", "write_report"]
+__all__ = ["MARKS", "OWN", "RunRecord", "long_section", "report_sections", "write_report"]
 
+#: Mark of the rows of a method the paper's tables do not have (spacecoop's own controllers).
+OWN = "*(spacecoop's own)*"
 #: How runs that did not finish are marked in the report.
 MARKS = {"ok": "", "diverged": "**DIVERGED**", "failed": "**FAILED**"}
 _CASE_ORDER = ("A", "B", "C3", "C5", "BN", "C3N", "C5N")
@@ -142,11 +153,15 @@ def _keys(
 
 
 def _comparison(case: str, paper_case: str, stat: str, runs: Sequence[RunRecord]) -> list[str]:
-    """One Markdown table: per method row our value(s), the paper's and ours/paper."""
+    """One Markdown table: per method row our value(s), the paper's and ours/paper. A method
+    the paper does not have (spacecoop's own, group "beyond") is marked :data:`OWN` and gets
+    no paper value and no ratio."""
     lines = [_HEADER, _RULE]
+    known = paper_methods()
     for method, friction in _keys(case, paper_case, stat, runs):
-        paper = paper_value(paper_case, stat, method, friction)
-        lead = f"| {method} | {friction} | "
+        own = method not in known
+        paper = None if own else paper_value(paper_case, stat, method, friction)
+        lead = f"| {method}{f' {OWN}' if own else ''} | {friction} | "
         matches = [r for r in runs if (r.case, r.method, r.friction) == (case, method, friction)]
         if not matches:
             lines.append(lead + "— | ours | " + _cells(["not run"] * 6))
@@ -164,6 +179,9 @@ def _comparison(case: str, paper_case: str, stat: str, runs: Sequence[RunRecord]
             if paper is not None:
                 ratios = [_ratio(a, b) for a, b in zip(mag, paper, strict=True)]
                 lines.append(lead + f"{run.label} | ours/paper | " + _cells(ratios))
+        if own:
+            lines.append(lead + "paper | not in the paper | " + _cells(["—"] * 6))
+            continue
         values = map(_num, paper) if paper is not None else ["n/a"] * 6
         lines.append(lead + "paper | paper | " + _cells(values))
     return lines
@@ -174,7 +192,9 @@ def _paper_tables(runs: Sequence[RunRecord]) -> list[str]:
     out.append(
         "Per axis: our value (for mean tables |mean|, its sign in the next row: the extracted "
         "paper text lost the minus signs, so the paper's values are magnitudes), the paper's "
-        "value and the ratio ours/paper (> 1: our error is larger)."
+        f"value and the ratio ours/paper (> 1: our error is larger). Rows marked {OWN} are "
+        'spacecoop\'s own controllers (case group "beyond", on the same plant, trajectory and '
+        "sampling): the paper has no value for them, so they have no ratio."
     )
     for table, (case, stat) in TABLES.items():
         out += ["", f"### Table {table}: case {case} ({_CASE_TEXT[case]}), {_STAT_TEXT[stat]}", ""]
@@ -418,3 +438,88 @@ def write_report(
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _outcome(run: Any) -> str:
+    """A long run's outcome: "ran 300 s", "**DIVERGED** at t = 24.3 s: <why>" or "**FAILED**"."""
+    wm = run.windows
+    if wm is None:
+        return f"{MARKS['failed']}: {_cell(run.message)}".rstrip(": ")
+    if wm.divergence_time is None:
+        return f"ran {wm.t_end:.4g} s"
+    why = f": {_cell(run.message)}" if run.message else ""
+    return f"{MARKS['diverged']} at t = {wm.divergence_time:.4g} s{why}"
+
+
+def _long_cells(wm: Any) -> list[str]:
+    """Largest position axis, largest rotation axis, force error and |P s| RMS of one pooled
+    window, or dashes."""
+    if wm is None:
+        return ["—"] * 4
+    p = wm.pose_rms[0]
+    return [_num(float(p[:3].max())), _num(float(p[3:].max())), _num(float(wm.force_rms[0])),
+            _num(float(wm.s_inconsistent_rms[0])) if np.isfinite(wm.s_inconsistent_rms[0])
+            else "—"]  # fmt: skip
+
+
+def long_section(
+    runs: Sequence[Any],
+    figures: Mapping[str, str | os.PathLike[str]] | None = None,
+    *,
+    windows_csv: str | os.PathLike[str] | None = None,
+) -> str:
+    """The long-horizon section (Markdown): per case code its figure of per-window RMS curves,
+    a table of the RMS over the first window (the paper's 10 s) and over the whole run per
+    method (to its end or to where it diverged), and the divergence times.
+
+    Parameters
+    ----------
+    runs : sequence of :class:`~spacecoop.experiments.windows.LongRun`
+    figures : mapping of case code to path, optional
+        :func:`~spacecoop.experiments.figures.long_figures`, relative to the report folder.
+    windows_csv : path, optional
+        The CSV of every window, relative to the report folder; the section links it.
+    """
+    figures = figures or {}
+    width = next((float(r.windows.t0[1] - r.windows.t0[0]) for r in runs
+                  if r.windows is not None and r.windows.t0.size > 1), 10.0)  # fmt: skip
+    out = [
+        "## Long horizon: per-window RMS over minutes",
+        "",
+        'The long-horizon cases (group "long") run up to 300 s on a trajectory that stays '
+        "reachable (the base-relative circle of Eq. 50, no climb): LA on case A's plant and "
+        "gains, LB on case B's (uncertain model, linear friction, disturbance). Per "
+        f"{width:g}-s window: the RMS (Eq. 51b over the window's samples) of the largest "
+        "position axis and of the largest rotation axis, the RMS of |f_Id − f_I|, and the RMS "
+        "of |P s|, the closure-inconsistent part of the joint-space sliding variable s "
+        "(docs/long_horizon.md; evaluated every 50th sample; — for a law without a "
+        "joint-space s). A run that diverges stops there: its windows and its whole-run RMS "
+        "cover the samples before. Numbers as measured.",
+    ]
+    if windows_csv is not None:
+        out += ["", f"Every window of every run: [`{Path(windows_csv).as_posix()}`]"
+                f"({Path(windows_csv).as_posix()})."]  # fmt: skip
+    by_code: dict[str, list[Any]] = {}
+    for r in runs:
+        by_code.setdefault(r.code, []).append(r)
+    diverged: list[str] = []
+    head = ("| method | run | outcome | " + " | ".join(
+        f"{q} {span}" for span in (f"0-{width:g} s", "whole run")
+        for q in ("pos [m]", "rot [rad]", "force [N]", "\\|P s\\| [rad/s]")) + " |")  # fmt: skip
+    for code in sorted(by_code):
+        group = by_code[code]
+        order = method_order(r.method for r in group)
+        group = sorted(group, key=lambda r: (order.index(r.method), r.name))
+        out += ["", f"### Case {code}", ""]
+        if code in figures:
+            out += [_image(figures[code]), ""]
+        out += [head, "|---|---|---|" + "---:|" * 8]
+        for r in group:
+            own = "" if r.method in paper_methods() else f" {OWN}"
+            cells = _long_cells(r.first) + _long_cells(r.whole)
+            out.append(f"| {r.method}{own} | `{r.name}` | {_outcome(r)} | " + _cells(cells))
+            if r.windows is not None and r.windows.divergence_time is not None:
+                diverged.append(f"`{r.name}` at t = {r.windows.divergence_time:.4g} s")
+    out += ["", ("Diverged: " + "; ".join(diverged) + ".") if diverged
+            else "No long-horizon run diverged."]  # fmt: skip
+    return "\n".join(out)

@@ -3,14 +3,21 @@
 ``reproduce(DIR)`` writes
 
 ``DIR/<case name>/``
-    One run folder per registered case (:mod:`.runner`).
+    One run folder per registered case of the groups "paper" (the 27 runs behind Tables
+    4-11) and "beyond" (spacecoop's own controllers on the paper's cases), :mod:`.runner`.
+``DIR/long/<case name>/``, ``DIR/long/windows.csv``, ``DIR/long/figures/<code>_windows.png``
+    The long-horizon cases (group "long", 300 s): their run folders, every 10-s window of
+    each (:func:`~spacecoop.experiments.windows.summarise_runs`, ``result.h5`` read window by
+    window) and the per-window RMS curves; a run that diverges is an outcome (status
+    "diverged", its time in the report), not a failure.
 ``DIR/phi_sweep/<A-ismc_sat-none-phi...>/``
     Case A with the sat law over the boundary layers :data:`PHI_SWEEP` (the paper gives no
     Φ); their RMS errors form an extra section of the report.
 ``DIR/figures/<code>_*.png``
     :func:`~spacecoop.experiments.figures.case_figures` over the methods of each case code.
 ``DIR/metrics.csv``
-    Every registered run's two Eq. 51 rows, columns ``case,stat,method,friction,x,...,rz``.
+    Every registered run's two Eq. 51 rows (long runs included, codes "LA", "LB"), columns
+    ``case,stat,method,friction,x,...,rz``.
 ``DIR/figures/<code>_animation.gif``
     The 3-D scene of one run per case (:data:`GIF_METHOD`), :mod:`.viz.animate`.
 ``DIR/report.md``, ``DIR/report.html``
@@ -20,7 +27,8 @@
 Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
 numba kernels from the on-disk cache, which the main process fills first) or on a
 ``dask.distributed`` cluster; they report progress through a queue to one rich progress
-display. A failing run never stops the others. ``cases`` selects registered cases by glob
+display. A failing run never stops the others. ``groups`` selects case groups
+(:func:`parse_groups`, all three by default), ``cases`` registered cases by glob
 (:func:`select_cases`); ``resume`` keeps the complete run folders of the same case text and
 runs the others. Ctrl-C sets an event that each local worker checks at its next progress
 call (its run then leaves no folder), and :class:`Interrupted` carries what finished and the
@@ -52,7 +60,7 @@ from rich.table import Table
 from .._jit import COMPILE_SECONDS, cache_ready
 from ..sim.plant import Plant
 from ..sim.result import SimulationResult
-from . import figures, metrics, report
+from . import figures, metrics, report, windows
 from .cases import Case, case_names, load_case
 from .paper import AXES
 from .runfolder import (
@@ -75,10 +83,13 @@ from .runner import (
 )
 
 __all__ = [
+    "DEFAULT_GROUPS",
     "EXECUTORS",
+    "LONG_DIR",
     "PHI_BASE",
     "PHI_SWEEP",
     "Interrupted",
+    "parse_groups",
     "phi_variants",
     "rebuild_report",
     "reproduce",
@@ -91,6 +102,11 @@ PHI_BASE = "A-ismc_sat-none"
 PHI_DIR = "phi_sweep"
 FIGURE_DIR = "figures"
 EXECUTORS = ("local", "dask")
+#: The case groups :func:`reproduce` runs by default, in report order; the long group's runs
+#: go to ``LONG_DIR`` (they have no row in the paper's tables, and their 300-s results are
+#: only ever read window by window).
+DEFAULT_GROUPS = ("paper", "beyond", "long")
+LONG_DIR = "long"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -402,23 +418,47 @@ def _summary(outcomes: Sequence[RunOutcome], total: float, console: Console) -> 
     console.print(f"total wall time {total:.1f} s for {len(outcomes)} runs")
 
 
+def _long_section(out: Path, long_runs: Sequence[RunOutcome], console: Console) -> list[str]:
+    """The long-horizon section of the reports (none without long runs); writes
+    ``long/windows.csv`` and the figures ``long/figures/<code>_windows.png``."""
+    if not long_runs:
+        return []
+    try:
+        summaries = windows.summarise_runs([o.directory for o in long_runs])
+        csv_path = windows.write_windows_csv(summaries, out / LONG_DIR / "windows.csv")
+    except Exception as exc:  # the run folders stay; the rest of the report must not be lost
+        console.print(f"[red]long-horizon summary failed: {exc!r}")
+        return [f"## Long horizon: per-window RMS over minutes\n\nThe long runs in "
+                f"`{LONG_DIR}/` could not be summarised: {exc!r}"]  # fmt: skip
+    try:
+        drawn = figures.long_figures(summaries, out / LONG_DIR / FIGURE_DIR, overwrite=True)
+    except Exception as exc:  # keep the section (its table) even if the figure cannot be drawn
+        console.print(f"[red]long-horizon figures failed: {exc!r}")
+        drawn = {}
+    rel = {code: os.path.relpath(p, out) for code, p in drawn.items()}
+    return [report.long_section(summaries, rel, windows_csv=os.path.relpath(csv_path, out))]
+
+
 def _write_outputs(
     out: Path,
     main: Sequence[RunOutcome],
     sweep: Sequence[RunOutcome],
+    long_runs: Sequence[RunOutcome],
     duration: float | None,
     case_figs: Mapping[str, Sequence[Path]],
     by_code: Mapping[str, Mapping[str, SimulationResult]],
+    console: Console,
 ) -> Path:
-    rows = [row for o in main for row in o.rows]
+    rows = [row for o in [*main, *long_runs] for row in o.rows]
     metrics.write_metrics_csv(rows, out / "metrics.csv", overwrite=True)
-    return _write_reports(out, main, [_rms_section(sweep, duration)] if sweep else [],
-                          case_figs, by_code)  # fmt: skip
+    extra = _long_section(out, long_runs, console)
+    extra += [_rms_section(sweep, duration)] if sweep else []
+    return _write_reports(out, [*main, *long_runs], extra, case_figs, by_code)
 
 
 def _write_reports(
     out: Path,
-    main: Sequence[RunOutcome],
+    runs: Sequence[RunOutcome],
     extra: list[str],
     case_figs: Mapping[str, Sequence[Path]],
     by_code: Mapping[str, Mapping[str, SimulationResult]],
@@ -426,7 +466,7 @@ def _write_reports(
     """``report.md`` and ``report.html`` (same sections, the latter with interactive figures)."""
     from .viz.html_report import write_html_report
 
-    records = [o.record(out) for o in main]
+    records = [o.record(out) for o in runs]
     path = report.write_report(out, records, overwrite=True, extra_sections=extra,
                                case_figures=case_figs)  # fmt: skip
     write_html_report(out, records, by_code, extra_sections=extra, case_figures=case_figs,
@@ -455,13 +495,43 @@ class Interrupted(Exception):  # noqa: N818 - the reproduction was stopped, not 
         self.finished, self.missing, self.command = finished, missing, command
 
 
-def select_cases(patterns: str | Sequence[str] | None) -> list[str]:
-    """Registered case names matching any of ``patterns`` (shell globs, or one string of
-    comma-separated globs: ``"A-*,B-afismc-*"``), in registry order; all if None.
+def parse_groups(groups: str | Sequence[str] | None) -> tuple[str, ...]:
+    """Case groups to run: a sequence or one comma-separated string (``"paper,beyond"``), in
+    :data:`DEFAULT_GROUPS` order without repeats; all of them if None.
 
-    Raises ValueError naming a pattern that matches no registered case.
+    Raises ValueError naming ``--groups``, the value and the allowed values.
     """
-    names = case_names()
+    allowed = ", ".join(DEFAULT_GROUPS)
+    if groups is None:
+        return DEFAULT_GROUPS
+    items = groups.split(",") if isinstance(groups, str) else list(groups)
+    wanted = [str(g).strip() for g in items if str(g).strip()]
+    if not wanted:
+        raise ValueError(f"--groups needs at least one of {allowed} (comma-separated, e.g. "
+                         f"'paper,beyond'); got {groups!r}")  # fmt: skip
+    for g in wanted:
+        if g not in DEFAULT_GROUPS:
+            raise ValueError(f"--groups: unknown group {g!r}; allowed values: {allowed} "
+                             "(comma-separated, e.g. 'paper,beyond')")  # fmt: skip
+    return tuple(g for g in DEFAULT_GROUPS if g in wanted)
+
+
+def _group_names(groups: Sequence[str]) -> list[str]:
+    """Registered case names of ``groups``, group by group (in registry order within each)."""
+    return [n for g in groups for n in case_names(g)]
+
+
+def select_cases(
+    patterns: str | Sequence[str] | None, groups: str | Sequence[str] | None = None
+) -> list[str]:
+    """Registered case names of ``groups`` (:func:`parse_groups`, default all) matching any
+    of ``patterns`` (shell globs, or one string of comma-separated globs:
+    ``"A-*,B-afismc-*"``), in registry order; all of those groups' cases if None.
+
+    Raises ValueError naming a pattern that matches no registered case of those groups.
+    """
+    chosen = parse_groups(groups)
+    names = _group_names(chosen)
     if patterns is None:
         return names
     if isinstance(patterns, str):
@@ -471,8 +541,8 @@ def select_cases(patterns: str | Sequence[str] | None) -> list[str]:
     for pat in patterns:
         if not fnmatch.filter(names, pat):
             raise ValueError(
-                f"--cases: pattern {pat!r} matches no registered case; registered cases: "
-                f"{', '.join(names)}"
+                f"--cases: pattern {pat!r} matches no registered case of the group(s) "
+                f"{', '.join(chosen)} (--groups); registered cases: {', '.join(names)}"
             )
     return [n for n in names if any(fnmatch.fnmatchcase(n, pat) for pat in patterns)]
 
@@ -488,8 +558,12 @@ def _done(job: Job) -> RunOutcome | None:
     return read_outcome(run_dir)
 
 
-def _resume_command(out: Path, patterns: Any, duration: float | None, jobs: int) -> str:
+def _resume_command(
+    out: Path, patterns: Any, duration: float | None, jobs: int, groups: Sequence[str]
+) -> str:
     parts = ["spacecoop", "reproduce", "--out", shlex.quote(str(out)), "--resume"]
+    if tuple(groups) != DEFAULT_GROUPS:
+        parts += ["--groups", ",".join(groups)]
     if patterns is not None:
         text = patterns if isinstance(patterns, str) else ",".join(patterns)
         parts += ["--cases", shlex.quote(text)]
@@ -522,11 +596,13 @@ def reproduce(
     duration: float | None = None,
     names: Sequence[str] | None = None,
     cases: str | Sequence[str] | None = None,
+    groups: str | Sequence[str] | None = None,
     executor: str = "local",
     scheduler: str | None = None,
     console: Console | None = None,
 ) -> Path:
-    """Run the registered cases (and the Φ sweep) into ``out_dir``; see the module docstring.
+    """Run the registered cases of ``groups`` (and the Φ sweep) into ``out_dir``; see the
+    module docstring.
 
     Parameters
     ----------
@@ -544,10 +620,13 @@ def reproduce(
     duration : float, optional
         Override every case's duration [s] (e.g. 0.05 for a smoke test).
     names : sequence of str, optional
-        Registered case names to run (default all); the Φ sweep runs with ``PHI_BASE``.
+        Registered case names to run (default: all of ``groups``); the Φ sweep runs with
+        ``PHI_BASE``.
     cases : str or sequence of str, optional
-        Glob patterns selecting registered cases (:func:`select_cases`); with ``names``,
-        the names must match too.
+        Glob patterns selecting registered cases of ``groups`` (:func:`select_cases`); with
+        ``names``, the names must match too.
+    groups : str or sequence of str, optional
+        Case groups (:func:`parse_groups`): "paper", "beyond", "long"; default all three.
     executor : {"local", "dask"}
         ``concurrent.futures`` process pool, or a ``dask.distributed`` client (needs the
         ``dask`` extra; the out folder must be reachable by the workers).
@@ -565,7 +644,7 @@ def reproduce(
     FileExistsError
         ``out_dir`` exists and neither ``resume`` nor ``force``.
     ValueError
-        Unknown case name or pattern, bad ``jobs``, ``duration`` or ``executor``.
+        Unknown case name, pattern or group, bad ``jobs``, ``duration`` or ``executor``.
     Interrupted
         Ctrl-C: the workers were stopped; complete runs are kept, nothing else is written.
     """
@@ -579,18 +658,23 @@ def reproduce(
         raise ValueError(f"a scheduler address ({scheduler}) needs executor 'dask'")
     if force and resume:
         raise ValueError("force and resume exclude each other (regenerate, or keep and resume)")
-    selected = select_cases(cases)
-    pool = case_names() if names is None else list(names)
+    chosen_groups = parse_groups(groups)
+    selected = select_cases(cases, chosen_groups)
+    pool = _group_names(chosen_groups) if names is None else list(names)
     chosen = [n for n in pool if cases is None or n in selected]
-    case_list = [load_case(n) for n in chosen]
+    long_names = set(case_names("long"))
+    case_list = [load_case(n) for n in chosen if n not in long_names]
+    long_list = [load_case(n) for n in chosen if n in long_names]
     sweep_cases = next((phi_variants(c) for c in case_list if c.name == PHI_BASE), [])
     if duration is not None:
-        for c in case_list:
+        for c in [*case_list, *long_list]:
             duration = c.check_duration(duration)
-    if case_list:  # the registered runs share one system size: the largest duration bounds
-        longest = max(case_list, key=lambda c: duration or c.run["duration_s"])
-        check_budget(longest, duration, out, runs=len(case_list) + len(sweep_cases),
-                     parallel=min(jobs, len(case_list)))  # fmt: skip
+    # the registered runs share one system size: the longest duration of a set bounds it
+    for runs, extra in ((case_list, len(sweep_cases)), (long_list, 0)):
+        if runs:
+            longest = max(runs, key=lambda c: duration or c.run["duration_s"])
+            check_budget(longest, duration, out, runs=len(runs) + extra,
+                         parallel=min(jobs, len(runs)))  # fmt: skip
     if os.path.lexists(out) and not resume:
         if not force:
             raise FileExistsError(
@@ -605,11 +689,14 @@ def reproduce(
     root = out.resolve()
     job_list = [Job(c.name, c, root, duration) for c in case_list]
     job_list += [Job(f"{PHI_DIR}/{c.name}", c, root / PHI_DIR, duration) for c in sweep_cases]
+    job_list += [Job(f"{LONG_DIR}/{c.name}", c, root / LONG_DIR, duration) for c in long_list]
     kept = {j.key: o for j in job_list if resume and (o := _done(j)) is not None}
     for parent in {j.parent for j in job_list} if resume else ():
         for stale in stale_partials(parent):  # left by a killed run: no complete run inside
             shutil.rmtree(stale, ignore_errors=True)
-    todo = [j for j in job_list if j.key not in kept]
+    # longest first (stable): a 300-s run started last would keep one worker busy alone
+    todo = sorted((j for j in job_list if j.key not in kept),
+                  key=lambda j: -(j.duration or j.case.run["duration_s"]))  # fmt: skip
     if kept:
         console.print(f"resuming: {len(kept)} complete run(s) kept, {len(todo)} to run")
     t0 = time.perf_counter()
@@ -628,15 +715,18 @@ def reproduce(
     if interrupted:
         finished = [j.key for j in job_list if j.key in done]
         missing = [j.key for j in job_list if j.key not in done]
-        raise Interrupted(finished, missing, _resume_command(out, cases or names, duration, jobs))
+        command = _resume_command(out, cases or names, duration, jobs, chosen_groups)
+        raise Interrupted(finished, missing, command)
     ordered = [done[j.key] for j in job_list]
     _summary(ordered, total, console)
-    main, sweep = ordered[: len(case_list)], ordered[len(case_list) :]
+    n_main, n_sweep = len(case_list), len(sweep_cases)
+    main, sweep = ordered[:n_main], ordered[n_main : n_main + n_sweep]
+    long_runs = ordered[n_main + n_sweep :]
     by_code = _case_results(main)
     case_figs = _case_figures(by_code, root, console)
     for code, gif in _case_gifs(by_code, root, console).items():
         case_figs.setdefault(code, []).insert(0, gif)
-    path = _write_outputs(root, main, sweep, duration, case_figs, by_code)
+    path = _write_outputs(root, main, sweep, long_runs, duration, case_figs, by_code, console)
     console.print(f"report: {path}")
     return out
 
@@ -662,15 +752,20 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
     out = Path(out_dir)
     if not out.is_dir():
         raise FileNotFoundError(f"{out} is not a folder")
-    skip = {PHI_DIR, FIGURE_DIR}
+    skip = {PHI_DIR, FIGURE_DIR, LONG_DIR}
     main = [o for d in sorted(out.iterdir()) if d.is_dir() and ".old-" not in d.name
             and d.name not in skip and (o := read_outcome(d)) is not None]  # fmt: skip
     sweep_dir = out / PHI_DIR
     sweep = [o for d in sorted(sweep_dir.iterdir()) if d.is_dir()
              and (o := read_outcome(d)) is not None] if sweep_dir.is_dir() else []  # fmt: skip
+    long_dir = out / LONG_DIR
+    long_runs = [o for d in sorted(long_dir.iterdir()) if d.is_dir() and ".old-" not in d.name
+                 and d.name != FIGURE_DIR and (o := read_outcome(d)) is not None
+                 ] if long_dir.is_dir() else []  # fmt: skip
     incomplete = [n for n in describe_incomplete(out) if n not in skip]
     incomplete += [f"{PHI_DIR}/{n}" for n in describe_incomplete(sweep_dir)]
-    if not main:
+    incomplete += [f"{LONG_DIR}/{n}" for n in describe_incomplete(long_dir) if n != FIGURE_DIR]
+    if not main and not long_runs:
         raise ValueError(
             f"{out} holds no complete run folders (<name>/{RECORD_FILE})"
             + (f"; incomplete: {', '.join(incomplete)}" if incomplete else "")
@@ -681,7 +776,8 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
         paths = sorted((out / FIGURE_DIR).glob(f"{code}_animation.gif")) + paths
         if paths:
             case_figs[code] = [Path(os.path.relpath(p, out)) for p in paths]
-    extra = [_rms_section(sweep, None)] if sweep else []
+    extra = _long_section(out, long_runs, Console())
+    extra += [_rms_section(sweep, None)] if sweep else []
     if incomplete:
         extra.append(
             "## Incomplete run folders\n\nThese folders hold no complete run (no "
@@ -689,4 +785,4 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
             "of this report; `spacecoop reproduce --out DIR --resume` runs them again:\n\n"
             + "\n".join(f"- `{n}`" for n in incomplete)
         )
-    return _write_reports(out, main, extra, case_figs, _case_results(main))
+    return _write_reports(out, [*main, *long_runs], extra, case_figs, _case_results(main))

@@ -97,6 +97,9 @@ class WindowMetrics:
     n_samples, n_s : (W,) int
         Samples per window, and of them those where ``s`` was evaluated (every ``stride``-th
         sample of the run); they weight the windows in :meth:`overall`.
+    t_end : float
+        End of the time the samples cover [s]: the last sample's time plus one sample period
+        (the run's duration if it ran to the end; NaN for a run without samples).
     """
 
     t0: np.ndarray
@@ -107,6 +110,7 @@ class WindowMetrics:
     divergence_time: float | None
     n_samples: np.ndarray
     n_s: np.ndarray
+    t_end: float = float("nan")
 
     def overall(self) -> WindowMetrics:
         """The RMS over all windows together (one window starting at ``t0[0]``): each window's
@@ -124,7 +128,7 @@ class WindowMetrics:
             s_rms=np.atleast_1d(pool(self.s_rms, self.n_s)),
             s_inconsistent_rms=np.atleast_1d(pool(self.s_inconsistent_rms, self.n_s)),
             divergence_time=self.divergence_time, n_samples=self.n_samples.sum(keepdims=True),
-            n_s=self.n_s.sum(keepdims=True),
+            n_s=self.n_s.sum(keepdims=True), t_end=self.t_end,
         )  # fmt: skip
 
 
@@ -159,6 +163,35 @@ def _in_memory(result: SimulationResult) -> tuple[np.ndarray, str, _Reader, tupl
     return result.t, result.status, lambda key, a, b: arrays[key][a:b], s_shape
 
 
+def _window(
+    read: _Reader, k0: int, k1: int, s_shape: tuple[int, ...], model: CompiledModel, stride: int
+) -> tuple[np.ndarray, float, float, float, int]:
+    """Pose RMS (6,), force RMS, |s| RMS, |P s| RMS and the number of s samples of the
+    samples ``k0 <= k < k1`` (NaN where there is nothing to average)."""
+    nan = float("nan")
+    if k1 <= k0:
+        return np.full(6, nan), nan, nan, nan, 0
+    e = np.empty((k1 - k0, 6))
+    e[:, :3] = read("reference/target_position", k0, k1) - read("target/position", k0, k1)
+    e[:, 3:] = quaternion_error_rotvec(read("reference/target_quaternion", k0, k1),
+                                       read("target/quaternion", k0, k1))  # fmt: skip
+    fe = read("reference/internal_force", k0, k1) - read("force/internal", k0, k1)
+    force = float(_rms(np.linalg.norm(fe, axis=1)))
+    first = k0 + (-k0) % stride  # the run's every stride-th sample, whatever the window
+    if not s_shape or first >= k1:
+        return _rms(e), force, nan, nan, 0
+    sl = slice(first - k0, None, stride)
+    s = read(_S, k0, k1)[sl]
+    s_norm = float(_rms(np.linalg.norm(s.reshape(s.shape[0], -1), axis=1)))
+    # |P s| needs one basis per joint-space s; a task-space s (another length) has no such part
+    if len(s_shape) != 2 or s_shape[1] != model.n_joints:
+        return _rms(e), force, s_norm, nan, s.shape[0]
+    q_full = np.concatenate([read(p, k0, k1)[sl] for p in ("base/position", "base/quaternion",
+                                                           "joints/q")], axis=1)  # fmt: skip
+    _, norms = inconsistent_norms(model, q_full, s)
+    return _rms(e), force, s_norm, float(_rms(norms)), s.shape[0]
+
+
 def _windows(
     t: np.ndarray,
     status: str,
@@ -173,48 +206,25 @@ def _windows(
     only one window's samples are in memory at a time."""
     if not (np.isfinite(width) and width > 0):
         raise ValueError(f"width must be a positive number of seconds; got {width!r}")
-    if stride < 1:
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
         raise ValueError(f"stride must be a positive integer; got {stride!r}")
     K = t.size
-    # |P s| needs one basis per joint-space s; a task-space s (another length) has no such part
-    joint_s = len(s_shape) == 2 and s_shape[1] == model.n_joints
-    starts = np.arange(offset, t[-1] + 0.5 * (t[1] - t[0]) if K > 1 else offset + 1e-12, width)
-    pose, force, srms, sinc, counts, s_counts = [], [], [], [], [], []
+    dt = float(t[1] - t[0]) if K > 1 else 0.0
+    starts = np.arange(offset, t[-1] + 0.5 * dt if K > 1 else offset + 1e-12, width) if K else (
+        np.zeros(0))  # fmt: skip
+    rows, counts = [], []
     for a in starts:
         # the 1e-12 s guard keeps a sample at exactly a window edge in the later window
         k0, k1 = (int(np.searchsorted(t, b - 1e-12)) for b in (a, a + width))
         counts.append(k1 - k0)
-        if k1 <= k0:
-            pose.append(np.full(6, np.nan))
-            force.append(np.nan), srms.append(np.nan), sinc.append(np.nan), s_counts.append(0)
-            continue
-        e = np.empty((k1 - k0, 6))
-        e[:, :3] = read("reference/target_position", k0, k1) - read("target/position", k0, k1)
-        e[:, 3:] = quaternion_error_rotvec(read("reference/target_quaternion", k0, k1),
-                                           read("target/quaternion", k0, k1))  # fmt: skip
-        fe = read("reference/internal_force", k0, k1) - read("force/internal", k0, k1)
-        pose.append(_rms(e))
-        force.append(float(_rms(np.linalg.norm(fe, axis=1))))
-        first = k0 + (-k0) % stride  # the run's every stride-th sample, whatever the window
-        if not s_shape or first >= k1:
-            srms.append(np.nan), sinc.append(np.nan), s_counts.append(0)
-            continue
-        s = read(_S, k0, k1)[first - k0 :: stride]
-        s_counts.append(s.shape[0])
-        srms.append(float(_rms(np.linalg.norm(s.reshape(s.shape[0], -1), axis=1))))
-        if not joint_s:
-            sinc.append(np.nan)
-            continue
-        sl = slice(first - k0, None, stride)
-        q_full = np.concatenate([read(p, k0, k1)[sl] for p in ("base/position",
-                                 "base/quaternion", "joints/q")], axis=1)  # fmt: skip
-        _, norms = inconsistent_norms(model, q_full, s)
-        sinc.append(float(_rms(norms)))
-    div = float(t[-1]) if status != "ok" and K else None
+        rows.append(_window(read, k0, k1, s_shape, model, int(stride)))
+    pose, force, srms, sinc, s_counts = zip(*rows, strict=True) if rows else ((),) * 5
     return WindowMetrics(
         t0=starts, pose_rms=np.array(pose).reshape(-1, 6), force_rms=np.array(force),
-        s_rms=np.array(srms), s_inconsistent_rms=np.array(sinc), divergence_time=div,
+        s_rms=np.array(srms), s_inconsistent_rms=np.array(sinc),
+        divergence_time=float(t[-1]) if status != "ok" and K else None,
         n_samples=np.array(counts, dtype=int), n_s=np.array(s_counts, dtype=int),
+        t_end=float(t[-1]) + dt if K else float("nan"),
     )  # fmt: skip
 
 
@@ -322,17 +332,21 @@ def _pooled(wm: WindowMetrics, n: int) -> WindowMetrics:
         t0=wm.t0[keep], pose_rms=wm.pose_rms[keep], force_rms=wm.force_rms[keep],
         s_rms=wm.s_rms[keep], s_inconsistent_rms=wm.s_inconsistent_rms[keep],
         divergence_time=wm.divergence_time, n_samples=wm.n_samples[keep], n_s=wm.n_s[keep],
+        t_end=wm.t_end,
     ).overall()  # fmt: skip
 
 
 def summarise_runs(
     run_dirs: Sequence[str | os.PathLike[str]],
     *,
-    width: float = WINDOW_S,
-    stride: int = S_STRIDE,
+    width: float | None = None,
+    stride: int | None = None,
 ) -> list[LongRun]:
     """Per-window metrics of complete run folders, each ``result.h5`` read window by window
-    on the plant model of its ``case.toml``; folders that hold no complete run are skipped."""
+    on the plant model of its ``case.toml``; folders that hold no complete run are skipped.
+    ``width`` [s] and ``stride`` default to :data:`WINDOW_S` and :data:`S_STRIDE`."""
+    width = WINDOW_S if width is None else width
+    stride = S_STRIDE if stride is None else stride
     from .cases import load_case
     from .runner import CASE_FILE, RESULT_FILE, read_outcome
 
