@@ -87,7 +87,8 @@ def _serial(jobs: Any, workers: int, display: Any) -> tuple[dict[str, Any], bool
     for job in jobs:
         outcome = execute_job(job)
         assert outcome is not None
-        done[job.key] = display.finish(job.key, outcome) or outcome
+        display.finish(job.key, outcome)
+        done[job.key] = outcome
     return done, False
 
 
