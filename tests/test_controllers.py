@@ -370,7 +370,9 @@ def _pi_params(mode: int, kp, ki, dt=DT):
     """The closed loop's PI bundles for two arms, and the state's integral z."""
     kp = np.broadcast_to(np.asarray(kp, dtype=float), 12).copy()
     ki = np.broadcast_to(np.asarray(ki, dtype=float), 12).copy()
-    loop = Loop(mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1)
+    loop = Loop(
+        mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False
+    )
     ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1))
     return loop, ls
 
@@ -955,3 +957,34 @@ def test_compiled_matches_python_path(system, plant, ref, x0):
 
 def test_hbar_paper_is_table3():
     assert HBAR_PAPER[:6] == (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) and len(HBAR_PAPER) == N
+
+
+@pytest.mark.parametrize("name", ["A-afismc-none", "B-ismc_sat-linear"])
+def test_tde_applied_torque_option(name):
+    """``tde_torque = "applied"``: Eq. 25's history holds the torque the plant received
+    (tau_p + tau_I, the recorded ``joints/tau``), so ``N_hat(k) + Hbar theta_ddot(k-1) =
+    tau(k-1)``; the default "planned" holds tau_p (the paper's Eq. 25), which differs from
+    tau by tau_I = J_g^T u (f_Id = 20 N keeps u away from zero)."""
+    from spacecoop.experiments.cases import load_case
+    from spacecoop.experiments.runner import simulate_case
+
+    hbar = np.asarray(HBAR_PAPER)
+    case = load_case(name)
+    for mode, torque in (("applied", "tau"), ("planned", "tau_p")):
+        res = simulate_case(case.derive({"controller.tde_torque": mode}), 0.05)
+        assert res.status == "ok"
+        acc = np.diff(res.qd, axis=0) / DT  # forward difference over the period tau acted
+        held = res.tau if torque == "tau" else res.controller["tau_p"]
+        lhs = res.controller["N_hat"][1:] + hbar * acc
+        # sample 0 is the warm start (no history yet); from sample 1 on the identity holds
+        np.testing.assert_allclose(lhs, held[:-1], rtol=0, atol=1e-9)
+        tau_i = np.abs(res.controller["tau_I"][1:]).max()
+        assert tau_i > 1e-3, tau_i
+    with pytest.raises(ValueError, match="tde_torque"):
+        case.derive({"controller.tde_torque": "measured"}).build(0.01)
+
+
+def test_tde_applied_torque_refused_without_tde(system, plant, ref):
+    ctc = ComputedTorque(model=system, reference=ref, tde_torque="applied")
+    with pytest.raises(ValueError, match="tde_torque = 'applied' needs a TDE law"):
+        simulate(plant, ctc, duration=0.002, dt_control=DT)

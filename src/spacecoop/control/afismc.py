@@ -22,6 +22,7 @@ from .tde import (
     tde_sample,
     tde_state,
     tde_store,
+    tde_store_applied,
 )
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
@@ -130,7 +131,13 @@ def afismc_law(c, k, kg, x, ref, tau, log):
     return 0
 
 
-register_law(AFISMCParams, afismc_law)
+@exact
+def afismc_applied(c, kg, tau):
+    """Applied-torque hook (:func:`.closed_loop.register_law`) on the TDE part of the state."""
+    tde_store_applied(c.state.tde, kg, tau)
+
+
+register_law(AFISMCParams, afismc_law, afismc_applied)
 
 
 @dataclass

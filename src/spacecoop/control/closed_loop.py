@@ -6,7 +6,8 @@ One control period of :func:`run` (paper Eq. 22: ``tau = tau_p + tau_I``):
    trajectory torques ``tau_p`` from the sampled state and its reference rows;
 2. with the internal-force loop on, the controller model's GJM at the measured state gives
    ``tau_I = J_g^T u`` with ``u`` from the PI of Eq. 39 (:mod:`.internal_force`);
-3. optional torque limits clip ``tau``;
+3. optional torque limits clip ``tau``; with ``Loop.tde_applied`` the law's TDE history then
+   receives this applied torque (its hook, :func:`register_law`) instead of ``tau_p``;
 4. the plant (:mod:`spacecoop.sim.kernels`) samples its outputs and integrates the period.
 
 The loop's state lives in bundles -- the law's own ``state``, the PI integral and the last
@@ -64,6 +65,7 @@ class Loop(NamedTuple):
     reuse: bool  # the algebraic loop's tau_p evaluation is the first RK4 stage
     log_tau_i: int  # log column of tau_I (n wide), -1: not logged
     log_e_f: int  # log column of e_f (6m wide), -1: not logged
+    tde_applied: bool  # the law's TDE history gets the applied torque (see register_law)
 
 
 class LoopState(NamedTuple):
@@ -92,11 +94,26 @@ class Ctl(NamedTuple):
 
 
 _LAWS: dict[type, Any] = {}
+_APPLIED: dict[type, Any] = {}
 
 
-def register_law(params_type: type, law: Any) -> None:
-    """Bind a law's parameter bundle class to its compiled function (one entry per law)."""
+def register_law(params_type: type, law: Any, applied: Any = None) -> None:
+    """Bind a law's parameter bundle class to its compiled function (one entry per law).
+
+    ``applied(c, kg, tau)``, optional, is the law's hook for the TDE applied-torque option
+    (``Loop.tde_applied``): the loop calls it with the torque actually applied at run sample
+    ``kg`` (``tau_p + tau_I`` after the torque limit), and the law writes it into its TDE
+    history in place of the ``tau_p`` it stored (Eq. 25 then estimates ``N_bar`` from the
+    torque the plant received; see ``docs/long_horizon.md``, part 1, stage 2).
+    """
     _LAWS[params_type] = law
+    if applied is not None:
+        _APPLIED[params_type] = applied
+
+
+def takes_applied_torque(params_type: type) -> bool:
+    """Whether the law of ``params_type`` registered an applied-torque hook."""
+    return params_type in _APPLIED
 
 
 def apply_law(c, k, kg, x, ref, tau, log):  # pragma: no cover - compiled code only
@@ -119,6 +136,36 @@ def _apply_law(c, k, kg, x, ref, tau, log):
         return law(c, k, kg, x, ref, tau, log)
 
     return impl
+
+
+def store_applied(c, kg, tau):  # pragma: no cover - compiled code only
+    """Hand ``c``'s law the applied torque of run sample ``kg`` (its registered hook)."""
+    raise NotImplementedError("store_applied is only callable from compiled code")
+
+
+@overload(store_applied, jit_options=_JIT_OPTIONS)
+def _store_applied(c, kg, tau):
+    params = c.types[c.fields.index("params")]
+    cls = getattr(params, "instance_class", None)
+    hook = _APPLIED[cls] if cls in _APPLIED else None
+    if hook is None:
+        # no hook: PackedController.compiled refuses tde_torque = 'applied' for such a law
+
+        def nothing(c, kg, tau):
+            return None
+
+        return nothing
+
+    def impl(c, kg, tau):
+        hook(c, kg, tau)
+
+    return impl
+
+
+@kernel
+def feed_applied(c, kg, tau):
+    """:func:`store_applied` from Python (the controllers' Python path)."""
+    store_applied(c, kg, tau)
 
 
 def reference_rows(n_samples: int, n: int) -> Ref:
@@ -201,6 +248,7 @@ def run(c, pm, pd, x, k0, ref, out):
     # read inside the loop would cost an incref/decref pair
     LOG, W, WI, wi_prev, Jg, K0 = out.log, out.W, out.WI, ls.wi_prev, c.Jg, pd.K[0]
     pi_mode, o_ti, o_ef, dt, tol = loop.pi_mode, loop.log_tau_i, loop.log_e_f, pm.dt, pm.loop_tol
+    tde_applied = loop.tde_applied
     for k in range(n_steps):
         kg = k0 + k
         t = kg * dt
@@ -256,6 +304,8 @@ def run(c, pm, pd, x, k0, ref, out):
             s = derivative(pm, pd, x, t, tau, K0)
             if s != OK:
                 return k, s
+        if tde_applied:
+            store_applied(c, kg, tau)
         err = sample(pm, pd, x, t, tau, out, k)
         if reuse:
             for a in range(na):

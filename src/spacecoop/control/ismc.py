@@ -21,6 +21,7 @@ from .tde import (
     tde_sample,
     tde_state,
     tde_store,
+    tde_store_applied,
 )
 
 #: Table 3 switching gain G = 3 on every joint.
@@ -63,7 +64,13 @@ def ismc_law(c, k, kg, x, ref, tau, log):
     return 0
 
 
-register_law(ISMCParams, ismc_law)
+@exact
+def ismc_applied(c, kg, tau):
+    """Applied-torque hook (:func:`.closed_loop.register_law`): the TDE history is the state."""
+    tde_store_applied(c.state, kg, tau)
+
+
+register_law(ISMCParams, ismc_law, ismc_applied)
 
 
 @dataclass

@@ -21,7 +21,7 @@ from ..dynamics.kernels import views
 from ..model.system import System
 from ..planning.joint_reference import JointReference
 from .base import CompiledLaw, Measurement
-from .closed_loop import Ctl, Loop, LoopState, Ref, law_step
+from .closed_loop import Ctl, Loop, LoopState, Ref, feed_applied, law_step, takes_applied_torque
 from .gains import per_joint
 from .internal_force import MODES, PI_ALGEBRAIC, PI_CAUSAL, PI_OFF, InternalForcePI, pi_update
 
@@ -59,7 +59,12 @@ def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel,
 def open_loop(n: int, m: int) -> Loop:
     """A :class:`.closed_loop.Loop` with the internal-force loop and torque limits off."""
     z = np.zeros(6 * m)
-    return Loop(PI_OFF, z, z, z, False, np.zeros(n), False, -1, -1)
+    return Loop(PI_OFF, z, z, z, False, np.zeros(n), False, -1, -1, False)
+
+
+#: What the TDE history of Eq. 25 holds: the law's own torque tau_p ("planned", the paper's
+#: Eq. 25) or the torque applied, tau_p + tau_I after the limit ("applied").
+TDE_TORQUES = ("planned", "applied")
 
 
 @dataclass
@@ -68,11 +73,19 @@ class PackedController:
 
     Subclasses define :meth:`_bundles` returning their law's parameter and state bundles
     (the law is registered for the parameters' type) and the number of warm-start rows.
+
+    ``tde_torque`` (one of :data:`TDE_TORQUES`) is what a TDE law's history of Eq. 25 holds:
+    "planned" (default) is the paper's ``tau_p(t - delta)``; "applied" is the torque the
+    plant received, ``tau_p + tau_I`` after the torque limit, so that ``N_hat`` no longer
+    integrates the internal-force loop's torques (``docs/long_horizon.md``, part 1, stage 2).
+    Only laws that registered an applied-torque hook (:func:`.closed_loop.register_law`)
+    accept "applied".
     """
 
     model: System
     reference: JointReference
     internal: InternalForcePI = field(default_factory=InternalForcePI)
+    tde_torque: str = "planned"
     _law: CompiledLaw | None = field(default=None, init=False, repr=False)
     _k: int = field(default=0, init=False, repr=False)
     _geom: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
@@ -95,7 +108,8 @@ class PackedController:
         logs = self._logs(n, m)
         o_ti = logs["tau_I"][0] if "tau_I" in logs else -1
         o_ef = logs["e_f"][0] if "e_f" in logs else -1
-        return Loop(mode, kp, ki, fd, limit, tmax, reuse, o_ti, o_ef)
+        applied = self.tde_torque == "applied"
+        return Loop(mode, kp, ki, fd, limit, tmax, reuse, o_ti, o_ef, applied)
 
     def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         """The law and its bundles for the compiled loop (see :mod:`.closed_loop`)."""
@@ -107,6 +121,15 @@ class PackedController:
                 f"has {plant.n_joints} / {plant.n_arms}"
             )
         params, state, warm = self._bundles(n, m)
+        if self.tde_torque not in TDE_TORQUES:
+            raise ValueError(
+                f"controller.tde_torque must be one of {list(TDE_TORQUES)}; got {self.tde_torque!r}"
+            )
+        if self.tde_torque == "applied" and not takes_applied_torque(type(params)):
+            raise ValueError(
+                f"controller.tde_torque = 'applied' needs a TDE law; {type(self).__name__} "
+                "has no TDE history to feed (use 'planned')"
+            )
         loop = self._loop(plant, cm, dt)
         ref = reference_rows(self.reference, t, cm, warm)
         c = controller_bundle(params, state, loop, cm, dt)
@@ -153,6 +176,8 @@ class PackedController:
             ef = np.zeros(6 * m)
             pi_update(c.loop, c.lstate, wi.ravel(), self._dt, u, ef)
             tau = tau + c.Jg.T @ u
+        if c.loop.tde_applied:
+            feed_applied(c, self._k, tau)
         self._k += 1
         return tau
 

@@ -88,7 +88,7 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
     _check_keys(
         spec,
         {"kind", "model", "delay_steps", "estimator", "gains", "fuzzy", "internal_force",
-         "torque_limit"},
+         "torque_limit", "tde_torque"},
         "controller",
     )  # fmt: skip
     gains = dict(spec.get("gains", {}))
@@ -97,6 +97,19 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
                                               "estimator": "estimator"}))  # fmt: skip
     surface = SlidingSurface(**_renamed(gains, {"K1": "k1", "K2": "k2"}))
     return tde, surface, _internal(spec), gains, _tuple(spec.get("torque_limit"))
+
+
+def _tde_torque(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """``tde_torque`` of the ``[controller]`` table, when given (the default lives in
+    :class:`.packed.PackedController`): checked here so that a case file fails when loaded."""
+    from .packed import TDE_TORQUES
+
+    if "tde_torque" not in spec:
+        return {}
+    v = spec["tde_torque"]
+    if v not in TDE_TORQUES:
+        raise ValueError(f"controller.tde_torque must be one of {list(TDE_TORQUES)}; got {v!r}")
+    return {"tde_torque": str(v)}
 
 
 def _internal(spec: Mapping[str, Any]) -> Any:
@@ -121,6 +134,7 @@ def _ismc(switching: str) -> Builder:
         return TDEISMC(
             model=model, reference=ref, internal=internal, tde=tde, surface=surface,
             switching=switching, tau_max=tmax, **_renamed(gains, {"G": "g", "Phi": "phi"}),
+            **_tde_torque(spec),
         )  # fmt: skip
 
     return build
@@ -142,7 +156,7 @@ def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
     return TDEAFISMC(
         model=model, reference=ref, internal=internal, tde=tde, surface=surface,
         fuzzy=FuzzySets(**fz), tau_max=tmax,
-        **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}),
+        **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}), **_tde_torque(spec),
     )  # fmt: skip
 
 

@@ -136,6 +136,15 @@ def tde_store(st, kg, j, s, nhat, u, tau, log):
     log[o_taup + j] = u
 
 
+@exact
+def tde_store_applied(st, kg, tau):
+    """The applied torque of run sample ``kg`` into the history, over the ``tau_p`` that
+    :func:`tde_store` put there (the TDE applied-torque option, ``Loop.tde_applied``)."""
+    slot = kg % st.htau.shape[0]
+    for j in range(tau.shape[0]):
+        st.htau[slot, j] = tau[j]
+
+
 def tde_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
     """Logged internals of the TDE laws: name -> (column, shape, unit); tau_I and e_f are
     written by the closed loop (:class:`.closed_loop.Loop`'s log columns)."""
