@@ -4,7 +4,7 @@
   rates (consistent by construction, Eq. 8-9) have no inconsistent part; a vector built from
   the basis is all inconsistent; the basis is orthonormal with 6 (m - 1) columns.
 * The mechanism of the long-horizon failure: the per-joint surface's inconsistent part grows,
-  through its integral term; the projected surface's stays at round-off.
+  through its integral term (the projected surface's stays at round-off: tests/test_pismc.py).
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spacecoop.control.pismc import ProjectedISMC
 from spacecoop.dynamics.compiled import compile_system
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.runner import with_reference
@@ -59,20 +58,6 @@ def test_per_joint_surface_accumulates_an_inconsistent_part() -> None:
     assert flat[-1] < 0.5 * paper[-1]
 
 
-def test_projected_surface_stays_consistent() -> None:
-    """The projected ISMC's s has no closure-inconsistent part beyond round-off."""
-    case = load_case("A-afismc-none")
-    plant, _, ref, _, kw = case.build(0.3)
-    ctl = ProjectedISMC(case.controller_system, ref)
-    kw["config"] = {}
-    res = simulate(plant, ctl, **kw)
-    s = np.array(ctl.log["s"])
-    q_full = np.concatenate([res.base_position, res.base_quaternion, res.q], axis=1)
-    _, inc = inconsistent_norms(plant.model, q_full, s, stride=25)
-    assert np.linalg.norm(s[-1]) > 1e-9  # not trivially zero
-    assert inc.max() < 1e-12 * max(np.linalg.norm(s, axis=1).max(), 1e-300) + 1e-18, inc.max()
-
-
 def test_long_cases_are_registered_apart_and_run_with_windows(tmp_path) -> None:
     """The 300-s cases live in the "long" group (reproduce runs the paper group only) and
     run_long writes per-window CSVs and a summary (here for 0.05 s of one of them)."""
@@ -81,7 +66,7 @@ def test_long_cases_are_registered_apart_and_run_with_windows(tmp_path) -> None:
 
     long = case_names("long")
     assert long == sorted(f"{c}-{m}-{f}" for c, f in (("LA", "none"), ("LB", "linear"))
-                          for m in ("afismc", "ismc_sat", "ismc_sign"))  # fmt: skip
+                          for m in ("afismc", "ismc_sat", "ismc_sign", "pismc"))  # fmt: skip
     assert not set(long) & set(case_names())
     case = load_case("LB-afismc-linear")
     assert case.run["duration_s"] == 300.0 and case.trajectory.frame == "base"

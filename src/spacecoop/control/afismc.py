@@ -106,27 +106,34 @@ def fuzzy_basis(s, centres, sigma, out):
 
 
 @exact
+def fuzzy_term(p, st, j, s, dt, log):
+    """Joint ``j``'s switching part of Eq. 38, ``Lambda1 f_hat(s | r) + Lambda2 s`` with
+    ``f_hat = r_j^T P(s)`` (Eq. 34); then the adaptive law ``r_j' = s P(s)`` (Eq. 37 / 38b),
+    explicit Euler at the period, and ``r_j`` into the log row. ``p``, ``st``: the
+    :class:`AFISMCParams` and :class:`AFISMCState` bundles."""
+    P = st.P
+    npz = p.centres.shape[0]
+    fuzzy_basis(s, p.centres, p.sigma, P)
+    f = 0.0
+    for l in range(npz):
+        f += st.r[j, l] * P[l]
+    v = p.lambda1[j] * f + p.lambda2[j] * s
+    for l in range(npz):
+        st.r[j, l] += dt * s * P[l]
+        log[p.log_r + j * npz + l] = st.r[j, l]
+    return v
+
+
+@exact
 def afismc_law(c, k, kg, x, ref, tau, log):
     """Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1 f_hat(s | r)
     + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` (Eq. 34) and ``r_i' = s_i P_i(s_i)``."""
     p = c.params
     st = c.state
-    P = st.P
-    npz = p.centres.shape[0]
     tde_sample(st.tde, kg, x)
     for j in range(tau.shape[0]):
         s, nhat, u = tde_joint(p.tde, st.tde, k, kg, c.dt, x, ref, j)
-        fuzzy_basis(s, p.centres, p.sigma, P)
-        # Eq. 34: f_hat = r^T P(s)
-        f = 0.0
-        for l in range(npz):
-            f += st.r[j, l] * P[l]
-        # Eq. 38 switching part: Lambda1 f_hat + Lambda2 s
-        u += p.lambda1[j] * f + p.lambda2[j] * s
-        # adaptive law r_dot = s P(s) (Eq. 37 / 38b), explicit Euler at the period
-        for l in range(npz):
-            st.r[j, l] += c.dt * s * P[l]
-            log[p.log_r + j * npz + l] = st.r[j, l]
+        u += fuzzy_term(p, st, j, s, c.dt, log)
         tde_store(st.tde, kg, j, s, nhat, u, tau, log)
     return 0
 

@@ -95,10 +95,16 @@ class Ctl(NamedTuple):
 
 _LAWS: dict[type, Any] = {}
 _APPLIED: dict[type, Any] = {}
+_FILLS_GJM: set[type] = set()
 
 
-def register_law(params_type: type, law: Any, applied: Any = None) -> None:
+def register_law(
+    params_type: type, law: Any, applied: Any = None, *, fills_gjm: bool = False
+) -> None:
     """Bind a law's parameter bundle class to its compiled function (one entry per law).
+
+    ``fills_gjm``: the law itself leaves the controller model's GJM at the measured state in
+    ``c.Jg`` (it needs it for ``tau_p``), so :func:`law_step` does not compute it again.
 
     ``applied(c, kg, tau)``, optional, is the law's hook for the TDE applied-torque option
     (``Loop.tde_applied``): the loop calls it with the torque actually applied at run sample
@@ -109,6 +115,8 @@ def register_law(params_type: type, law: Any, applied: Any = None) -> None:
     _LAWS[params_type] = law
     if applied is not None:
         _APPLIED[params_type] = applied
+    if fills_gjm:
+        _FILLS_GJM.add(params_type)
 
 
 def takes_applied_torque(params_type: type) -> bool:
@@ -134,6 +142,22 @@ def _apply_law(c, k, kg, x, ref, tau, log):
 
     def impl(c, k, kg, x, ref, tau, log):
         return law(c, k, kg, x, ref, tau, log)
+
+    return impl
+
+
+def law_fills_gjm(c):  # pragma: no cover - compiled code only
+    """Whether ``c``'s law leaves the GJM in ``c.Jg`` (a constant of the compiled loop)."""
+    raise NotImplementedError("law_fills_gjm is only callable from compiled code")
+
+
+@overload(law_fills_gjm, jit_options=_JIT_OPTIONS)
+def _law_fills_gjm(c):
+    params = c.types[c.fields.index("params")]
+    fills = getattr(params, "instance_class", None) in _FILLS_GJM
+
+    def impl(c):
+        return fills
 
     return impl
 
@@ -214,7 +238,7 @@ def law_step(c, k, kg, x, ref, tau, log):
     s = apply_law(c, k, kg, x, ref, tau, log)
     if s != OK:
         return s
-    if c.loop.pi_mode != PI_OFF:
+    if c.loop.pi_mode != PI_OFF and not law_fills_gjm(c):
         mf, mi, _ = c.model
         q = x[: 7 + tau.shape[0]]
         prepare_views(mf, mi, q, c.vw)

@@ -1,11 +1,13 @@
-"""Projected TDE + adaptive fuzzy integral sliding mode (``pismc``): a Python prototype.
+"""Projected TDE + adaptive fuzzy integral sliding mode control (``pismc``).
 
 The paper's surface (Eq. 29) puts one integral sliding variable on each of the n joints, but
 the closed chain has only n - 6 (m - 1) degrees of freedom: the part of ``s`` outside the
-null space of the closure Jacobian ``C`` (:mod:`spacecoop.dynamics.closure`) can never be
-removed by the plant, and it grows (``docs/long_horizon.md``). This law keeps every signal in
-the realisable subspace instead. With ``N = E - B B^T`` the projector onto ``null(C)`` at the
-measured configuration (the controller's model):
+null space of the closure Jacobian ``C = (E - J_te J_te^+) J_g`` (:mod:`spacecoop.dynamics.
+closure`) can never be removed by the plant, and it grows (``docs/long_horizon.md``). This
+law keeps every signal in the realisable subspace instead. With ``N = E - B^T B`` the
+projector onto ``null(C)`` at the measured configuration (the controller's model; ``B`` the
+orthonormal basis of ``range(C^T)``, rebuilt every control period by
+:func:`~spacecoop.dynamics.closure.closure_basis_into`):
 
     e = N (theta_d - theta),  e_dot = N (theta_dot_d - theta_dot),
     z_k = N (z_{k-1} + h (e_k + e_{k-1}) / 2),          (int e, re-projected every sample)
@@ -13,197 +15,152 @@ measured configuration (the controller's model):
     tau_p = N [Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1 f_hat(s | r) + Lambda2 s]
     r_i' = s_i P_i(s_i)                                  (Eq. 37 / 38b on the projected s)
 
-``N_hat = tau_p(t - delta) - Hbar theta_ddot(t - delta)`` (Eq. 25, velocity estimator as in
-:class:`~spacecoop.control.tde.TDE`). The torque projection matters as much as the surface's:
-``range(B) = J_g^T (internal wrenches)`` are exactly the torques that move nothing, so
-``tau_p`` carries no internal force and the TDE has nothing to integrate along them (the
-growth mechanism of ``docs/long_horizon.md``, part 1, stage 2).
+``N_hat = tau(t - delta) - Hbar theta_ddot(t - delta)`` is Eq. 25 with the velocity or
+position estimator of :class:`~spacecoop.control.tde.TDE`, ``tau`` the law's ``tau_p``
+("planned") or the applied torque ("applied", ``controller.tde_torque``). The torque
+projection matters as much as the surface's: ``range(B^T) = J_g^T (internal wrenches)`` are
+exactly the torques that move nothing, so ``tau_p`` carries no internal force and the TDE
+has nothing to integrate along them (the growth mechanism of ``docs/long_horizon.md``,
+part 1, stage 2).
 
-Internal force (replaces Eq. 39's loop): ``tau_I = J_g^T u`` with u projected onto the
-internal wrenches at the measured geometry, ``u_k = f_Id - X_k + K_p e_f + K_i int e_f`` where
-``X_k = f_I,meas(k-1) - u_{k-1}`` is the internal force not due to u (friction reaction,
-velocity terms) seen at the previous sample and ``e_f = f_Id - f_I,meas(k-1)``. The wrist
-sensors are read one sample late, so the loop is ``E_k = dX_k - K_p E_{k-1} + K_i z_k``:
-stable for ``|K_p| < 1`` and ``K_i h < 2 (1 - K_p)`` (defaults K_p = 0, K_i = 100; Table 3's
-K_p = 10 needs the algebraic loop of the compiled laws).
+Internal force: the closed loop's PI of Eq. 39 (:mod:`.internal_force`), in the "algebraic"
+mode of the paper's cases (Table 3's K_p = 10, K_i = 100): ``tau = tau_p + J_g^T u`` with
+``u`` solved against the internal force ``tau_p`` produces at this instant. With ``tau_p``
+projected by ``N`` that internal force holds only what no joint torque commands (velocity
+terms, friction and disturbance reactions, the model error), so the PI has no
+law-generated ramp to chase.
 
 Lyapunov argument (replaces the paper's Eq. 40-48, which assumes every component of s can be
 driven by tau). Project the reduced dynamics Eq. 21 with N: ``N J_g^T f_I = 0``, so
 ``N (H theta_ddot + N_) = N (tau_p + tau_I - tau_f - tau_d)`` and ``N tau_I = 0``. With the
-TDE, ``N (H_bar theta_ddot) = N (H_bar theta_ddot* ) + N eps`` where ``eps`` is the TDE error
-(bounded for delta small, as in Eq. 26-28), so along the motion
-``N H_bar s_dot = -N (Lambda1 f_hat + Lambda2 s) + N eps + w``, ``w = H_bar N_dot (...)``
-the drift of the subspace, bounded by ``|theta_dot|`` times the signals. Take
-``V = 1/2 s^T Hbar s + Lambda1 / 2 sum_i r~_i^T r~_i`` with ``r~ = r* - r`` and ``r*`` the
-optimal consequents of Eq. 43. Since s lies in ``null(C)``, ``s^T N = s^T``, and the paper's
-steps (Eq. 44-48) go through on the 6-D subspace: ``V_dot <= -Lambda2 |s|^2 + |s| (|eps| +
-|w| + Lambda1 |f_hat(s | r*) - f*|)``, negative outside a ball whose radius is the bound of
-the TDE error, the subspace drift and the fuzzy approximation error over Lambda2. The
-paper's argument fails for the per-joint surface precisely because ``B^T s_dot`` does not
-depend on tau: ``V_dot`` has a term ``(B^T s)^T B^T s_dot`` that no gain can make negative.
+TDE, ``N (Hbar theta_ddot) = N (Hbar theta_ddot*) + N eps`` where ``eps`` is the TDE error
+(bounded for delta small, as in Eq. 26-28), so along the motion ``N Hbar s_dot = -N
+(Lambda1 f_hat + Lambda2 s) + N eps + w`` with ``w = Hbar N_dot (...)`` the drift of the
+subspace, bounded by ``|theta_dot|`` times the signals. Take ``V = 1/2 s^T Hbar s +
+Lambda1 / 2 sum_i r~_i^T r~_i`` with ``r~ = r* - r`` and ``r*`` the optimal consequents of
+Eq. 43. Since s lies in ``null(C)``, ``s^T N = s^T``, and the paper's steps (Eq. 44-48) go
+through on the realisable subspace: ``V_dot <= -Lambda2 |s|^2 + |s| (|eps| + |w| + Lambda1
+|f_hat(s | r*) - f*|)``, negative outside a ball whose radius is the bound of the TDE error,
+the subspace drift and the fuzzy approximation error over Lambda2. (As in the paper,
+Hbar and the gains are diagonal, so ``Hbar`` does not commute with N: the step ``s^T Hbar
+N = s^T Hbar`` holds only to the extent Hbar is close to a multiple of E on null(C); the
+residual enters ``w``.) The argument fails for the per-joint surface precisely because
+``B s_dot`` does not depend on tau: ``V_dot`` has a term ``(B s)^T B s_dot`` that no gain
+can make negative.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..dynamics.closed_chain import closed_chain_inverse_dynamics
-from ..dynamics.closed_chain_kernels import internal_force
-from ..dynamics.closure import closure_basis
-from ..dynamics.compiled import CompiledModel, compile_system
-from ..dynamics.kinematics import end_effector_poses, gjm
-from ..model.system import System
-from ..planning.joint_reference import JointReference
-from .afismc import LAMBDA2_PAPER, FuzzySets
-from .base import Measurement
-from .gains import per_joint
-from .internal_force import paper_f_id
-from .tde import HBAR_PAPER, K1_PAPER, K2_PAPER
+from .._jit import exact
+from ..dynamics.closure import closure_basis_into, project_out
+from ..dynamics.entry import gjm_into, prepare_views
+from .afismc import TDEAFISMC, AFISMCParams, AFISMCState, fuzzy_term
+from .closed_loop import SINGULAR_GJM, register_law
+from .tde import tde_joint, tde_sample, tde_store, tde_store_applied
 
-#: Case B's Lambda1 (Section 4.2) on every joint.
-LAMBDA1_B = 400.0
+
+class PISMCParams(NamedTuple):
+    """Compiled parameters of TDE + projected AFISMC: those of AFISMC (gains, fuzzy sets,
+    TDE), under their own type so that the closed loop finds :func:`pismc_law`."""
+
+    base: AFISMCParams
+
+
+class PISMCState(NamedTuple):
+    """Compiled state of TDE + projected AFISMC: AFISMC's (TDE history, consequents r)
+    plus the projected integral and fixed-size scratch (no allocation in the loop)."""
+
+    base: AFISMCState
+    z: np.ndarray  # (n,) projected trapezoidal integral of e [rad s]
+    c0: np.ndarray  # (n,) e_dot(0) + K1 e(0), so that s(0) = 0
+    e_prev: np.ndarray  # (n,) projected e at the previous sample
+    B: np.ndarray  # (r, n) scratch: orthonormal basis of range(C^T), r = 6 (m - 1)
+    pe: np.ndarray  # (m, 3) scratch: end-effector origins
+    y: np.ndarray  # (r,) scratch: coefficients of a projection
+    e: np.ndarray  # (n,) scratch: projected e
+    ed: np.ndarray  # (n,) scratch: projected e_dot
+    s: np.ndarray  # (n,) scratch: projected s
+    w: np.ndarray  # (n,) scratch: tau_p before its projection
+    nhat: np.ndarray  # (n,) scratch: N_hat
+
+
+@exact
+def pismc_law(c, k, kg, x, ref, tau, log):
+    """``tau_p`` of the projected law (module docstring); leaves the GJM in ``c.Jg``."""
+    p = c.params.base
+    st = c.state
+    ab = st.base
+    tp = p.tde
+    n = tau.shape[0]
+    nq = 7 + n
+    dt = c.dt
+    B, y, e, ed, s, w, nhat, z = st.B, st.y, st.e, st.ed, st.s, st.w, st.nhat, st.z
+    mf, mi, _ = c.model
+    q = x[:nq]
+    prepare_views(mf, mi, q, c.vw)
+    if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg):
+        return SINGULAR_GJM
+    if not closure_basis_into(mf, mi, c.vw, c.Jg, B, st.pe):
+        return SINGULAR_GJM
+    tde_sample(ab.tde, kg, x)
+    for j in range(n):
+        e[j] = ref.q[k, j] - x[7 + j]
+        ed[j] = ref.qd[k, j] - x[nq + 6 + j]
+    project_out(B, e, y)
+    project_out(B, ed, y)
+    if kg == 0:
+        for j in range(n):
+            z[j] = 0.0
+            st.c0[j] = ed[j] + tp.k1[j] * e[j]
+    else:
+        for j in range(n):
+            z[j] += 0.5 * dt * (e[j] + st.e_prev[j])
+        # re-projected every sample: the subspace turns with the configuration, and the
+        # part of z it leaves behind is exactly what the per-joint surface accumulates
+        project_out(B, z, y)
+    for j in range(n):
+        st.e_prev[j] = e[j]
+        s[j] = ed[j] + tp.k1[j] * e[j] + tp.k2[j] * z[j] - st.c0[j]
+    project_out(B, s, y)
+    for j in range(n):
+        # only N_hat (Eq. 25) of the per-joint TDE: its s and equivalent torque are the
+        # unprojected ones of Eq. 29-30
+        _, nh, _ = tde_joint(tp, ab.tde, k, kg, dt, x, ref, j)
+        nhat[j] = nh
+        w[j] = tp.hbar[j] * (ref.qdd[k, j] + tp.k1[j] * ed[j] + tp.k2[j] * e[j]) + nh
+        w[j] += fuzzy_term(p, ab, j, s[j], dt, log)
+    project_out(B, w, y)
+    for j in range(n):
+        tde_store(ab.tde, kg, j, s[j], nhat[j], w[j], tau, log)
+    return 0
+
+
+@exact
+def pismc_applied(c, kg, tau):
+    """Applied-torque hook (:func:`.closed_loop.register_law`) on the TDE part of the state."""
+    tde_store_applied(c.state.base.tde, kg, tau)
+
+
+register_law(PISMCParams, pismc_law, pismc_applied, fills_gjm=True)
 
 
 @dataclass
-class ProjectedISMC:
-    """TDE + projected adaptive fuzzy integral sliding mode (see the module docstring).
+class TDEPISMC(TDEAFISMC):
+    """TDE + projected adaptive fuzzy integral sliding mode (module docstring): AFISMC's
+    gains, fuzzy sets and TDE (Eq. 25, 29, 34-38) with ``e``, ``int e``, ``s`` and
+    ``tau_p`` projected onto the loop-consistent joint motions; plus the PI internal-force
+    loop (Eq. 39), ``tau = tau_p + tau_I``. Logs as :class:`~.afismc.TDEAFISMC` (``s`` is
+    the projected one)."""
 
-    Parameters
-    ----------
-    model : System
-        The controller's model of the robot.
-    reference : JointReference
-        The planned motion (joint references on the control samples).
-    hbar, k1, k2, lambda1, lambda2 : float or sequence of n floats
-        As Table 3 / Section 4.2 (Lambda1 = 400 by default).
-    fuzzy : FuzzySets
-        Eq. 34-36, the defaults of :class:`~spacecoop.control.afismc.FuzzySets`.
-    delay_steps : int
-        TDE delay in control periods.
-    kp_f, ki_f : float
-        Internal-force loop gains (stable for ``|kp_f| < 1``, ``ki_f h < 2 (1 - kp_f)``).
-    f_id : sequence of 6m floats, optional
-        Internal-force reference [N, N m] (default: Section 4's).
-    """
-
-    model: System
-    reference: JointReference
-    hbar: float | tuple[float, ...] = HBAR_PAPER
-    k1: float | tuple[float, ...] = K1_PAPER
-    k2: float | tuple[float, ...] = K2_PAPER
-    lambda1: float | tuple[float, ...] = LAMBDA1_B
-    lambda2: float | tuple[float, ...] = LAMBDA2_PAPER
-    fuzzy: FuzzySets = field(default_factory=FuzzySets)
-    delay_steps: int = 1
-    kp_f: float = 0.0
-    ki_f: float = 100.0
-    f_id: tuple[float, ...] | None = None
-    #: per-sample log: the projected s (n,) and the internal-force error e_f (6m,)
-    log: dict[str, list[np.ndarray]] = field(default_factory=dict, init=False, repr=False)
-
-    def reset(self, model: CompiledModel, dt: float) -> None:
-        cm = compile_system(self.model)
-        n, m = cm.n_joints, cm.n_arms
-        if (n, m) != (model.n_joints, model.n_arms):
-            raise ValueError("the controller's model and the plant differ in joints or arms")
-        if not (abs(self.kp_f) < 1.0 and 0.0 <= self.ki_f * dt < 2.0 * (1.0 - self.kp_f)):
-            raise ValueError(
-                "ProjectedISMC: the one-sample-delayed internal-force loop needs |kp_f| < 1 and "
-                f"0 <= ki_f * dt < 2 (1 - kp_f); got kp_f = {self.kp_f}, ki_f = {self.ki_f}"
-            )
-        self._cm, self._dt, self._n, self._m = cm, dt, n, m
-        self._hbar = per_joint(self.hbar, n, "hbar")
-        self._k1 = per_joint(self.k1, n, "K1")
-        self._k2 = per_joint(self.k2, n, "K2")
-        self._l1 = per_joint(self.lambda1, n, "Lambda1")
-        self._l2 = per_joint(self.lambda2, n, "Lambda2")
-        self._c = self.fuzzy.centres()
-        self._r = np.full((n, self.fuzzy.sets), float(self.fuzzy.r0))
-        fd = np.asarray(self.f_id if self.f_id is not None else paper_f_id(m), dtype=float)
-        if fd.shape != (6 * m,):
-            raise ValueError(f"f_id must be {6 * m} numbers; got {self.f_id!r}")
-        self._fd = fd
-        self._k = 0
-        self._z = np.zeros(n)
-        self._e_prev = np.zeros(n)
-        self._c0: np.ndarray | None = None
-        self._u_prev = np.zeros(6 * m)
-        self._zf = np.zeros(6 * m)
-        self._geom: tuple[np.ndarray, np.ndarray] | None = None
-        D = self.delay_steps + 1
-        self._qd_hist = np.zeros((D, n))
-        self._tau_hist = np.zeros((D, n))
-        ref = self.reference
-        self._tau0 = closed_chain_inverse_dynamics(cm, ref.configuration(0), ref.velocity(0),
-                                                   ref.qdd[0])  # fmt: skip
-        self.log = {"s": [], "e_f": []}
-
-    def step(self, meas: Measurement) -> np.ndarray:
-        cm, m, dt, k = self._cm, self._m, self._dt, self._k
-        ref = self.reference
-        q = np.concatenate([meas.base_position, meas.base_quaternion, meas.q])
-        Jg = gjm(cm, q)["Jg"]
-        B = closure_basis(cm, q, Jg)
-
-        def proj(v: np.ndarray) -> np.ndarray:
-            return np.asarray(v - B @ (B.T @ v))
-
-        e = proj(ref.q[k] - meas.q)
-        ed = proj(ref.qd[k] - meas.qd)
-        if k == 0:
-            self._z[:] = 0.0
-            self._c0 = ed + self._k1 * e
-        else:
-            self._z = proj(self._z + 0.5 * dt * (e + self._e_prev))
-        self._e_prev = e
-        assert self._c0 is not None
-        s = proj(ed + self._k1 * e + self._k2 * self._z - self._c0)
-        # TDE, Eq. 25, forward velocity difference paired with the torque that acted
-        d = self.delay_steps
-        D = d + 1
-        self._qd_hist[k % D] = meas.qd
-        if k >= d:
-            acc = (self._qd_hist[(k - d + 1) % D] - self._qd_hist[(k - d) % D]) / dt
-            nhat = self._tau_hist[(k - d) % D] - self._hbar * acc
-        else:
-            nhat = self._tau0 - self._hbar * ref.qdd[k]
-        # fuzzy robust term, Eq. 35-38, on the projected s
-        z2 = 0.5 * ((s[:, None] - self._c[None, :]) / self.fuzzy.width) ** 2
-        mu = np.exp(-(z2 - z2.min(axis=1, keepdims=True)))
-        P = mu / mu.sum(axis=1, keepdims=True)
-        fhat = np.sum(self._r * P, axis=1)
-        self._r += dt * s[:, None] * P
-        tau_p = proj(
-            self._hbar * (ref.qdd[k] + self._k1 * ed + self._k2 * e)
-            + nhat + self._l1 * fhat + self._l2 * s
-        )  # fmt: skip
-        self._tau_hist[k % D] = tau_p
-        # internal force, one sample late from the wrist sensors
-        ee = end_effector_poses(cm, q)
-        geom = (
-            np.ascontiguousarray(ee[:, :3, 3]),
-            np.ascontiguousarray((ee[0] @ cm.grasps[0])[:3, 3]),
-        )
-        pe_prev, pt_prev = self._geom if self._geom is not None else geom
-        self._geom = geom
-        wi = np.zeros((m, 6))
-        internal_force(np.ascontiguousarray(meas.wrenches), pe_prev, pt_prev, wi)
-        f_meas = wi.ravel()
-        if k == 0:
-            x_hat = np.zeros(6 * m)
-            ef = np.zeros(6 * m)
-        else:
-            x_hat = f_meas - self._u_prev
-            ef = self._fd - f_meas
-        self._zf += dt * ef
-        u = self._fd - x_hat + self.kp_f * ef + self.ki_f * self._zf
-        ui = np.zeros((m, 6))
-        internal_force(np.ascontiguousarray(u.reshape(m, 6)), geom[0], geom[1], ui)
-        u = ui.ravel()
-        self._u_prev = u
-        self.log["s"].append(s)
-        self.log["e_f"].append(ef)
-        self._k += 1
-        return np.asarray(tau_p + Jg.T @ u)
+    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
+        params, state, warm = super()._bundles(n, m)
+        r = 6 * (m - 1)
+        z = [np.zeros(n) for _ in range(8)]
+        return PISMCParams(params), PISMCState(
+            state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((m, 3)), np.zeros(r), *z[3:]
+        ), warm  # fmt: skip

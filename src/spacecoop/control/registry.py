@@ -128,7 +128,7 @@ def _ismc(switching: str) -> Builder:
         if ref is None:
             raise ValueError(f"controller ismc_{switching} needs a reference")
         if "fuzzy" in spec:
-            raise ValueError("controller: key 'fuzzy' applies to kind 'afismc' only")
+            raise ValueError("controller: key 'fuzzy' applies to kinds 'afismc' and 'pismc' only")
         extra = {"G", "Phi"} if switching == "sat" else {"G"}
         tde, surface, internal, gains, tmax = _common(spec, extra)
         return TDEISMC(
@@ -144,20 +144,30 @@ register("ismc_sign")(_ismc("sign"))
 register("ismc_sat")(_ismc("sat"))
 
 
-@register("afismc")
-def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-    from .afismc import TDEAFISMC, FuzzySets
+def _fuzzy_law(kind: str) -> Builder:
+    """AFISMC (Eq. 38) and its projected variant (``pismc``): the same keys and gains."""
 
-    if ref is None:
-        raise ValueError("controller afismc needs a reference")
-    tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"})
-    fz = dict(spec.get("fuzzy", {}))
-    _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
-    return TDEAFISMC(
-        model=model, reference=ref, internal=internal, tde=tde, surface=surface,
-        fuzzy=FuzzySets(**fz), tau_max=tmax,
-        **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}), **_tde_torque(spec),
-    )  # fmt: skip
+    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
+        from .afismc import TDEAFISMC, FuzzySets
+        from .pismc import TDEPISMC
+
+        if ref is None:
+            raise ValueError(f"controller {kind} needs a reference")
+        tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"})
+        fz = dict(spec.get("fuzzy", {}))
+        _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
+        cls = TDEPISMC if kind == "pismc" else TDEAFISMC
+        return cls(
+            model=model, reference=ref, internal=internal, tde=tde, surface=surface,
+            fuzzy=FuzzySets(**fz), tau_max=tmax,
+            **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}), **_tde_torque(spec),
+        )  # fmt: skip
+
+    return build
+
+
+register("afismc")(_fuzzy_law("afismc"))
+register("pismc")(_fuzzy_law("pismc"))
 
 
 def _baseline(cls_name: str) -> Builder:

@@ -320,6 +320,21 @@ def target_rotation(mf, mi, Rw, Rt):
 
 
 @borrowing
+def ee_origins(mf, mi, Rw, pw, pe):
+    """End-effector origins ``pe`` (m, 3), inertial frame, from the kernel frames ``Rw``,
+    ``pw`` of the forward kinematics."""
+    nb = mi[MI_NB]
+    for arm in range(mi[MI_NA]):
+        la = arm_end(mi, arm)
+        o = arm_offset(nb, arm)
+        for i in range(3):
+            acc = pw[la, i]
+            for j in range(3):
+                acc += Rw[la, i, j] * mf[o + A_PEE + j]
+            pe[arm, i] = acc
+
+
+@borrowing
 def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     """Wrench each end effector applies to the target, about its origin, inertial frame.
 
@@ -332,14 +347,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     Rw, pw, S, V, A, Ab, sc = vw.Rw, vw.pw, vw.S, vw.V, vw.A, vw.Ab, vw.sc
     accelerations(mi, q, a, S, Ab, A)
     l0 = arm_end(mi, 0)
-    for arm in range(na):
-        la = arm_end(mi, arm)
-        o = arm_offset(nb, arm)
-        for i in range(3):
-            acc = pw[la, i]
-            for j in range(3):
-                acc += Rw[la, i, j] * mf[o + A_PEE + j]
-            pe[arm, i] = acc
+    ee_origins(mf, mi, Rw, pw, pe)
     # target Newton-Euler at O: sum of EE wrenches = I_t A_t + V_t x* (I_t V_t)
     ot = target_offset(nb, na)
     mt = mf[ot + B_MASS]

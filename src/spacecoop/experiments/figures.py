@@ -28,8 +28,10 @@ from .paper import AXES  # noqa: E402
 __all__ = ["DPI", "DWARF_RATIO", "case_figures", "dwarfed", "method_label", "run_figures"]
 
 DPI = 110
-_METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC"}
-_COLORS = {"ismc_sign": "tab:blue", "ismc_sat": "tab:orange", "afismc": "tab:green"}
+_METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC",
+            "pismc": "TDE+PISMC (projected)"}  # fmt: skip
+_COLORS = {"ismc_sign": "tab:blue", "ismc_sat": "tab:orange", "afismc": "tab:green",
+           "pismc": "tab:purple"}  # fmt: skip
 _AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 _XYZ_COLORS = ("tab:red", "tab:green", "tab:blue")
 _Builder = Callable[[], Figure]
