@@ -182,7 +182,7 @@ def test_long_case_sixty_seconds(name: str) -> None:
     <= 1e-9 m throughout.
 
     Over 300 s the force target is missed (docs/long_horizon.md, part 5: 4.3 N in the last
-    window, growing ~0.15 N per 10 s, measured 1.0 N at 50-60 s): the constant inertial
+    window, growing ~0.15 N per 10 s; measured 0.85 N at 50-60 s): the constant inertial
     f_Id = (+-20, 0, ...) N stops being internal as the free base, and with it the grasp
     line of this base-relative circle, turns (31 deg in 300 s); the controller can only
     hold the internal part. The internal part of the error stays small, which is asserted
@@ -230,3 +230,36 @@ def test_pismc_cases_are_labelled_beside_the_paper_methods() -> None:
         assert case.controller["gains"] == twin.controller["gains"]
         assert case.controller["internal_force"] == twin.controller["internal_force"]
     assert method_label("pismc-linear") == "TDE+PISMC (projected) linear"
+
+
+def test_three_arms_projected_surface_and_basis() -> None:
+    """Three arms (n = 18, r = 12 closure directions): the compiled basis (12 rows) spans the
+    SVD's row space, so the projected s has no inconsistent part beyond round-off, and the
+    law tracks (0.3 s of the helix; measured pose RMS 2-3e-7 m, 6e-7 rad)."""
+    from test_three_arms import _three_arm_paper, _thrice
+
+    from spacecoop.control.afismc import LAMBDA1_PAPER
+    from spacecoop.control.internal_force import InternalForcePI
+    from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
+    from spacecoop.planning import initial_state, plan_joint_reference
+    from spacecoop.sim import Plant
+
+    system = _three_arm_paper()
+    plant = Plant(system)
+    ref = plan_joint_reference(system, np.arange(300) * DT)
+    f_id = np.zeros(18)
+    f_id[0], f_id[6] = 20.0, -20.0
+    ctrl = TDEPISMC(
+        model=system, reference=ref, tde=TDE(hbar=_thrice(HBAR_PAPER)),
+        surface=SlidingSurface(k1=_thrice(K1_PAPER), k2=_thrice(K2_PAPER)),
+        lambda1=_thrice(LAMBDA1_PAPER), internal=InternalForcePI(f_id=tuple(f_id)),
+    )  # fmt: skip
+    r = simulate(plant, ctrl, duration=0.3, x0=initial_state(plant.model, ref))
+    assert r.status == "ok"
+    s = r.controller["s"]
+    _, inc = inconsistent_norms(plant.model, _q_full(r), s, stride=50)
+    assert np.abs(s).max() > 1e-6
+    assert inc.max() < 1e-12 * np.abs(s).max(), inc.max()
+    rms = np.sqrt(np.mean(pose_errors(with_reference(r, ref, f_id)) ** 2, axis=0))
+    print("3 arms pismc: pose RMS", rms)
+    assert np.all(rms[:3] < 2e-6) and np.all(rms[3:] < 2.5e-6)
