@@ -51,8 +51,8 @@ def test_groups_are_parsed_in_order_and_bad_values_name_the_option() -> None:
         with pytest.raises(ValueError, match="--groups") as err:
             parse_groups(bad)
         assert what in str(err.value) and "paper, beyond, long" in str(err.value)
-    assert select_cases("LA-*", "long") == ["LA-afismc-none", "LA-ismc_sat-none",
-                                            "LA-ismc_sign-none"]  # fmt: skip
+    # a pattern that new laws' long cases (LA-pismc-none, ...) do not match
+    assert select_cases("LA-ismc*", "long") == ["LA-ismc_sat-none", "LA-ismc_sign-none"]
     with pytest.raises(ValueError, match=r"'LA-\*' matches no registered case of the group"):
         select_cases("LA-*", "paper,beyond")
     cmd = _resume_command(Path("o"), "LA-*", 0.3, 2, ("paper", "long"))
