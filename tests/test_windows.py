@@ -81,7 +81,7 @@ def test_long_cases_are_registered_apart_and_run_with_windows(tmp_path) -> None:
 
     long = case_names("long")
     assert long == sorted(f"{c}-{m}-{f}" for c, f in (("LA", "none"), ("LB", "linear"))
-                          for m in ("afismc", "ismc_sat", "ismc_sign"))  # fmt: skip
+                          for m in ("afismc", "ismc_sat", "ismc_sign", "tsismc"))  # fmt: skip
     assert not set(long) & set(case_names())
     case = load_case("LB-afismc-linear")
     assert case.run["duration_s"] == 300.0 and case.trajectory.frame == "base"

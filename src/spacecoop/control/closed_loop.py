@@ -41,6 +41,13 @@ from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
 
 #: Status codes of the controller side (the plant's are 0-5 in :mod:`spacecoop.sim.kernels`).
 SINGULAR_GJM = 10
+#: What a law returns (instead of ``OK``) when it has itself left the controller model's GJM
+#: at the measured state in ``c.Jg`` (a task-space law needs it): :func:`law_step` then
+#: does not compute it a second time.
+JG_READY = -1
+
+#: Zero-width rows: the task-space fields of :class:`Ref` for the laws that do not use them.
+_NO_ROWS = np.zeros((0, 0))
 
 
 class Ref(NamedTuple):
@@ -50,6 +57,11 @@ class Ref(NamedTuple):
     qd: np.ndarray  # (K, n) theta_dot_d [rad/s]
     qdd: np.ndarray  # (K, n) theta_ddot_d [rad/s^2]
     tau_ff: np.ndarray  # (K, n) nominal torques (TDE warm start) [N m]
+    # desired target motion, for the task-space laws (:mod:`.tsismc`); zero-width otherwise,
+    # so a joint-space law's rows and arithmetic are unchanged
+    x_p: np.ndarray = _NO_ROWS  # (K, 3) target position [m]
+    x_r: np.ndarray = _NO_ROWS  # (K, 9) target attitude, row-major
+    x_v: np.ndarray = _NO_ROWS  # (K, 6) target twist [v of its origin; w] [m/s, rad/s]
 
 
 class Loop(NamedTuple):
@@ -122,8 +134,9 @@ def _apply_law(c, k, kg, x, ref, tau, log):
 
 
 def reference_rows(n_samples: int, n: int) -> Ref:
-    """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints."""
-    return Ref(*(np.zeros((n_samples, n)) for _ in range(4)))
+    """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints (no task-space rows)."""
+    z = np.zeros((n_samples, 0))
+    return Ref(*(np.zeros((n_samples, n)) for _ in range(4)), z, z, z)
 
 
 def ref_segment(ref: Ref, k0: int, count: int) -> Ref:
@@ -165,6 +178,8 @@ def law_step(c, k, kg, x, ref, tau, log):
     """``tau_p`` of ``c``'s law at sample ``k`` (run sample ``kg``); with the internal-force
     loop on, the controller model's GJM at ``x`` is left in ``c.Jg``. Returns a status."""
     s = apply_law(c, k, kg, x, ref, tau, log)
+    if s == JG_READY:
+        return OK
     if s != OK:
         return s
     if c.loop.pi_mode != PI_OFF:

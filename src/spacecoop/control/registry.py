@@ -146,6 +146,30 @@ def _afismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
     )  # fmt: skip
 
 
+@register("tsismc")
+def _tsismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
+    from .tsismc import TDETSISMC
+
+    if ref is None:
+        raise ValueError("controller tsismc needs a reference")
+    _check_keys(
+        spec, {"kind", "model", "delay_steps", "estimator", "gains", "internal_force",
+               "torque_limit"}, "controller",
+    )  # fmt: skip
+    if spec.get("estimator", "velocity") != "velocity":
+        raise ValueError(
+            "controller.estimator: tsismc estimates the target acceleration from target twists "
+            f"only ('velocity'); got {spec['estimator']!r}"
+        )
+    gains = dict(spec.get("gains", {}))
+    _check_keys(gains, {"Hbar", "K1", "K2", "G", "Phi"}, "controller.gains")
+    names = {"Hbar": "hbar", "K1": "k1", "K2": "k2", "G": "g", "Phi": "phi",
+             "delay_steps": "delay_steps"}  # fmt: skip
+    kw = _renamed({**spec, **gains}, names)
+    return TDETSISMC(model=model, reference=ref, internal=_internal(spec),
+                     tau_max=_tuple(spec.get("torque_limit")), **kw)  # fmt: skip
+
+
 def _baseline(cls_name: str) -> Builder:
     def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
         from . import baselines

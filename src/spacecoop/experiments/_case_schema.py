@@ -151,6 +151,10 @@ def _check_numbers(src: str, key: str, value: Any, size: int, what: str) -> None
         raise _bad(src, key, f"a list of {size} finite numbers ({what})", value)
 
 
+#: Gains of controller kinds that act on the 6 target pose axes (Eq. 51), not on the joints.
+_TASK_SPACE_GAINS = {"tsismc": ("K1", "K2", "G", "Phi")}
+
+
 def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict[str, Any]:
     if not isinstance(data, Mapping):
         raise _bad(src, "controller", "a table", data)
@@ -166,7 +170,10 @@ def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict
         if not isinstance(sub, Mapping):
             raise _bad(src, f"controller.{table}", "a table", sub)
         for key, value in sub.items():
-            if table in _PER_JOINT:
+            if table == "gains" and key in _TASK_SPACE_GAINS.get(out["kind"], ()):
+                _check_numbers(src, f"controller.{table}.{key}", value, 6,
+                               "one per task axis x, y, z, rx, ry, rz")  # fmt: skip
+            elif table in _PER_JOINT:
                 _check_numbers(src, f"controller.{table}.{key}", value, n, "one per joint")
             elif key in _PER_WRENCH[table]:
                 _check_numbers(src, f"controller.{table}.{key}", value, 6 * m,

@@ -83,7 +83,8 @@ class WindowMetrics:
         RMS over the window of the norm of the internal-force error ``f_Id - f_I`` [N, N m
         mixed, as Eq. 39 stacks them].
     s_rms, s_inconsistent_rms : (W,)
-        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without ``s``).
+        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without ``s``; the
+        second NaN for a task-space ``s``, which is not a joint-space vector).
     divergence_time : float or None
         Time of the last sample if the run stopped early, else None.
     """
@@ -122,10 +123,16 @@ def window_metrics(
     ef = np.asarray(result.reference["internal_force"]) - result.internal_force
     fe = np.linalg.norm(ef, axis=1)
     s = result.controller.get("s")
-    if s is not None:
+    if s is not None and s.shape[-1] == model.n_joints:
         q_full = np.concatenate([result.base_position, result.base_quaternion, result.q], axis=1)
         idx, sin = inconsistent_norms(model, q_full, s, stride)
         sn = np.linalg.norm(s[idx], axis=1)
+    elif s is not None:
+        # a task-space s (tsismc: one per target pose axis) is not a joint-space vector: it
+        # has no closure-inconsistent part to measure (NaN, not a measured zero)
+        idx = np.arange(0, K, stride)
+        sn = np.linalg.norm(s[idx], axis=1)
+        sin = np.full(idx.size, np.nan)
     else:
         idx, sin, sn = np.zeros(0, int), np.zeros(0), np.zeros(0)
     starts = np.arange(offset, t[-1] + 0.5 * (t[1] - t[0]) if K > 1 else offset + 1e-12, width)
