@@ -48,9 +48,13 @@ steps) against four derivatives plus ``record`` (sample outputs).
     ``simulate`` call: the closed loop's set-up packs the law and its warm-start rows).
     ``ratio_afismc_zero`` is the closed-loop wall time over the zero-torque one (the cost of
     the control law, its GJM and the algebraic loop's extra plant derivative per period).
+    TDE + task-space ISMC (``TDETSISMC``, its default gains) is timed in the same rotation:
+    ``rtf_tsismc`` and ``ratio_tsismc_afismc``, its wall time over AFISMC's (issue 12:
+    <= 1.2).
 
 The last line is machine-readable. Targets (reported, never asserted): ``rtf >= 100``,
-``ratio_pin >= 3.5``, ``ratio_mujoco >= 3.5``, ``ratio_afismc_zero <= 1.5``.
+``ratio_pin >= 3.5``, ``ratio_mujoco >= 3.5``, ``ratio_afismc_zero <= 1.5``,
+``ratio_tsismc_afismc <= 1.2``.
 """
 
 from __future__ import annotations
@@ -81,6 +85,7 @@ from spacecoop.control import (  # noqa: E402
 from spacecoop.control import closed_loop as closed_loop_kernels  # noqa: E402
 from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
 from spacecoop.control.internal_force import paper_f_id  # noqa: E402
+from spacecoop.control.tsismc import TDETSISMC  # noqa: E402
 from spacecoop.dynamics import entry  # noqa: E402
 from spacecoop.dynamics.closed_chain_kernels import constrained_dynamics  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
@@ -97,6 +102,7 @@ WARM_S = 0.01  # warm-up run of spacecoop [s simulated]
 STIFF_WELD = 'solref="0.002 1" solimp="0.999 0.9999 0.001"'
 CLOSED_LOOP_REPEATS = 5  # alternating repeats of the closed-loop and zero-torque runs
 RATIO_AFISMC_MAX = 1.5  # requirement: the closed-loop run costs at most this x zero torque
+RATIO_TSISMC_MAX = 1.2  # issue 12: a tsismc control period costs at most this x AFISMC's
 
 
 def best_of(fn: Callable[[], tuple[float, Any]]) -> tuple[float, Any]:
@@ -331,18 +337,22 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
     def afismc() -> Any:
         return TDEAFISMC(model=system, reference=ref)
 
+    def tsismc() -> Any:
+        return TDETSISMC(model=system, reference=ref)
+
     def timed(make: Callable[[], Any], d: float) -> tuple[float, Any]:
         ctrl = make()
         t0 = time.perf_counter()
         res = simulate(plant, ctrl, duration=d, dt_control=DT, integrator="rk4", x0=x0)
         return time.perf_counter() - t0, res
 
-    for make in (afismc, ZeroTorque):  # load the numba caches, build the dispatchers
+    laws = (("afismc", afismc), ("tsismc", tsismc), ("zero", ZeroTorque))
+    for _, make in laws:  # load the numba caches, build the dispatchers
         timed(make, WARM_S)
-    walls: dict[str, float] = {"afismc": np.inf, "zero": np.inf}
+    walls: dict[str, float] = {name: np.inf for name, _ in laws}
     results: dict[str, Any] = {}
     for _ in range(CLOSED_LOOP_REPEATS):
-        for name, make in (("afismc", afismc), ("zero", ZeroTorque)):
+        for name, make in laws:
             w, res = timed(make, duration)
             if w < walls[name]:
                 walls[name], results[name] = w, res
@@ -352,8 +362,10 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
     k1 = min(1000, n_steps - 1)
     return {
         "wall_afismc": walls["afismc"],
+        "wall_tsismc": walls["tsismc"],
         "wall_zero": walls["zero"],
         "loop_afismc": float(res.meta.get("wall_time_s", walls["afismc"])),
+        "loop_tsismc": float(results["tsismc"].meta.get("wall_time_s", walls["tsismc"])),
         "loop_zero": float(results["zero"].meta.get("wall_time_s", walls["zero"])),
         "pose_rms": np.sqrt(np.mean(e_pos**2, axis=0)),
         "fi_rms": float(np.sqrt(np.mean((res.internal_force[k1:] - f_id) ** 2))),
@@ -607,12 +619,15 @@ def main(argv: list[str] | None = None) -> None:
     # (d) closed loop
     cl = closed_loop(plant, duration)
     rtf_af = duration / cl["wall_afismc"]
+    rtf_ts = duration / cl["wall_tsismc"]
     ratio_af = cl["wall_afismc"] / cl["wall_zero"]
+    ratio_ts = cl["wall_tsismc"] / cl["wall_afismc"]
     print(
         "\n(d) closed loop: TDE + AFISMC + PI (algebraic) vs zero torque, same x0 on the reference"
     )
     for label, w, lw in (
         ("TDE + AFISMC", cl["wall_afismc"], cl["loop_afismc"]),
+        ("tsismc", cl["wall_tsismc"], cl["loop_tsismc"]),
         ("zero torque", cl["wall_zero"], cl["loop_zero"]),
     ):
         print(
@@ -623,6 +638,11 @@ def main(argv: list[str] | None = None) -> None:
         f"  ratio closed loop / zero torque: {ratio_af:.2f} (requirement <= "
         f"{RATIO_AFISMC_MAX:g}: {'met' if ratio_af <= RATIO_AFISMC_MAX else 'NOT met'}); "
         f"loops only {cl['loop_afismc'] / cl['loop_zero']:.2f}"
+    )
+    print(
+        f"  tsismc / AFISMC: {ratio_ts:.2f} (requirement <= {RATIO_TSISMC_MAX:g}: "
+        f"{'met' if ratio_ts <= RATIO_TSISMC_MAX else 'NOT met'}); loops only "
+        f"{cl['loop_tsismc'] / cl['loop_afismc']:.2f}"
     )
     print(
         f"  tracking: target position RMS {np.array2string(cl['pose_rms'], precision=2)} m, "
@@ -638,7 +658,8 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"RESULT rtf={rtf:.1f} rtf_pin={rtf_pin:.1f} rtf_mujoco={rtf_mj:.1f} "
         f"ratio_pin={rtf / rtf_pin:.2f} ratio_mujoco={rtf / rtf_mj:.2f} "
-        f"rtf_afismc={rtf_af:.1f} ratio_afismc_zero={ratio_af:.2f}"
+        f"rtf_afismc={rtf_af:.1f} ratio_afismc_zero={ratio_af:.2f} "
+        f"rtf_tsismc={rtf_ts:.1f} ratio_tsismc_afismc={ratio_ts:.2f}"
     )
 
 

@@ -435,7 +435,11 @@ def target_motion(model: CompiledModel, states: np.ndarray) -> tuple[np.ndarray,
 
 
 def _six(value: Any, name: str) -> np.ndarray:
-    return per_joint(value, 6, f"{name} (one per task axis x, y, z, rx, ry, rz)")
+    """A task-space gain as a (6,) array, > 0 on every axis, or a ValueError naming it."""
+    arr = per_joint(value, 6, f"{name} (one per task axis x, y, z, rx, ry, rz)", positive=False)
+    if np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0 on every task axis; got {arr.tolist()}")
+    return arr
 
 
 @dataclass
@@ -475,8 +479,8 @@ class TDETSISMC(PackedController):
                 "TDETSISMC.delay_steps must be a whole number of control periods >= 1; got "
                 f"{self.delay_steps!r}"
             )
-        for name in ("k1", "k2", "g", "phi"):
-            _six(getattr(self, name), f"TDETSISMC.{name}")
+        for attr, name in (("k1", "K1"), ("k2", "K2"), ("g", "G"), ("phi", "Phi")):
+            _six(getattr(self, attr), name)
 
     def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
         D = self.delay_steps + 2
