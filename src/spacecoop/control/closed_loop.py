@@ -135,8 +135,9 @@ def _apply_law(c, k, kg, x, ref, tau, log):
 
 def reference_rows(n_samples: int, n: int) -> Ref:
     """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints (no task-space rows)."""
+    q, qd, qdd, tau_ff = (np.zeros((n_samples, n)) for _ in range(4))
     z = np.zeros((n_samples, 0))
-    return Ref(*(np.zeros((n_samples, n)) for _ in range(4)), z, z, z)
+    return Ref(q, qd, qdd, tau_ff, z, z, z)
 
 
 def ref_segment(ref: Ref, k0: int, count: int) -> Ref:

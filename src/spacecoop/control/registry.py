@@ -158,8 +158,8 @@ def _tsismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
     )  # fmt: skip
     if spec.get("estimator", "velocity") != "velocity":
         raise ValueError(
-            "controller.estimator: tsismc estimates the target acceleration from target twists "
-            f"only ('velocity'); got {spec['estimator']!r}"
+            "controller.estimator: tsismc offers only 'velocity' (theta_ddot(t - delta) from "
+            f"the forward difference of joint rates); got {spec['estimator']!r}"
         )
     gains = dict(spec.get("gains", {}))
     _check_keys(gains, {"Hbar", "K1", "K2", "G", "Phi"}, "controller.gains")

@@ -21,11 +21,12 @@ acceleration ``theta_ddot_d``:
     tau_p = J_g^T J_te^{T+} J_te^T J_g^-T tau*                       (internal part removed)
 
 ``N_hat`` is the paper's joint-space TDE (Eq. 25, Table 3's Hbar, the "velocity" estimator of
-:class:`~spacecoop.control.tde.TDE`, the nominal-model warm start), fed the torque ``tau_p``
-that was applied. ``J_te^{T+} = Xi J_te (J_te^T Xi J_te)^-1`` is the wrench distribution of
-Eq. 17-19: the last line keeps of ``tau*`` the torques of the end-effector wrench ``f =
-J_g^-T tau*`` that act on the target (``J_te^T f``) and drops those that only squeeze it,
-``(E - J_te^{T+} J_te^T) f``, which move nothing. The PI loop of Eq. 39 (``tau_I = J_g^T u``,
+:class:`~spacecoop.control.tde.TDE`, the nominal-model warm start), fed ``tau_p`` of the
+previous period as the last line made it (``tau_I`` is not fed back: it only loads the
+grasp). ``J_te^{T+} = Xi J_te (J_te^T Xi J_te)^-1`` is the wrench distribution of Eq. 17-19:
+the last line keeps of ``tau*`` the torques of the end-effector wrench ``f = J_g^-T tau*``
+that act on the target (``J_te^T f``) and drops those that only squeeze it, ``(E - J_te^{T+}
+J_te^T) f``, which move nothing. The PI loop of Eq. 39 (``tau_I = J_g^T u``,
 the algebraic mode of :mod:`.closed_loop`) alone sets the internal force.
 
 What it replaces and why. Eq. 29-30 and 38 (surface and torque): the per-joint surface has a
@@ -50,9 +51,10 @@ H^-1 Hbar| < 1``). ``theta_ddot`` and ``theta_ddot*`` satisfy the loop constrain
 ``O(|e|, |e_dot|)`` (the planned ``theta_ddot_d`` is the closed chain's at the reference), and
 ``P_m Hbar`` is invertible on the joint accelerations of the closed chain (``v^T Hbar v > 0``
 while ``v`` is orthogonal to the internal torques), so ``J_g (theta_ddot - theta_ddot*) =
-J_te (A_t - A_d - a) + O(|e|, |e_dot|)``: the target follows ``A_t = A_d + a + eps_x`` with
-``eps_x`` the TDE error and the linearisation rest seen in task space. Then ``s_dot = A_d - A_t
-+ K1 e_dot + K2 e = -G sat(s / Phi) - eps_x``. With ``V = s^T s / 2``: outside the boundary
+J_te (A_t - A_d - a) + O(|e|, |e_dot|)``, ``A_d`` the target acceleration of the planned
+motion: the target follows ``A_t = A_d + a + eps_x`` with ``eps_x`` the TDE error and the
+linearisation rest seen in task space. Then ``s_dot = A_d - A_t + K1 e_dot + K2 e =
+-G sat(s / Phi) - eps_x``. With ``V = s^T s / 2``: outside the boundary
 layer ``V_dot <= sum_i |s_i| (|eps_x,i| - G_i) < 0`` when ``G_i`` bounds the estimation
 error; inside it ``V_dot <= -min_i(G_i / Phi_i) |s|^2 + |s| |eps_x|``, so ``|s|`` ends within
 ``max_i(Phi_i / G_i) |eps_x|``. On the surface ``e_ddot + K1 e_dot + K2 e = s_dot`` (Hurwitz
@@ -488,11 +490,11 @@ class TDETSISMC(PackedController):
             per_joint(self.hbar, n, "Hbar"), _six(self.k1, "K1"), _six(self.k2, "K2"),
             _six(self.g, "G"), _six(self.phi, "Phi"), int(self.delay_steps),
         )  # fmt: skip
-        v6 = [np.zeros(6) for _ in range(8)]
+        z = np.zeros
         state = TSISMCState(
-            *v6[:4], np.zeros((D, n)), np.zeros((D, n)), *v6[4:], np.zeros(3),
-            np.zeros((3, 3)), np.zeros((m, 3)), np.zeros(6 * m), np.zeros(n), np.zeros((n, n)),
-            np.zeros(n, dtype=np.int64),
+            int_e=z(6), e0=z(6), ed0=z(6), e_prev=z(6), hqd=z((D, n)), htau=z((D, n)), e=z(6),
+            ed=z(6), a=z(6), vt=z(6), pt=z(3), rt=z((3, 3)), pe=z((m, 3)), w=z(6 * m), x=z(n),
+            lu=z((n, n)), piv=np.zeros(n, dtype=np.int64),
         )  # fmt: skip
         return params, state, D
 
