@@ -42,8 +42,10 @@ def reference_rows(ref: JointReference, t: np.ndarray, model: CompiledModel, war
         tau_ff[k] = closed_chain_inverse_dynamics(
             model, ref.configuration(k), ref.velocity(k), ref.qdd[k]
         )
-    # copies: the law's rows are its own (a caller may edit them without touching ``ref``)
-    return Ref(ref.q[:K_].copy(), ref.qd[:K_].copy(), ref.qdd[:K_].copy(), tau_ff)
+    # copies: the law's rows are its own (a caller may edit them without touching ``ref``);
+    # no task-space rows (zero-width, one per sample: a law that needs them adds them)
+    z = np.zeros((K_, 0))
+    return Ref(ref.q[:K_].copy(), ref.qd[:K_].copy(), ref.qdd[:K_].copy(), tau_ff, z, z, z)
 
 
 def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel, dt: float) -> Ctl:
