@@ -51,10 +51,13 @@ steps) against four derivatives plus ``record`` (sample outputs).
     The projected law (``TDEPISMC``, same gains, the closure basis rebuilt every period) is
     timed the same way in the same alternation: ``rtf_pismc`` and ``ratio_pismc_afismc``
     (its wall time over AFISMC's; target <= 1.2, issue 12).
+    TDE + task-space ISMC (``TDETSISMC``, its default gains) is timed in the same rotation:
+    ``rtf_tsismc`` and ``ratio_tsismc_afismc``, its wall time over AFISMC's (issue 12:
+    <= 1.2).
 
 The last line is machine-readable. Targets (reported, never asserted): ``rtf >= 100``,
 ``ratio_pin >= 3.5``, ``ratio_mujoco >= 3.5``, ``ratio_afismc_zero <= 1.5``,
-``ratio_pismc_afismc <= 1.2``.
+``ratio_pismc_afismc <= 1.2``, ``ratio_tsismc_afismc <= 1.2``.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ from spacecoop.control import closed_loop as closed_loop_kernels  # noqa: E402
 from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
 from spacecoop.control.internal_force import paper_f_id  # noqa: E402
 from spacecoop.control.pismc import TDEPISMC  # noqa: E402
+from spacecoop.control.tsismc import TDETSISMC  # noqa: E402
 from spacecoop.dynamics import entry  # noqa: E402
 from spacecoop.dynamics.closed_chain_kernels import constrained_dynamics  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
@@ -103,6 +107,7 @@ STIFF_WELD = 'solref="0.002 1" solimp="0.999 0.9999 0.001"'
 CLOSED_LOOP_REPEATS = 5  # alternating repeats of the closed-loop and zero-torque runs
 RATIO_AFISMC_MAX = 1.5  # requirement: the closed-loop run costs at most this x zero torque
 RATIO_PISMC_MAX = 1.2  # requirement (issue 12): pismc costs at most this x AFISMC
+RATIO_TSISMC_MAX = 1.2  # issue 12: a tsismc control period costs at most this x AFISMC's
 
 
 def best_of(fn: Callable[[], tuple[float, Any]]) -> tuple[float, Any]:
@@ -341,13 +346,16 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
     def pismc() -> Any:
         return TDEPISMC(model=system, reference=ref)
 
+    def tsismc() -> Any:
+        return TDETSISMC(model=system, reference=ref)
+
     def timed(make: Callable[[], Any], d: float) -> tuple[float, Any]:
         ctrl = make()
         t0 = time.perf_counter()
         res = simulate(plant, ctrl, duration=d, dt_control=DT, integrator="rk4", x0=x0)
         return time.perf_counter() - t0, res
 
-    laws = (("afismc", afismc), ("pismc", pismc), ("zero", ZeroTorque))
+    laws = (("afismc", afismc), ("pismc", pismc), ("tsismc", tsismc), ("zero", ZeroTorque))
     for _, make in laws:  # load the numba caches, build the dispatchers
         timed(make, WARM_S)
     walls: dict[str, float] = {name: np.inf for name, _ in laws}
@@ -364,9 +372,11 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
     return {
         "wall_afismc": walls["afismc"],
         "wall_pismc": walls["pismc"],
+        "wall_tsismc": walls["tsismc"],
         "wall_zero": walls["zero"],
         "loop_afismc": float(res.meta.get("wall_time_s", walls["afismc"])),
         "loop_pismc": float(results["pismc"].meta.get("wall_time_s", walls["pismc"])),
+        "loop_tsismc": float(results["tsismc"].meta.get("wall_time_s", walls["tsismc"])),
         "loop_zero": float(results["zero"].meta.get("wall_time_s", walls["zero"])),
         "pose_rms": np.sqrt(np.mean(e_pos**2, axis=0)),
         "fi_rms": float(np.sqrt(np.mean((res.internal_force[k1:] - f_id) ** 2))),
@@ -620,15 +630,18 @@ def main(argv: list[str] | None = None) -> None:
     # (d) closed loop
     cl = closed_loop(plant, duration)
     rtf_af = duration / cl["wall_afismc"]
+    rtf_ts = duration / cl["wall_tsismc"]
     ratio_af = cl["wall_afismc"] / cl["wall_zero"]
     rtf_pi = duration / cl["wall_pismc"]
     ratio_pi = cl["wall_pismc"] / cl["wall_afismc"]
+    ratio_ts = cl["wall_tsismc"] / cl["wall_afismc"]
     print(
         "\n(d) closed loop: TDE + AFISMC + PI (algebraic) vs zero torque, same x0 on the reference"
     )
     for label, w, lw in (
         ("TDE + AFISMC", cl["wall_afismc"], cl["loop_afismc"]),
         ("TDE + pismc", cl["wall_pismc"], cl["loop_pismc"]),
+        ("tsismc", cl["wall_tsismc"], cl["loop_tsismc"]),
         ("zero torque", cl["wall_zero"], cl["loop_zero"]),
     ):
         print(
@@ -646,6 +659,11 @@ def main(argv: list[str] | None = None) -> None:
         f"loops only {cl['loop_pismc'] / cl['loop_afismc']:.2f}"
     )
     print(
+        f"  tsismc / AFISMC: {ratio_ts:.2f} (requirement <= {RATIO_TSISMC_MAX:g}: "
+        f"{'met' if ratio_ts <= RATIO_TSISMC_MAX else 'NOT met'}); loops only "
+        f"{cl['loop_tsismc'] / cl['loop_afismc']:.2f}"
+    )
+    print(
         f"  tracking: target position RMS {np.array2string(cl['pose_rms'], precision=2)} m, "
         f"internal-force error RMS after 1 s {cl['fi_rms']:.3f} N"
     )
@@ -661,7 +679,8 @@ def main(argv: list[str] | None = None) -> None:
         f"RESULT rtf={rtf:.1f} rtf_pin={rtf_pin:.1f} rtf_mujoco={rtf_mj:.1f} "
         f"ratio_pin={rtf / rtf_pin:.2f} ratio_mujoco={rtf / rtf_mj:.2f} "
         f"rtf_afismc={rtf_af:.1f} ratio_afismc_zero={ratio_af:.2f} "
-        f"rtf_pismc={rtf_pi:.1f} ratio_pismc_afismc={ratio_pi:.2f}"
+        f"rtf_pismc={rtf_pi:.1f} ratio_pismc_afismc={ratio_pi:.2f} "
+        f"rtf_tsismc={rtf_ts:.1f} ratio_tsismc_afismc={ratio_ts:.2f}"
     )
 
 

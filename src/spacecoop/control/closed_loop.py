@@ -43,6 +43,9 @@ from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
 #: Status codes of the controller side (the plant's are 0-5 in :mod:`spacecoop.sim.kernels`).
 SINGULAR_GJM = 10
 
+#: Zero-width rows: the task-space fields of :class:`Ref` for the laws that do not use them.
+_NO_ROWS = np.zeros((0, 0))
+
 
 class Ref(NamedTuple):
     """Reference rows, one per control sample (a segment of the run or all of it)."""
@@ -51,6 +54,11 @@ class Ref(NamedTuple):
     qd: np.ndarray  # (K, n) theta_dot_d [rad/s]
     qdd: np.ndarray  # (K, n) theta_ddot_d [rad/s^2]
     tau_ff: np.ndarray  # (K, n) nominal torques (TDE warm start) [N m]
+    # desired target motion, for the task-space laws (:mod:`.tsismc`); zero-width otherwise,
+    # so a joint-space law's rows and arithmetic are unchanged
+    x_p: np.ndarray = _NO_ROWS  # (K, 3) target position [m]
+    x_r: np.ndarray = _NO_ROWS  # (K, 9) target attitude, row-major
+    x_v: np.ndarray = _NO_ROWS  # (K, 6) target twist [v of its origin; w] [m/s, rad/s]
 
 
 class Loop(NamedTuple):
@@ -193,8 +201,10 @@ def feed_applied(c, kg, tau):
 
 
 def reference_rows(n_samples: int, n: int) -> Ref:
-    """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints."""
-    return Ref(*(np.zeros((n_samples, n)) for _ in range(4)))
+    """A zero :class:`Ref` of ``n_samples`` rows for ``n`` joints (no task-space rows)."""
+    q, qd, qdd, tau_ff = (np.zeros((n_samples, n)) for _ in range(4))
+    z = np.zeros((n_samples, 0))
+    return Ref(q, qd, qdd, tau_ff, z, z, z)
 
 
 def ref_segment(ref: Ref, k0: int, count: int) -> Ref:

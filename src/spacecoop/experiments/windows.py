@@ -90,8 +90,8 @@ class WindowMetrics:
         RMS over the window of the norm of the internal-force error ``f_Id - f_I`` [N, N m
         mixed, as Eq. 39 stacks them].
     s_rms, s_inconsistent_rms : (W,)
-        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without a joint-space
-        ``s``, e.g. for a law whose surface is not per joint).
+        RMS of ``|s|`` and of its closure-inconsistent part [rad/s] (NaN without ``s``; the
+        second NaN for a task-space ``s``, which is not a joint-space vector).
     divergence_time : float or None
         Time of the last sample if the run stopped early, else None.
     n_samples, n_s : (W,) int
