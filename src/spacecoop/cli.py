@@ -88,7 +88,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             else "loading compiled kernels")  # fmt: skip
     t0 = time.perf_counter()
     with console.status(f"{case.run_name}: planning the reference, {what}"):
-        built = case.build(duration)  # validates the controller: errors name file and key
+        # validates the controller (errors name file and key); plans the first window
+        built = case.build(duration, stream=True)
         warm_up(built[0], built[4]["dt_control"])
     prepared = time.perf_counter() - t0
     if compiling:

@@ -10,6 +10,7 @@ step); both paths give the same result. The protocol itself lives in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,18 +33,27 @@ class CompiledLaw:
         The law's parameters (whose type names the law, see
         :func:`.closed_loop.register_law`) and state, the loop around it, the
         controller's model and scratch.
-    ref : closed_loop.Ref
-        Reference rows for every sample of the run.
+    ref : closed_loop.Ref or None
+        Reference rows for every sample of the run; None when ``rows`` gives them.
     model : CompiledModel
         The controller's own model (may differ from the plant's: model uncertainty).
     log : dict[str, tuple[int, tuple[int, ...], str]]
         Logged internals: name -> (column in the log row, shape per sample, unit).
+    rows : callable, optional
+        ``rows(k0, count)``: the :class:`.closed_loop.Ref` of run samples ``k0 .. k0 +
+        count``, made when a segment needs them (a reference planned window by window, so
+        that memory does not grow with the duration). Default: slices of ``ref``.
+    failure : str
+        Why ``rows`` could not give a segment's reference (set when :meth:`run` returns
+        :data:`.closed_loop.BAD_REFERENCE`).
     """
 
     bundle: Any
     ref: Any
     model: CompiledModel
     log: dict[str, tuple[int, tuple[int, ...], str]] = field(default_factory=dict)
+    rows: Callable[[int, int], Any] | None = None
+    failure: str = ""
 
     @property
     def log_size(self) -> int:
@@ -54,9 +64,26 @@ class CompiledLaw:
         self, pm: PlantModel, pd: PlantData, x: np.ndarray, k0: int, out: Samples
     ) -> tuple[int, int]:
         """Run ``out.t.size`` control periods from run sample ``k0`` (see
-        :func:`.closed_loop.run`); the reference is handed over for this segment only."""
-        from .closed_loop import ref_segment, run
+        :func:`.closed_loop.run`); the reference is handed over for this segment only.
 
-        ref = ref_segment(self.ref, k0, out.t.shape[0])
+        A reference that cannot be planned for the segment stops the run there with
+        :data:`.closed_loop.BAD_REFERENCE` (the planner's message in :attr:`failure`).
+        """
+        from ..planning import SingularReference
+        from .closed_loop import BAD_REFERENCE, run
+
+        try:
+            ref = self.segment(k0, out.t.shape[0])
+        except SingularReference as exc:
+            self.failure = str(exc)
+            return 0, BAD_REFERENCE
         k, status = run(self.bundle, pm, pd, x, k0, ref, out)
         return int(k), int(status)
+
+    def segment(self, k0: int, count: int) -> Any:
+        """The :class:`.closed_loop.Ref` rows of run samples ``k0 .. k0 + count``."""
+        from .closed_loop import ref_segment
+
+        if self.rows is not None:
+            return self.rows(k0, count)
+        return ref_segment(self.ref, k0, count)

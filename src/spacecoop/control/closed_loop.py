@@ -41,6 +41,9 @@ from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
 
 #: Status codes of the controller side (the plant's are 0-5 in :mod:`spacecoop.sim.kernels`).
 SINGULAR_GJM = 10
+#: The reference could not be planned for a segment (set outside the compiled loop, by
+#: :meth:`.base.CompiledLaw.run`).
+BAD_REFERENCE = 11
 
 
 class Ref(NamedTuple):

@@ -8,6 +8,7 @@ reference rows, the Python-path ``step`` -- is here.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,7 +20,7 @@ from ..dynamics.closed_chain_kernels import internal_force
 from ..dynamics.compiled import CompiledModel, compile_system
 from ..dynamics.kernels import views
 from ..model.system import System
-from ..planning.joint_reference import JointReference
+from ..planning.joint_reference import JointReference, ReferencePlan
 from .base import CompiledLaw, Measurement
 from .closed_loop import Ctl, Loop, LoopState, Ref, law_step
 from .gains import per_joint
@@ -44,6 +45,20 @@ def reference_rows(ref: JointReference, t: np.ndarray, model: CompiledModel, war
         )
     # copies: the law's rows are its own (a caller may edit them without touching ``ref``)
     return Ref(ref.q[:K_].copy(), ref.qd[:K_].copy(), ref.qdd[:K_].copy(), tau_ff)
+
+
+def reference_source(
+    plan: ReferencePlan, model: CompiledModel, warm: int
+) -> Callable[[int, int], Ref]:
+    """``rows(k0, count)``: the :class:`.closed_loop.Ref` rows of run samples ``k0 .. k0 +
+    count`` of ``plan``, planned when asked (see :func:`reference_rows`; ``tau_ff`` filled for
+    the run's first ``warm`` samples)."""
+
+    def rows(k0: int, count: int) -> Ref:
+        seg = plan.rows(k0, count)
+        return reference_rows(seg, seg.t, model, max(0, warm - k0))
+
+    return rows
 
 
 def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel, dt: float) -> Ctl:
@@ -71,7 +86,7 @@ class PackedController:
     """
 
     model: System
-    reference: JointReference
+    reference: JointReference | ReferencePlan
     internal: InternalForcePI = field(default_factory=InternalForcePI)
     _law: CompiledLaw | None = field(default=None, init=False, repr=False)
     _k: int = field(default=0, init=False, repr=False)
@@ -108,9 +123,16 @@ class PackedController:
             )
         params, state, warm = self._bundles(n, m)
         loop = self._loop(plant, cm, dt)
-        ref = reference_rows(self.reference, t, cm, warm)
         c = controller_bundle(params, state, loop, cm, dt)
-        law = CompiledLaw(c, ref, cm, log=self._logs(n, m))
+        plan = self.reference
+        if isinstance(plan, ReferencePlan):  # planned window by window as the run asks
+            if t.size > plan.n_samples or (t.size and abs(t[-1] - (t.size - 1) * plan.dt) > 1e-9):
+                raise ValueError("the reference must be sampled at the run's control samples")
+            rows = reference_source(plan, cm, warm)
+            law = CompiledLaw(c, None, cm, log=self._logs(n, m), rows=rows)
+        else:
+            ref = reference_rows(plan, t, cm, warm)
+            law = CompiledLaw(c, ref, cm, log=self._logs(n, m))
         self._law = law
         return law
 
@@ -138,7 +160,10 @@ class PackedController:
         )
         tau = np.zeros(n)
         log = np.zeros(law.log_size)
-        s = law_step(c, self._k, self._k, x, law.ref, tau, log)
+        if law.ref is not None:
+            s = law_step(c, self._k, self._k, x, law.ref, tau, log)
+        else:  # a reference planned window by window: this sample's row
+            s = law_step(c, 0, self._k, x, law.segment(self._k, 1), tau, log)
         if s != 0:
             raise RuntimeError(f"control law failed with code {s}")
         if c.loop.pi_mode == PI_CAUSAL:

@@ -83,10 +83,14 @@ class JointPD:
     def compiled(self, model: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         self.reset(model, dt)
         n, m = model.n_joints, model.n_arms
-        z = np.zeros((t.size, n))
-        ref = Ref(np.broadcast_to(self._post, (t.size, n)).copy(), z, z, z)
+        post = self._post
+
+        def rows(k0: int, count: int) -> Ref:  # made per segment: no table of the whole run
+            z = np.zeros((count, n))
+            return Ref(np.tile(post, (count, 1)), z, z, z)
+
         c = controller_bundle(PDParams(self._kp, self._kd, 0, -1), (), open_loop(n, m), model, dt)
-        return CompiledLaw(c, ref, model, log={"e": (0, (n,), "rad")})
+        return CompiledLaw(c, None, model, log={"e": (0, (n,), "rad")}, rows=rows)
 
 
 @dataclass

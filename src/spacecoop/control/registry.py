@@ -6,11 +6,13 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from ..model.system import System
-from ..planning.joint_reference import JointReference
+from ..planning.joint_reference import JointReference, ReferencePlan
 from .base import Controller
 from .simple import JointPD, ZeroTorque
 
-Builder = Callable[[Mapping[str, Any], System, JointReference | None], Controller]
+# the reference: a JointReference, a ReferencePlan (compiled laws plan it window by window)
+# or None
+Builder = Callable[[Mapping[str, Any], System, Any], Controller]
 _BUILDERS: dict[str, Builder] = {}
 
 
@@ -30,7 +32,9 @@ def controller_kinds() -> list[str]:
 
 
 def build_controller(
-    spec: Mapping[str, Any], model: System, reference: JointReference | None = None
+    spec: Mapping[str, Any],
+    model: System,
+    reference: JointReference | ReferencePlan | None = None,
 ) -> Controller:
     """A controller from ``spec`` (the case's ``[controller]`` table without ``model``).
 
@@ -40,8 +44,9 @@ def build_controller(
         ``kind`` plus the kind's own keys (gains, options).
     model : System
         The controller's model of the robot.
-    reference : JointReference, optional
-        The planned motion the controller tracks.
+    reference : JointReference or ReferencePlan, optional
+        The planned motion the controller tracks (a plan: planned window by window as a
+        compiled law asks).
     """
     kind = spec.get("kind")
     if kind not in _BUILDERS:

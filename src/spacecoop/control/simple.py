@@ -47,4 +47,4 @@ class ZeroTorque:
     def compiled(self, model: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         n, m = model.n_joints, model.n_arms
         c = controller_bundle(ZeroParams(n), (), open_loop(n, m), model, dt)
-        return CompiledLaw(c, reference_rows(t.size, n), model)
+        return CompiledLaw(c, None, model, rows=lambda k0, count: reference_rows(count, n))

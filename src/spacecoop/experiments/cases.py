@@ -48,7 +48,13 @@ from ..dynamics.closed_chain_kernels import internal_force as _internal_force
 from ..model.io import dumps_system
 from ..model.presets import preset_names
 from ..model.system import System
-from ..planning import JointReference, SingularReference, initial_state, plan_joint_reference
+from ..planning import (
+    JointReference,
+    ReferencePlan,
+    SingularReference,
+    initial_state,
+    plan_joint_reference,
+)
 from ..planning.trajectories import Trajectory, describe, local_pose
 from ..sim.forces import Friction, SinusoidalDisturbance
 from ..sim.plant import Plant
@@ -328,7 +334,8 @@ class Case:
         *,
         plant: Plant | None = None,
         reference: JointReference | None = None,
-    ) -> tuple[Plant, Controller, JointReference, np.ndarray, dict[str, Any]]:
+        stream: bool = False,
+    ) -> tuple[Plant, Controller, JointReference | ReferencePlan, np.ndarray, dict[str, Any]]:
         """Everything :func:`~spacecoop.sim.simulate` needs for this run.
 
         Parameters
@@ -341,15 +348,22 @@ class Case:
         reference : JointReference, optional
             Use this reference (planned elsewhere, e.g. once for a whole study) instead of
             planning one; it must have the run's samples at the control period.
+        stream : bool, default False
+            Plan the reference window by window as the run asks for it (a
+            :class:`~spacecoop.planning.ReferencePlan`, bit for bit the same rows), so that
+            memory does not grow with the duration. Only its first window is planned here;
+            a singularity later stops the run there (status "diverged", the planner's
+            message). Controllers that cannot take a plan get the whole reference.
 
         Returns
         -------
         plant : Plant
         controller : Controller
             From :func:`~spacecoop.control.registry.build_controller`.
-        reference : JointReference
+        reference : JointReference or ReferencePlan
             Planned on the plant's system or the controller's model (``reference.plan_on``),
-            at ``arange(K) * control_period_s``; planning is cached in-process.
+            at ``arange(K) * control_period_s``; planning is cached in-process (a plan, with
+            ``stream``, is not).
         x0 : ndarray
             :func:`~spacecoop.planning.initial_state` of the plant on the reference.
         run_kwargs : dict
@@ -368,25 +382,44 @@ class Case:
         ):  # fmt: skip
             raise ValueError(f"{self.source}: the plant given has {plant.system.n_joints} joints "
                              f"on {plant.system.n_arms} arms, unlike plant.system")  # fmt: skip
-        if reference is None:
+        ref: JointReference | ReferencePlan
+        if reference is not None:
+            if reference.q.shape[0] != n_samples:
+                raise ValueError(
+                    f"{self.source}: the reference given has "
+                    f"{reference.q.shape[0]} samples; the run needs {n_samples}"
+                )
+            ref = first = reference
+        else:
             on = self.planning_system(plant.system)
+            trajectory = self.trajectory
+
+            def explain(exc: SingularReference) -> str:
+                return f"{self.source}: {_where(trajectory, exc)}"
+
             try:
-                reference = planned_reference(on, n_samples, dt, self.trajectory)
+                if stream:
+                    ref = ReferencePlan(on, n_samples, dt, trajectory, explain=explain)
+                    first = ref.rows(0, 1)  # a singular start is refused now, as unstreamed
+                else:
+                    ref = first = planned_reference(on, n_samples, dt, trajectory)
             except SingularReference as exc:
-                raise SingularReference(f"{self.source}: {_where(self.trajectory, exc)}") from None
-        elif reference.q.shape[0] != n_samples:
-            raise ValueError(f"{self.source}: the reference given has {reference.q.shape[0]} "
-                             f"samples; the run needs {n_samples}")  # fmt: skip
+                if stream:
+                    raise
+                raise SingularReference(explain(exc)) from None
         # the frozen table goes to the builder as it is (tuples for lists): no thaw round trip
         spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
-            controller = build_controller(spec, self.controller_system, reference)
+            controller = build_controller(spec, self.controller_system, ref)
+            if isinstance(ref, ReferencePlan) and not hasattr(controller, "compiled"):
+                ref = ref.whole()  # a Python-path controller indexes the whole reference
+                controller = build_controller(spec, self.controller_system, ref)
             if hasattr(controller, "compiled"):  # packing validates the gains: now, not mid-run
-                controller.compiled(plant.model, dt, reference.t[:3])
+                controller.compiled(plant.model, dt, np.arange(min(3, n_samples)) * dt)
         except ValueError as exc:
             raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
         self._check_f_Id(plant)
-        x0 = initial_state(plant.model, reference)
+        x0 = initial_state(plant.model, first)
         config = self.to_dict()
         config["run"] = run
         config.update(source=str(self.source.resolve()), code=self.code)
@@ -395,7 +428,7 @@ class Case:
             "dt_integrator": run["integrator_step_s"], "integrator": run["integrator"],
             "x0": x0, "config": {"case": config},
         }  # fmt: skip
-        return plant, controller, reference, x0, kwargs
+        return plant, controller, ref, x0, kwargs
 
 
 #: The paper's case codes; only these get the "N" suffix (a user's case keeps its own code).

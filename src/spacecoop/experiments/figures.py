@@ -25,7 +25,15 @@ from ..sim.result import SimulationResult  # noqa: E402
 from .metrics import fft_amplitude, pose_errors  # noqa: E402
 from .paper import AXES  # noqa: E402
 
-__all__ = ["DPI", "DWARF_RATIO", "case_figures", "dwarfed", "method_label", "run_figures"]
+__all__ = [
+    "DPI",
+    "DWARF_RATIO",
+    "FIGURE_SAMPLES",
+    "case_figures",
+    "dwarfed",
+    "method_label",
+    "run_figures",
+]
 
 DPI = 110
 _METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC"}
@@ -38,6 +46,10 @@ _BUCKETS = 500  # decimation buckets per line, about one per horizontal pixel
 #: law chatters at +-40 N where the others stay within 1 N); such figures then get one
 #: panel per method or a log-magnitude axis.
 DWARF_RATIO = 10.0
+#: Samples read from a result file for figures (``SimulationResult.load(...,
+#: max_samples=...)``): a 10-s run's 10^4 samples are all read; a longer run is read at
+#: every k-th sample, 40 per decimation bucket, so its figures need bounded memory.
+FIGURE_SAMPLES = 20_000
 
 
 def dwarfed(curves: Any, ratio: float = DWARF_RATIO) -> bool:

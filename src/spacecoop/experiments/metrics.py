@@ -14,13 +14,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..sim.result import SimulationResult
+from ..sim.result import READ_CHUNK, SimulationResult, read_chunks
 from .paper import AXES
 
 __all__ = [
     "METRIC_COLUMNS",
     "chattering_index",
     "fft_amplitude",
+    "file_metrics_rows",
     "internal_force_errors",
     "metrics_rows",
     "pose_errors",
@@ -114,9 +115,13 @@ def pose_errors(result: SimulationResult) -> _FloatArray:
     """
     p_d = _reference(result, "target_position", 3)
     q_d = _reference(result, "target_quaternion", 4)
-    e = np.empty((result.n_samples, 6))
-    e[:, :3] = p_d - result.target_position
-    e[:, 3:] = quaternion_error_rotvec(q_d, result.target_quaternion)
+    return _pose_errors(p_d, q_d, result.target_position, result.target_quaternion)
+
+
+def _pose_errors(p_d: _FloatArray, q_d: _FloatArray, p: _FloatArray, q: _FloatArray) -> _FloatArray:
+    e = np.empty((p.shape[0], 6))
+    e[:, :3] = p_d - p
+    e[:, 3:] = quaternion_error_rotvec(q_d, q)
     return e
 
 
@@ -148,13 +153,52 @@ def metrics_rows(
         Each with exactly the keys :data:`METRIC_COLUMNS` (``case, stat, method, friction,
         x, y, z, rx, ry, rz``); the axis values are floats, the mean signed (Eq. 51a).
     """
-    stats = summary(pose_errors(result))
+    return _rows(summary(pose_errors(result)), case, method, friction)
+
+
+def _rows(
+    stats: dict[str, _FloatArray], case: str, method: str, friction: str
+) -> list[dict[str, Any]]:
     rows = []
     for stat in ("mean", "rms"):
         row: dict[str, Any] = {"case": case, "stat": stat, "method": method, "friction": friction}
         row.update({axis: float(v) for axis, v in zip(AXES, stats[stat], strict=True)})
         rows.append(row)
     return rows
+
+
+_POSE_DATASETS = ("reference/target_position", "reference/target_quaternion",
+                  "target/position", "target/quaternion")  # fmt: skip
+
+
+def file_metrics_rows(
+    path: str | os.PathLike[str],
+    *,
+    case: str,
+    method: str,
+    friction: str,
+    chunk: int = READ_CHUNK,
+) -> list[dict[str, Any]]:
+    """:func:`metrics_rows` of a result file, read ``chunk`` samples at a time, so that a
+    long run's metrics need bounded memory.
+
+    Sums of the errors and of their squares are accumulated chunk by chunk; a run of at
+    most ``chunk`` samples gives exactly the values of :func:`metrics_rows` on the loaded
+    result (the same sums, divided the same way).
+    """
+    total = np.zeros(6)
+    squares = np.zeros(6)
+    count = 0
+    for block in read_chunks(path, _POSE_DATASETS, chunk):
+        e = _pose_errors(*(np.asarray(block[d], dtype=np.float64) for d in _POSE_DATASETS))
+        total += e.sum(axis=0)
+        squares += (e * e).sum(axis=0)
+        count += e.shape[0]
+    if count:
+        stats = {"mean": total / count, "rms": np.sqrt(squares / count)}
+    else:
+        stats = summary(np.zeros((0, 6)))
+    return _rows(stats, case, method, friction)
 
 
 def write_metrics_csv(

@@ -332,7 +332,9 @@ def _case_results(main: Sequence[RunOutcome]) -> dict[str, dict[str, SimulationR
     for o in main:
         h5 = o.directory / RESULT_FILE
         if h5.is_file():
-            by_code.setdefault(o.case, {})[_method_key(o)] = SimulationResult.load(h5)
+            by_code.setdefault(o.case, {})[_method_key(o)] = SimulationResult.load(
+                h5, max_samples=figures.FIGURE_SAMPLES
+            )
     return by_code
 
 

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from ..control.simple import JointPD
-from ..planning import JointReference
+from ..planning import JointReference, ReferencePlan
 from ..sim.loop import SimulationDiverged, simulate
 from ..sim.plant import Plant
 from ..sim.recorder import ResultWriter
@@ -128,10 +128,8 @@ class RunOutcome:
 _REFERENCE_PATHS = {f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}
 
 
-def reference_signals(reference: JointReference, f_Id: np.ndarray, K: int) -> dict[str, Any]:
-    """The reference signals stored with a run of ``K`` samples (:data:`REFERENCE_UNITS`),
-    views of ``reference``; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples."""
-    f = np.asarray(f_Id, dtype=np.float64)
+def _signals(reference: JointReference, f: np.ndarray, K: int) -> dict[str, Any]:
+    """The first ``K`` rows of the stored reference signals, views of ``reference``."""
     return {
         "target_position": reference.target_position[:K],
         "target_quaternion": reference.target_quaternion[:K],
@@ -139,6 +137,38 @@ def reference_signals(reference: JointReference, f_Id: np.ndarray, K: int) -> di
         "qd": reference.qd[:K],
         "internal_force": np.broadcast_to(f, (K, f.size)),
     }
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanSignals:
+    """The reference signals of a run whose reference is planned window by window
+    (:class:`~spacecoop.planning.ReferencePlan`), made block by block for the
+    :class:`~spacecoop.sim.recorder.ResultWriter` (a
+    :class:`~spacecoop.sim.recorder.ReferenceRows`)."""
+
+    plan: ReferencePlan
+    f_Id: np.ndarray
+
+    @property
+    def shapes(self) -> dict[str, tuple[int, ...]]:
+        n = self.plan.rows(0, 1).q.shape[1]
+        return {"target_position": (3,), "target_quaternion": (4,), "q": (n,), "qd": (n,),
+                "internal_force": (self.f_Id.size,)}  # fmt: skip
+
+    def rows(self, k0: int, k: int) -> dict[str, Any]:
+        return _signals(self.plan.rows(k0, k), self.f_Id, k)
+
+
+def reference_signals(
+    reference: JointReference | ReferencePlan, f_Id: np.ndarray, K: int
+) -> dict[str, Any] | PlanSignals:
+    """The reference signals stored with a run of ``K`` samples (:data:`REFERENCE_UNITS`):
+    views of ``reference``, or for a plan the :class:`PlanSignals` that make them block by
+    block; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples."""
+    f = np.asarray(f_Id, dtype=np.float64)
+    if isinstance(reference, ReferencePlan):
+        return PlanSignals(reference, f)
+    return _signals(reference, f, K)
 
 
 def with_reference(
@@ -165,7 +195,7 @@ def simulate_case(
     case: Case,
     duration: float | None = None,
     *,
-    built: tuple[Plant, Any, JointReference, np.ndarray, dict[str, Any]] | None = None,
+    built: Built | None = None,
 ) -> SimulationResult:
     """Run ``case`` in memory (no files) and return its result with the reference signals.
 
@@ -178,6 +208,8 @@ def simulate_case(
         result = simulate(plant, controller, **kwargs)
     except SimulationDiverged as exc:
         result = exc.result
+    if isinstance(reference, ReferencePlan):
+        reference = reference.whole()
     return with_reference(result, reference, case.f_Id)
 
 
@@ -325,7 +357,7 @@ def run_case(
     if built is None:
         check_budget(case, duration, out_dir)
     t0 = time.perf_counter()
-    plant, controller, reference, _, kwargs = built or case.build(duration)
+    plant, controller, reference, _, kwargs = built or case.build(duration, stream=True)
     text = case.dumps(duration)
     warm_up(plant, kwargs["dt_control"])
     with Transaction(run_dir, replace=overwrite) as tx:
@@ -344,29 +376,33 @@ def run_case(
                 "source": str(case.source.resolve()), "resolved_config": end.config,
             }  # fmt: skip
             writer.finish(config=text, status=end.status, message=end.message, meta=meta)
-        result = SimulationResult.load(tx.path / RESULT_FILE)
-        rows = metrics.metrics_rows(result, case=case.code, method=case.method,
-                                    friction=case.friction)  # fmt: skip
+            samples = writer.samples
+        # metrics from the file chunk by chunk, figures from a decimated read: the memory
+        # does not grow with the duration
+        h5 = tx.path / RESULT_FILE
+        rows = metrics.file_metrics_rows(h5, case=case.code, method=case.method,
+                                         friction=case.friction)  # fmt: skip
         metrics.write_metrics_csv(rows, tx.path / METRICS_FILE)
-        message = result.message
+        message = end.message
         try:
-            figs = figures.run_figures(result, tx.path, title=case.run_name)
+            view = SimulationResult.load(h5, max_samples=figures.FIGURE_SAMPLES)
+            figs = figures.run_figures(view, tx.path, title=case.run_name)
         except OSError:
             raise
         except Exception as exc:  # a figure must not lose the run; the message records it
             figs = []
             message = "; ".join(filter(None, [message, f"figures failed: {exc!r}"]))
-        wall = float(result.meta.get("wall_time_s", math.nan))
+        wall = float(end.meta.get("wall_time_s", math.nan))
         total = time.perf_counter() - t0
         tx.commit({
-            "status": result.status, "message": message, "case": case.run_name,
+            "status": end.status, "message": message, "case": case.run_name,
             "code": case.code, "registered": case.registered, "source": str(case.source),
-            "config_sha256": config_sha256(text), "samples": result.n_samples,
+            "config_sha256": config_sha256(text), "samples": samples,
             "simulation_time_s": wall, "total_time_s": total,
         })  # fmt: skip
     return RunOutcome(
         name=case.run_name, case=case.code, method=case.method, friction=case.friction,
-        status=result.status, message=message, rows=rows, wall_time_s=wall, total_time_s=total,
+        status=end.status, message=message, rows=rows, wall_time_s=wall, total_time_s=total,
         directory=run_dir, figures=[run_dir / p.name for p in figs], config=text, phi=case.phi,
     )  # fmt: skip
 

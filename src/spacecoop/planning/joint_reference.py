@@ -3,7 +3,10 @@ consistent initial state of a run."""
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,6 +99,7 @@ def plan_joint_reference(
     reference is consistent with zero total momentum. ``theta_ddot_d`` is the derivative of
     the rates along the planned flow, ``d/dt theta_dot(q(t), t)``, by a central difference
     of +-1e-6 s (error ~1e-9 rad/s^2, checked against a finer grid in the tests).
+    :class:`ReferencePlan` plans the same motion window by window (bit for bit).
 
     Raises
     ------
@@ -105,60 +109,231 @@ def plan_joint_reference(
         their trajectory by more than ``POSE_TOLERANCE``; the message names the time and
         joint angles.
     """
-    model = system if isinstance(system, CompiledModel) else compile_system(system)
-    traj: Trajectory = PaperHelix() if trajectory is None else trajectory
     t = np.ascontiguousarray(t, dtype=float)
     if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0):
         raise ValueError("t must be an increasing 1-D array of sample times")
-    if not (np.isfinite(clik_gain) and clik_gain >= 0):
-        raise ValueError(f"clik_gain must be >= 0; got {clik_gain!r}")
-    q0 = model.initial_configuration()
-    T0 = target_pose(model, q0)
-    Tb0 = base_pose(q0)
-    hp = traj.pack(Tb0[:3, :3].T @ (T0[:3, 3] - Tb0[:3, 3]), Tb0[:3, :3].T @ T0[:3, :3])
-    K_ = t.size
-    # NaN until the kernel writes a row: an early stop leaves rows unwritten, and the error
-    # message must name a configuration the motion really reached.
-    Q = np.full((K_, model.nq), np.nan)
-    QD = np.zeros((K_, model.n_joints))
-    QDD = np.zeros((K_, model.n_joints))
-    VB = np.zeros((K_, 6))
-    smin = np.ones(K_)
-    pm = K.PlanModel(
-        model.arrays, hp, T0[:3, 3].copy(), T0[:3, :3].copy(),
-        np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps), 10, POSE_TOLERANCE,
-    )  # fmt: skip
-    data = K.plan_data(model.n_joints, model.n_arms, model.new_workspace())
-    done, status = K.plan(pm, data, q0, t, (Q, QD, QDD, VB, smin))
-    bad = np.flatnonzero(smin[: done + 1] < SINGULAR_RATIO)
-    if status != K.OK or bad.size:
-        if bad.size:  # a checked sample, always written
-            k, q_k = int(bad[0]), Q[int(bad[0])]
-        else:  # the last sample written before the stop (q0 if none was)
-            written = np.flatnonzero(np.isfinite(Q[: min(done, K_ - 1) + 1, 0]))
-            k = int(written[-1]) if written.size else 0
-            q_k = Q[k] if written.size else q0
-        raise SingularReference(
-            f"the GJM of {model.system.name!r} is singular at t = {t[k]:.6g} s "
-            f"(joint angles {np.round(q_k[7:], 4).tolist()} rad); the reference cannot be "
-            "planned through it"
+    planner = _Planner(system, trajectory, clik_gain, substeps)
+    return planner.reference(t, *planner.segment(planner.q0, 0, t))
+
+
+class _Planner:
+    """The compiled planner's constants and scratch for one (system, trajectory)."""
+
+    def __init__(
+        self,
+        system: System | CompiledModel,
+        trajectory: Trajectory | None,
+        clik_gain: float,
+        substeps: int,
+    ) -> None:
+        model = system if isinstance(system, CompiledModel) else compile_system(system)
+        traj: Trajectory = PaperHelix() if trajectory is None else trajectory
+        if not (np.isfinite(clik_gain) and clik_gain >= 0):
+            raise ValueError(f"clik_gain must be >= 0; got {clik_gain!r}")
+        self.model = model
+        self.q0 = model.initial_configuration()
+        self.T0 = target_pose(model, self.q0)
+        Tb0 = base_pose(self.q0)
+        R0 = Tb0[:3, :3]
+        self.hp = traj.pack(R0.T @ (self.T0[:3, 3] - Tb0[:3, 3]), R0.T @ self.T0[:3, :3])
+        self.pm = K.PlanModel(
+            model.arrays, self.hp, self.T0[:3, 3].copy(), self.T0[:3, :3].copy(),
+            np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps), 10,
+            POSE_TOLERANCE,
+        )  # fmt: skip
+        self.data = K.plan_data(model.n_joints, model.n_arms, model.new_workspace())
+
+    def segment(
+        self, q0: np.ndarray, k0: int, t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Q (K, nq), QD, QDD (K, n), VB (K, 6) from ``q0`` at ``t[0]``, run sample ``k0``."""
+        model = self.model
+        K_ = t.size
+        # NaN until the kernel writes a row: an early stop leaves rows unwritten, and the
+        # error message must name a configuration the motion really reached.
+        Q = np.full((K_, model.nq), np.nan)
+        QD = np.zeros((K_, model.n_joints))
+        QDD = np.zeros((K_, model.n_joints))
+        VB = np.zeros((K_, 6))
+        smin = np.ones(K_)
+        done, status = K.plan(self.pm, self.data, q0, int(k0), t, (Q, QD, QDD, VB, smin))
+        bad = np.flatnonzero(smin[: done + 1] < SINGULAR_RATIO)
+        if status != K.OK or bad.size:
+            if bad.size:  # a checked sample, always written
+                k, q_k = int(bad[0]), Q[int(bad[0])]
+            else:  # the last sample written before the stop (q0 if none was)
+                written = np.flatnonzero(np.isfinite(Q[: min(done, K_ - 1) + 1, 0]))
+                k = int(written[-1]) if written.size else 0
+                q_k = Q[k] if written.size else q0
+            raise SingularReference(
+                f"the GJM of {model.system.name!r} is singular at t = {t[k]:.6g} s "
+                f"(joint angles {np.round(q_k[7:], 4).tolist()} rad); the reference cannot be "
+                "planned through it"
+            )
+        return Q, QD, QDD, VB
+
+    def reference(
+        self, t: np.ndarray, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray, VB: np.ndarray
+    ) -> JointReference:
+        """The :class:`JointReference` of planned rows at the times ``t``."""
+        K_ = t.size
+        P, R, V, W, A = target_motion(self.hp, t, Q, self.T0)
+        return JointReference(
+            t=t,
+            q=Q[:, 7:].copy(),
+            qd=QD,
+            qdd=QDD,
+            base=Q[:, :7].copy(),
+            base_twist=VB,
+            target_position=P,
+            target_quaternion=np.array([_quat(Rk) for Rk in R])
+            if np.ptp(R, axis=0).any()
+            else np.tile(_quat(R[0]), (K_, 1)),
+            target_velocity=V,
+            target_acceleration=A,
+            planned_on=self.model.system.name,
         )
-    P, R, V, W, A = target_motion(hp, t, Q, T0)
-    return JointReference(
-        t=t,
-        q=Q[:, 7:].copy(),
-        qd=QD,
-        qdd=QDD,
-        base=Q[:, :7].copy(),
-        base_twist=VB,
-        target_position=P,
-        target_quaternion=np.array([_quat(Rk) for Rk in R])
-        if np.ptp(R, axis=0).any()
-        else np.tile(_quat(R[0]), (K_, 1)),
-        target_velocity=V,
-        target_acceleration=A,
-        planned_on=model.system.name,
-    )
+
+
+#: Samples per window of :class:`ReferencePlan` (as the result file's chunks, so that a
+#: streamed run's block of samples is one window).
+PLAN_WINDOW = 4096
+
+
+class ReferencePlan:
+    """The joint reference of a run of ``n_samples`` at ``arange(n_samples) * dt``, planned
+    window by window when asked, so that its memory does not grow with the duration.
+
+    The planner's ODE state (the configuration at the next window's first sample) is carried
+    from one window to the next; each window is planned up to and including the next
+    window's first sample, whose configuration starts the next window. The rows are bit for
+    bit those of :func:`plan_joint_reference` over the whole run (the same operations on the
+    same numbers; tested). The last few windows are kept, so the controller and the result
+    writer can read the same samples; a request for rows before them re-plans from t = 0.
+
+    Parameters
+    ----------
+    system, trajectory, clik_gain, substeps
+        As :func:`plan_joint_reference`.
+    n_samples : int
+        Samples of the run (>= 1).
+    dt : float
+        Sample period [s].
+    window : int, default PLAN_WINDOW
+        Samples planned at a time.
+    explain : callable, optional
+        Turns a :class:`SingularReference` into the message to raise (e.g. naming the case
+        file and where the desired target is).
+
+    Raises
+    ------
+    SingularReference
+        From :meth:`rows`, when the motion cannot be planned through a window.
+    """
+
+    #: Windows kept in memory.
+    KEEP = 3
+
+    def __init__(
+        self,
+        system: System | CompiledModel,
+        n_samples: int,
+        dt: float,
+        trajectory: Trajectory | None = None,
+        *,
+        clik_gain: float = CLIK_GAIN,
+        substeps: int = 1,
+        window: int = PLAN_WINDOW,
+        explain: Callable[[SingularReference], str] | None = None,
+    ) -> None:
+        if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < 1:
+            raise ValueError(f"n_samples must be a whole number >= 1; got {n_samples!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds; got {dt!r}")
+        if isinstance(window, bool) or int(window) != window or window < 1:
+            raise ValueError(f"window must be a whole number >= 1; got {window!r}")
+        self._planner = _Planner(system, trajectory, clik_gain, substeps)
+        self.n_samples, self.dt, self.window = int(n_samples), float(dt), int(window)
+        self.planned_on = self._planner.model.system.name
+        self._explain = explain
+        self._windows: dict[int, JointReference] = {}
+        self._next = 0  # the window the planner integrates next
+        self._q = self._planner.q0.copy()  # the planner's state at that window's start
+
+    @property
+    def t(self) -> np.ndarray:
+        """All sample times [s] (for callers that need the whole run, e.g. the Python path)."""
+        return np.arange(self.n_samples) * self.dt
+
+    def _plan_window(self) -> None:
+        w, size = self._next, self.window
+        a = w * size
+        b = min(a + size, self.n_samples)
+        stop = min(b + 1, self.n_samples)  # one sample more: the next window's start state
+        t = np.arange(a, stop) * self.dt
+        try:
+            Q, QD, QDD, VB = self._planner.segment(self._q, a, t)
+        except SingularReference as exc:
+            if self._explain is None:
+                raise
+            raise SingularReference(self._explain(exc)) from None
+        rows = b - a
+        if stop > b:
+            self._q = Q[rows].copy()
+        self._windows[w] = self._planner.reference(
+            t[:rows], Q[:rows], QD[:rows].copy(), QDD[:rows].copy(), VB[:rows].copy()
+        )
+        self._next = w + 1
+        for old in [k for k in self._windows if k <= w - self.KEEP]:
+            del self._windows[old]
+
+    def _get(self, w: int) -> JointReference:
+        if w not in self._windows and w < self._next:  # before the kept windows: start over
+            self._windows.clear()
+            self._next, self._q = 0, self._planner.q0.copy()
+        while w not in self._windows:
+            self._plan_window()
+        return self._windows[w]
+
+    def rows(self, k0: int, count: int) -> JointReference:
+        """The reference of run samples ``k0 .. k0 + count`` (``0 <= k0``, ``k0 + count <=
+        n_samples``, ``count >= 1``)."""
+        k0, count = int(k0), int(count)
+        if not (0 <= k0 and count >= 1 and k0 + count <= self.n_samples):
+            raise ValueError(
+                f"rows {k0} .. {k0 + count} are outside the run's {self.n_samples} samples"
+            )
+        first, last = k0 // self.window, (k0 + count - 1) // self.window
+        parts = []
+        for w in range(first, last + 1):
+            ref = self._get(w)
+            lo = max(k0 - w * self.window, 0)
+            hi = min(k0 + count - w * self.window, ref.t.size)
+            parts.append((ref, lo, hi))
+        if len(parts) == 1:
+            ref, lo, hi = parts[0]
+            return _slice(ref, lo, hi)
+        return _concat([_slice(ref, lo, hi) for ref, lo, hi in parts])
+
+    def whole(self) -> JointReference:
+        """The reference of the whole run (memory grows with the duration)."""
+        return self.rows(0, self.n_samples)
+
+
+def _arrays(ref: JointReference) -> list[str]:
+    return [f.name for f in dataclasses.fields(ref) if isinstance(getattr(ref, f.name), np.ndarray)]
+
+
+def _slice(ref: JointReference, lo: int, hi: int) -> JointReference:
+    """Rows ``lo .. hi`` of ``ref`` (views)."""
+    rows: dict[str, Any] = {k: getattr(ref, k)[lo:hi] for k in _arrays(ref)}
+    return dataclasses.replace(ref, **rows)
+
+
+def _concat(parts: list[JointReference]) -> JointReference:
+    rows: dict[str, Any] = {k: np.concatenate([getattr(p, k) for p in parts])
+                            for k in _arrays(parts[0])}  # fmt: skip
+    return dataclasses.replace(parts[0], **rows)
 
 
 def target_motion(

@@ -175,14 +175,16 @@ register_rate(PlanModel, configuration_rates)
 
 
 @kernel
-def plan(pm, d, q0, t, out):
-    """Integrate the reference over the sample times ``t``; fill ``out = (Q (K, nq), QD,
-    QDD, VB, SMIN)``.
+def plan(pm, d, q0, k0, t, out):
+    """Integrate the reference over the sample times ``t`` from configuration ``q0`` at
+    ``t[0]``; fill ``out = (Q (K, nq), QD, QDD, VB, SMIN)``.
 
-    Every ``check_every`` samples the smallest singular value of J_g relative to its largest
-    is stored in SMIN (others are left at 1). ``QDD`` receives the joint accelerations as the
-    derivative of the rates along the planned flow, by a central difference over +-eps in
-    time and configuration (eps = 1e-6 s: truncation ~eps^2, round-off ~1e-16/eps).
+    ``k0`` is the run sample of ``t[0]`` (a run planned window by window passes each
+    window's first sample): every ``check_every`` run samples the smallest singular value of
+    J_g relative to its largest is stored in SMIN (others are left at 1). ``QDD`` receives
+    the joint accelerations as the derivative of the rates along the planned flow, by a
+    central difference over +-eps in time and configuration (eps = 1e-6 s: truncation
+    ~eps^2, round-off ~1e-16/eps).
     The run stops with NOT_FINITE when an end effector strays more than ``tol`` [m] from its
     grasp-consistent pose (the rates no longer follow the trajectory: a singularity).
     Returns (samples done, status).
@@ -224,7 +226,7 @@ def plan(pm, d, q0, t, out):
             return k, s
         for j in range(nb):
             QDD[k, j] = (qa[j] - qb[j]) / (2.0 * eps)
-        if k % check_every == 0:
+        if (k0 + k) % check_every == 0:
             sv = np.linalg.svd(Jg)[1]
             SMIN[k] = sv[-1] / sv[0]
         for i in range(nq):

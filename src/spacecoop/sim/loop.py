@@ -19,7 +19,7 @@ from .protocol import CompiledController, Controller, Measurement, config_of
 from .result import SimulationResult
 
 #: Status codes the controller side may return (:mod:`spacecoop.control.closed_loop`).
-BAD_KIND, SINGULAR_GJM = 9, 10
+BAD_KIND, SINGULAR_GJM, BAD_REFERENCE = 9, 10, 11
 _REASONS = {
     K.BAD_TORQUE: "the controller returned a non-finite torque",
     K.BLOWUP: "the state blew up (non-finite or beyond the plant's blow-up bound)",
@@ -28,6 +28,7 @@ _REASONS = {
     K.NOT_PD: "the mass matrix is not positive definite",
     BAD_KIND: "unknown compiled control law",
     SINGULAR_GJM: "the controller model's GJM or closed chain is singular at the measured state",
+    BAD_REFERENCE: "the reference could not be planned further",
 }
 
 
@@ -211,6 +212,8 @@ def simulate(
             msg += f"; grasp position error {loop_error:.3g} m > {plant.loop_tolerance:g} m"
         if status == K.SINGULAR:
             msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
+        if status == BAD_REFERENCE:
+            msg += f": {getattr(law, 'failure', '') or 'no reason given'}"
         part = dataclasses.replace(res.truncated(done_rows), status="diverged", message=msg,
                                    **fields)  # fmt: skip
         raise SimulationDiverged(msg, part)

@@ -17,20 +17,35 @@ import os
 import uuid
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import h5py
 import numpy as np
 
 from .result import _FIXED, _GROUPS, FORMAT, FORMAT_VERSION, STATUSES, SimulationResult
 
-__all__ = ["CHUNK_SAMPLES", "ResultWriter"]
+__all__ = ["CHUNK_SAMPLES", "ReferenceRows", "ResultWriter"]
 
 #: Samples per HDF5 chunk along time (and the default block size of a streamed run): 4096
 #: samples of a (K, 12) dataset are 384 kB uncompressed, within HDF5's recommended 10 kB -
 #: 1 MB and large enough for gzip.
 CHUNK_SAMPLES = 4096
 _GZIP = {"compression": "gzip", "compression_opts": 4}  # as SimulationResult.save
+
+
+@runtime_checkable
+class ReferenceRows(Protocol):
+    """Reference signals made block by block (e.g. from a reference planned window by
+    window), for :class:`ResultWriter`."""
+
+    @property
+    def shapes(self) -> Mapping[str, tuple[int, ...]]:
+        """Name -> shape of one sample."""
+        ...
+
+    def rows(self, k0: int, k: int) -> Mapping[str, np.ndarray]:
+        """Name -> the (k, ...) rows of samples ``k0 .. k0 + k``."""
+        ...
 
 
 class ResultWriter:
@@ -42,9 +57,11 @@ class ResultWriter:
         The result file to create (must not exist).
     n, m : int
         Joints and arms.
-    reference : mapping of str to ndarray, optional
+    reference : mapping of str to ndarray, or ReferenceRows, optional
         Reference signals of the whole run, shape (K, ...) (a broadcast view costs no
-        memory): each :meth:`append` writes their rows of the block's samples.
+        memory), or an object with ``shapes`` (name -> shape of one sample) and
+        ``rows(k0, k)`` (name -> the (k, ...) rows of samples ``k0 .. k0 + k``) that makes
+        them block by block: each :meth:`append` writes their rows of the block's samples.
     units : mapping of str to str, optional
         Units of the ``controller/<name>`` and ``reference/<name>`` datasets.
     block : int, default CHUNK_SAMPLES
@@ -62,7 +79,7 @@ class ResultWriter:
         n: int,
         m: int,
         *,
-        reference: Mapping[str, np.ndarray] | None = None,
+        reference: Mapping[str, np.ndarray] | ReferenceRows | None = None,
         units: Mapping[str, str] | None = None,
         block: int = CHUNK_SAMPLES,
     ) -> None:
@@ -70,10 +87,16 @@ class ResultWriter:
         if os.path.lexists(self.path):
             raise FileExistsError(f"{self.path} already exists")
         self.n, self.m = int(n), int(m)
-        self.reference = dict(reference or {})
+        if isinstance(reference, ReferenceRows):
+            self._reference_rows = reference.rows
+            shapes = {k: tuple(v) for k, v in reference.shapes.items()}
+        else:
+            arrays = dict(reference or {})
+            self._reference_rows = lambda k0, k: {key: a[k0 : k0 + k] for key, a in arrays.items()}
+            shapes = {k: tuple(np.shape(a)[1:]) for k, a in arrays.items()}
         self.shapes: dict[str, dict[str, tuple[int, ...]]] = {
             "controller": {},
-            "reference": {k: tuple(np.shape(a)[1:]) for k, a in self.reference.items()},
+            "reference": shapes,
         }
         self.units = dict(units or {})
         self.block = int(block)
@@ -128,8 +151,9 @@ class ResultWriter:
             _extend(f[dpath], getattr(block, name), k0, k)
         for key in self.shapes["controller"]:
             _extend(f["controller"][key], block.controller[key], k0, k)
-        for key, a in self.reference.items():
-            _extend(f["reference"][key], a[k0 : k0 + k], k0, k)
+        rows = self._reference_rows(k0, k)
+        for key in self.shapes["reference"]:
+            _extend(f["reference"][key], rows[key], k0, k)
         self.samples = k0 + k
 
     def finish(self, *, config: str, status: str, message: str, meta: Mapping[str, Any]) -> Path:

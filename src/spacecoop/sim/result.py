@@ -11,12 +11,13 @@ Arrays of more than 1000 elements are gzip-compressed (level 4).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import operator
 import os
 import tomllib
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import h5py
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "STATUSES", "UNITS", "SimulationResult"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "STATUSES", "UNITS", "SimulationResult", "read_chunks"]
 
 FORMAT = "spacecoop-result"
 FORMAT_VERSION = 1
@@ -297,33 +298,50 @@ class SimulationResult:
         return _atomic_write(Path(path), write, overwrite)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> SimulationResult:
-        """Read a file written by :meth:`save` (an exact round trip).
+    def load(
+        cls, path: str | os.PathLike[str], *, max_samples: int | None = None
+    ) -> SimulationResult:
+        """Read a file written by :meth:`save` or a :class:`~.recorder.ResultWriter` (an exact
+        round trip).
+
+        Parameters
+        ----------
+        path : path-like
+        max_samples : int, optional
+            Read at most about this many samples: every ``ceil(K / max_samples)``-th one
+            (first included), for figures of a long run in bounded memory. The result then
+            has ``meta["loaded_every"]`` set to that stride; without it (or when K fits)
+            every sample is read.
 
         Raises ValueError if the file's ``format`` attribute is not ``"spacecoop-result"``, its
         ``format_version`` is not 1 or a dataset is missing.
         """
         path = Path(path)
-        with h5py.File(path, "r") as f:
-            fmt = _attr(f.attrs.get("format", ""))
-            version = _attr(f.attrs.get("format_version", -1))
-            if fmt != FORMAT or version != FORMAT_VERSION:
-                raise ValueError(f"{path} is not a {FORMAT} file, version {FORMAT_VERSION} "
-                                 f"(format {fmt!r}, format_version {version!r})")  # fmt: skip
+        with _open_result(path) as f:
             fields: dict[str, Any] = {"units": {}}
+            K = int(f["t"].shape[0])
+            every = 1
+            if max_samples is not None:
+                bad = isinstance(max_samples, bool) or int(max_samples) != max_samples
+                if bad or max_samples < 1:
+                    raise ValueError(
+                        f"max_samples must be a whole number >= 1; got {max_samples!r}"
+                    )
+                every = max(1, -(-K // int(max_samples)))
+            pick: Any = () if every == 1 else slice(None, None, every)
             for name, dpath, *_ in _FIXED:
-                if not isinstance(f.get(dpath), h5py.Dataset):
-                    raise ValueError(f"{path} has no dataset {dpath!r}")
-                fields[name] = f[dpath][()]
+                fields[name] = f[dpath][pick]
             for group in _GROUPS:
                 fields[group] = {}
                 for key, ds in f.get(group, {}).items():
-                    fields[group][key] = ds[()]
+                    fields[group][key] = ds[pick]
                     if unit := _attr(ds.attrs.get("units", "")):
                         fields["units"][f"{group}/{key}"] = unit
             for name in ("config", "status", "message"):
                 fields[name] = _attr(f.attrs.get(name, ""))
             meta = {k[5:]: _attr(v) for k, v in f.attrs.items() if k.startswith("meta_")}
+            if every > 1:
+                meta["loaded_every"] = every
             return cls(**fields, meta=meta)
 
     def to_csv(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
@@ -349,6 +367,44 @@ class SimulationResult:
                     fh.write(",".join(map(repr, row)) + "\n")
 
         return _atomic_write(Path(path), write, overwrite)
+
+
+@contextlib.contextmanager
+def _open_result(path: Path) -> Iterator[Any]:
+    """A result file open for reading, its format and fixed datasets checked."""
+    with h5py.File(path, "r") as f:
+        fmt = _attr(f.attrs.get("format", ""))
+        version = _attr(f.attrs.get("format_version", -1))
+        if fmt != FORMAT or version != FORMAT_VERSION:
+            raise ValueError(f"{path} is not a {FORMAT} file, version {FORMAT_VERSION} "
+                             f"(format {fmt!r}, format_version {version!r})")  # fmt: skip
+        for _, dpath, *_ in _FIXED:
+            if not isinstance(f.get(dpath), h5py.Dataset):
+                raise ValueError(f"{path} has no dataset {dpath!r}")
+        yield f
+
+
+#: Samples per chunk of :func:`read_chunks` (65536 samples of a (K, 12) dataset are 6 MB).
+READ_CHUNK = 65536
+
+
+def read_chunks(
+    path: str | os.PathLike[str], datasets: Sequence[str], chunk: int = READ_CHUNK
+) -> Iterator[dict[str, NDArray[Any]]]:
+    """The datasets ``datasets`` (HDF5 paths, e.g. ``"target/position"``,
+    ``"reference/q"``) of a result file, ``chunk`` samples at a time, in time order: a long
+    run's metrics in bounded memory. Yields nothing for a file with no samples.
+
+    Raises ValueError as :meth:`SimulationResult.load`, or naming a missing dataset.
+    """
+    path = Path(path)
+    with _open_result(path) as f:
+        for dpath in datasets:
+            if not isinstance(f.get(dpath), h5py.Dataset):
+                raise ValueError(f"{path} has no dataset {dpath!r}")
+        K = int(f["t"].shape[0])
+        for k0 in range(0, K, int(chunk)):
+            yield {dpath: f[dpath][k0 : k0 + int(chunk)] for dpath in datasets}
 
 
 def _check_array(label: str, a: Any, *, float64: bool) -> NDArray[Any]:
