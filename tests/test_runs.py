@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import os
 import shlex
@@ -29,7 +30,8 @@ import pytest
 
 from spacecoop.cli import main
 from spacecoop.experiments import runner
-from spacecoop.experiments.cases import case_path, load_case
+from spacecoop.experiments.cases import case_path, load_case, modified_from_paper
+from spacecoop.experiments.report import write_report
 from spacecoop.experiments.reproduce import rebuild_report, select_cases
 from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
 from spacecoop.model.io import save_system
@@ -191,6 +193,34 @@ def test_an_edited_copy_is_not_labelled_as_the_paper_case(tmp_path: Path) -> Non
     assert 'name = "my-copy"' in text and "delay_steps = 2" in text
 
 
+def test_a_registered_case_with_another_duration_is_kept_out_of_the_comparison(
+    tmp_path: Path,
+) -> None:
+    # `spacecoop run A-afismc-none --duration 0.03`: the registered settings, so the paper's
+    # name and code, but not the paper's 10-s run: marked, and no ratio to the paper's value
+    case = load_case("A-afismc-none")
+    assert modified_from_paper(case.dumps()) == ""
+    assert modified_from_paper(case.dumps(0.03)) == "duration 0.03 s"
+    assert modified_from_paper(pd_case(tmp_path).read_text(encoding="utf-8")) == ""
+    out = tmp_path / "out"
+    runner.run_case(case, out, duration=0.03)
+    table4 = rebuild_report(out).read_text(encoding="utf-8").split("### Table 4:")[1]
+    table4 = table4.split("### Table 5:")[0]
+    ours = [ln for ln in table4.splitlines() if "A-afismc-none" in ln]
+    assert ours and all("`A-afismc-none` (modified: duration 0.03 s)" in ln for ln in ours)
+    assert not any("ours/paper" in ln for ln in ours)
+    assert "Runs marked *modified* were not run as the paper ran them (duration 0.03 s" in (
+        out / "report.md"
+    ).read_text(encoding="utf-8")
+    # the same run of the paper's duration keeps its ratios (report from its record alone)
+    record = runner.read_outcome(out / "A-afismc-none")
+    assert record is not None
+    paper_like = dataclasses.replace(record, config=case.dumps()).record(out)
+    assert paper_like.modified == ""
+    text = write_report(tmp_path / "r", [paper_like]).read_text(encoding="utf-8")
+    assert any("A-afismc-none" in ln and "ours/paper" in ln for ln in text.splitlines())
+
+
 # ------------------------------------------------------------------------- errors up front
 
 
@@ -281,9 +311,13 @@ CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
 
 
 @pytest.mark.slow
-def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Path) -> None:
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(
+    tmp_path: Path, executor: str
+) -> None:
     out = tmp_path / "cut"
     args = ["reproduce", "--out", str(out), "--cases", CASES, "--duration", "0.5", "--jobs", "1"]
+    args += ["--executor", executor]
 
     # a shell starts background jobs with SIGINT ignored, which Python would keep: restore it
     def default_sigint() -> None:
@@ -308,7 +342,7 @@ def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Pa
     assert 1 <= len(complete) < 4
     assert all(not p.name.startswith(".") for p in out.iterdir())  # no partial run left
     assert main(command[1:]) == 0
-    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:]]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:-2]]) == 0
     cut = (out / "metrics.csv").read_text()
     assert cut == (tmp_path / "whole" / "metrics.csv").read_text()
     assert len(cut.splitlines()) == 1 + 4 * 2

@@ -64,7 +64,15 @@ from ._case_schema import DISTURBANCES as DISTURBANCES
 from ._case_schema import PLAN_ON as PLAN_ON
 from ._trajectory_schema import trajectory_of
 
-__all__ = ["Case", "case_code", "case_names", "case_path", "load_case", "planned_reference"]
+__all__ = [
+    "Case",
+    "case_code",
+    "case_names",
+    "case_path",
+    "load_case",
+    "modified_from_paper",
+    "planned_reference",
+]
 
 
 def _case_dir(group: str = "paper") -> Path:
@@ -429,6 +437,26 @@ class Case:
             "x0": x0, "config": {"case": config},
         }  # fmt: skip
         return plant, controller, ref, x0, kwargs
+
+
+def modified_from_paper(case_text: str) -> str:
+    """How a run of a registered paper case differs from the paper's run of it, from the
+    case file as run (``case.toml``): ``"duration 3 s"`` for another duration than the
+    registered case's (the only setting a run may change and keep the registered name, see
+    :attr:`Case.run_name`); ``""`` if none, or if the run is not of a registered paper case
+    (an edited copy is renamed, so its name is not registered)."""
+    try:
+        data = tomllib.loads(case_text)
+    except tomllib.TOMLDecodeError:
+        return ""
+    name = data.get("name")
+    if not isinstance(name, str) or name not in case_names():
+        return ""
+    ran = data.get("run", {}).get("duration_s") if isinstance(data.get("run"), dict) else None
+    paper = load_case(name).run["duration_s"]
+    if isinstance(ran, numbers.Real) and float(ran) != float(paper):
+        return f"duration {float(ran):g} s"
+    return ""
 
 
 #: The paper's case codes; only these get the "N" suffix (a user's case keeps its own code).

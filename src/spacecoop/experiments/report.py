@@ -74,6 +74,10 @@ class RunRecord:
         Boundary-layer width Φ of the sat law [rad/s], if it applies.
     case_file : str or Path or None
         The run's ``case.toml``, relative to the report folder; the report links it.
+    modified : str
+        How the run differs from the paper's run of its case, e.g. "duration 3 s"
+        (:func:`~spacecoop.experiments.cases.modified_from_paper`); empty if it does not.
+        A modified run is marked and never compared with the paper's values.
     """
 
     name: str
@@ -88,6 +92,7 @@ class RunRecord:
     config: str = ""
     phi: float | None = None
     case_file: str | Path | None = None
+    modified: str = ""
 
     def values(self, stat: str) -> NDArray[np.float64] | None:
         """Our (x, y, z, rx, ry, rz) for ``stat`` ("mean" signed, or "rms"), or None."""
@@ -100,6 +105,7 @@ class RunRecord:
     def label(self) -> str:
         """Run name, Φ if set, and the failure mark."""
         text = f"`{self.name}`" + ("" if self.phi is None else f" (Φ = {_num(self.phi)})")
+        text += f" (modified: {self.modified})" if self.modified else ""
         mark = MARKS.get(self.status, f"**{self.status.upper()}**")
         return f"{text} {mark}".strip()
 
@@ -161,7 +167,7 @@ def _comparison(case: str, paper_case: str, stat: str, runs: Sequence[RunRecord]
             if stat == "mean":
                 signs = ["-" if v < 0 else "+" for v in ours]
                 lines.append(lead + f"{run.label} | sign of our mean | " + _cells(signs))
-            if paper is not None:
+            if paper is not None and not run.modified:  # a modified run is not comparable
                 ratios = [_ratio(a, b) for a, b in zip(mag, paper, strict=True)]
                 lines.append(lead + f"{run.label} | ours/paper | " + _cells(ratios))
         values = map(_num, paper) if paper is not None else ["n/a"] * 6
@@ -176,6 +182,14 @@ def _paper_tables(runs: Sequence[RunRecord]) -> list[str]:
         "paper text lost the minus signs, so the paper's values are magnitudes), the paper's "
         "value and the ratio ours/paper (> 1: our error is larger)."
     )
+    modified = sorted({r.modified for r in runs if r.modified})
+    if modified:
+        out[-1] += (
+            " Runs marked *modified* were not run as the paper ran them ("
+            + "; ".join(modified)
+            + ", where the paper's runs last 10 s): their values are shown for reference, "
+            "with no ratio to the paper's, which they cannot be compared with."
+        )
     for table, (case, stat) in TABLES.items():
         out += ["", f"### Table {table}: case {case} ({_CASE_TEXT[case]}), {_STAT_TEXT[stat]}", ""]
         out += _comparison(case, case, stat, runs)

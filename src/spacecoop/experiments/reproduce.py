@@ -124,15 +124,17 @@ class Stopped(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an err
 _WORKER: dict[str, Any] = {}  # the progress queue and stop event of this worker process
 
 
-def execute_job(job: Job, queue: Any = None) -> RunOutcome | None:
+def execute_job(job: Job, queue: Any = None, stop: Any = None) -> RunOutcome | None:
     """Run one job (in a worker); progress goes to ``queue`` as ``(key, fraction)``.
 
-    Returns None if the reproduction was interrupted meanwhile (the run then leaves no
-    folder behind).
+    Returns None if the reproduction was interrupted (``stop``, an event with ``is_set``,
+    is set) before or while it ran (the run then leaves no folder behind).
     """
     t0 = time.perf_counter()
     queue = queue if queue is not None else _WORKER.get("queue")
-    stop = _WORKER.get("stop")
+    stop = stop if stop is not None else _WORKER.get("stop")
+    if stop is not None and stop.is_set():
+        return None
 
     def progress(fraction: float) -> None:
         if stop is not None and stop.is_set():
@@ -197,10 +199,12 @@ def _watch(
     drain: Callable[[], Iterable[Any]],
     display: _Display,
     stop: Callable[[], None],
+    cancel: bool = True,
 ) -> tuple[dict[str, RunOutcome], bool]:
     """Poll the futures and the progress queue until every job has an outcome or, after
-    Ctrl-C (``stop`` is then called once), every running job has stopped. Returns the
-    outcomes and whether the reproduction was interrupted."""
+    Ctrl-C (``stop`` is then called once and, with ``cancel``, the futures not done are
+    cancelled), every running job has stopped. Returns the outcomes and whether the
+    reproduction was interrupted."""
     out: dict[str, RunOutcome] = {}
     finished: set[str] = set()
     interrupted = False
@@ -229,8 +233,9 @@ def _watch(
             if interrupted:  # a second Ctrl-C: stop waiting for the running runs
                 break
             interrupted = True
-            for fut in futures:
-                fut.cancel()
+            for fut in futures if cancel else ():
+                if not fut.done():  # a finished run keeps its outcome
+                    fut.cancel()
             stop()
     return out, interrupted
 
@@ -264,7 +269,7 @@ def _run_dask(
     jobs: Sequence[Job], workers: int, scheduler: str | None, display: _Display
 ) -> tuple[dict[str, RunOutcome], bool]:
     try:
-        from distributed import Client, LocalCluster, Queue
+        from distributed import Client, Event, LocalCluster, Queue
     except ImportError as exc:
         raise ValueError(
             "executor 'dask' needs dask.distributed (pip install 'spacecoop[dask]')"
@@ -273,24 +278,41 @@ def _run_dask(
     if scheduler:
         client = Client(scheduler)
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
+        # The workers are this process's children, in its process group: a Ctrl-C in the
+        # terminal reaches them too, and each would die with a KeyboardInterrupt traceback.
+        # Spawned with SIGINT ignored they keep it ignored (Python leaves an ignored SIGINT
+        # alone), and closing the cluster stops them. No dashboard; the scheduler's HTTP
+        # routes on a free port (8787 may be taken by another cluster).
+        sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+            )  # fmt: skip
+        finally:
+            signal.signal(signal.SIGINT, sigint)
         client = Client(cluster)
+    futures: dict[Any, Job] = {}
     try:
         q = Queue(f"spacecoop-progress-{uuid.uuid4().hex}", client=client)
+        stop = Event(f"spacecoop-stop-{uuid.uuid4().hex}", client=client)
 
         def drain() -> list[Any]:
             return list(q.get(batch=True)) if q.qsize() else []
 
-        futures = {client.submit(execute_job, job, q, key=f"{job.key}-{uuid.uuid4().hex}",
+        futures = {client.submit(execute_job, job, q, stop, key=f"{job.key}-{uuid.uuid4().hex}",
                                  pure=False): job for job in jobs}  # fmt: skip
-        # Ctrl-C: cancelled tasks are dropped; closing a LocalCluster stops its workers (their
-        # unfinished run folders stay partial siblings, removed by the next --resume)
-        return _watch(futures, drain, display, lambda: None)
+        # Ctrl-C sets the stop event, as for the local pool: a running run stops at its next
+        # progress call and leaves no folder, a queued one returns at once. Nothing is
+        # cancelled on a worker (its event loop would log the cancelled task). A second
+        # Ctrl-C stops waiting; closing a LocalCluster then stops its workers (their
+        # unfinished run folders stay partial siblings, removed by the next --resume).
+        return _watch(futures, drain, display, stop.set, cancel=False)
     finally:
+        client.cancel(list(futures))  # release the finished tasks' results before closing
+        if cluster is not None:  # scheduler and workers first: the client then has nothing
+            cluster.close()  # left to hear about (no "closed comm" reports)
         client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _rms_section(outcomes: Sequence[RunOutcome], duration: float | None) -> str:
@@ -628,8 +650,10 @@ def reproduce(
         done.update(ran)
     total = time.perf_counter() - t0
     if interrupted:
-        finished = [j.key for j in job_list if j.key in done]
-        missing = [j.key for j in job_list if j.key not in done]
+        # a run may have completed its folder after the stop, unseen by the executor
+        complete = {j.key for j in job_list if j.key in done or _done(j) is not None}
+        finished = [j.key for j in job_list if j.key in complete]
+        missing = [j.key for j in job_list if j.key not in complete]
         raise Interrupted(finished, missing, _resume_command(out, cases or names, duration, jobs))
     ordered = [done[j.key] for j in job_list]
     _summary(ordered, total, console)

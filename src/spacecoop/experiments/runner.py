@@ -44,7 +44,7 @@ from ..sim.plant import Plant
 from ..sim.recorder import ResultWriter
 from ..sim.result import SimulationResult
 from . import figures, metrics
-from .cases import Case
+from .cases import Case, modified_from_paper
 from .report import RunRecord
 from .runfolder import Transaction, config_sha256, move_aside, read_record
 
@@ -121,7 +121,7 @@ class RunOutcome:
             name=self.name, case=self.case, method=self.method, friction=self.friction,
             status=self.status, message=self.message, rows=list(self.rows),
             wall_time_s=self.wall_time_s, figures=figs, config=self.config, phi=self.phi,
-            case_file=linked,
+            case_file=linked, modified=modified_from_paper(self.config),
         )  # fmt: skip
 
 
