@@ -21,7 +21,13 @@ from _helpers import quat_to_rot
 
 from spacecoop.dynamics import compile_system, end_effector_poses, gjm, momentum
 from spacecoop.model.presets import load_preset
-from spacecoop.planning import PaperHelix, SingularReference, initial_state, plan_joint_reference
+from spacecoop.planning import (
+    PaperHelix,
+    ReferencePlan,
+    SingularReference,
+    initial_state,
+    plan_joint_reference,
+)
 from spacecoop.planning.joint_reference import SINGULAR_RATIO
 from spacecoop.sim import Plant
 
@@ -250,3 +256,42 @@ def test_wider_helix_stops_earlier(system):
 def test_two_samples_plan(system):
     r = plan_joint_reference(system, np.array([0.0, DT]))
     assert r.qdd.shape == (2, 12)
+
+
+# ------------------------------------------------------------------ planned window by window
+
+_ROWS = ("t", "q", "qd", "qdd", "base", "base_twist", "target_position", "target_quaternion",
+         "target_velocity", "target_acceleration")  # fmt: skip
+
+
+@pytest.mark.parametrize("window", [7, 1000])
+def test_reference_plan_windows_equal_the_whole_run_bit_for_bit(system, ref, window):
+    """A run planned window by window (the ODE state carried across) gives exactly the rows
+    of the whole-run planning, whatever the window (7 does not divide the singular-value
+    check period of 10) and in any order of requests; a request before the kept windows
+    plans again from t = 0."""
+    plan = ReferencePlan(system, 2500, DT, window=window)
+    requests = [(0, 1), (0, 300), (300, 1700), (2000, 500), (2499, 1), (5, 20), (1999, 2)]
+    for k0, count in requests:
+        rows = plan.rows(k0, count)
+        for name in _ROWS:
+            np.testing.assert_array_equal(
+                getattr(rows, name), getattr(ref, name)[k0 : k0 + count], err_msg=name
+            )
+    assert len(plan._windows) <= ReferencePlan.KEEP  # bounded, whatever was asked
+    with pytest.raises(ValueError, match="outside the run's 2500 samples"):
+        plan.rows(2400, 101)
+
+
+def test_reference_plan_raises_where_the_whole_run_does(system):
+    """A singularity inside a later window is raised when that window is planned, with the
+    whole-run planner's message (time and joint angles)."""
+    t = np.arange(1201) * DT
+    with pytest.raises(SingularReference) as whole:
+        plan_joint_reference(system, t, PaperHelix(amplitude=0.3))
+    plan = ReferencePlan(system, t.size, DT, PaperHelix(amplitude=0.3), window=100,
+                         explain=lambda exc: f"case.toml: {exc}")  # fmt: skip
+    plan.rows(0, 100)  # the first window plans
+    with pytest.raises(SingularReference) as windowed:
+        plan.rows(0, t.size)
+    assert str(windowed.value) == f"case.toml: {whole.value}"

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import errno
 import os
@@ -31,6 +32,7 @@ import pytest
 from spacecoop.cli import main
 from spacecoop.experiments import runner
 from spacecoop.experiments.cases import case_path, load_case, modified_from_paper
+from spacecoop.experiments.metrics import metrics_rows
 from spacecoop.experiments.report import write_report
 from spacecoop.experiments.reproduce import rebuild_report, select_cases
 from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
@@ -417,3 +419,69 @@ def test_streamed_run_memory_does_not_grow_with_the_samples(tmp_path: Path) -> N
     assert growth["memory"] > 4 * allowed, growth  # the unstreamed loop keeps every sample
     back = SimulationResult.load(tmp_path / "stream-b.h5")
     assert back.n_samples == 40_000 and np.all(np.isfinite(back.q))
+
+
+LONG_PD = Path(__file__).parent / "data" / "long_pd.toml"
+RSS = """
+import resource, sys
+from spacecoop.cli import main
+code = main(["run", sys.argv[1], "--out", sys.argv[2], "--duration", sys.argv[3]])
+print("peak_kB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, code)
+"""
+
+
+def _peak_rss_kB(case: Path, out: Path, duration: float) -> int:
+    done = subprocess.run([sys.executable, "-c", RSS, str(case), str(out), str(duration)],
+                          capture_output=True, text=True, timeout=1200, check=True)  # fmt: skip
+    _, peak, code = done.stdout.split()[-3:]
+    assert code == "0", done.stderr
+    return int(peak)
+
+
+@pytest.mark.slow
+def test_a_long_run_folder_is_written_in_flat_memory(tmp_path: Path) -> None:
+    # Peak RSS of `spacecoop run` (planning, simulation, result.h5, metrics, figures) at 20 s
+    # and 200 s (2e4 and 2e5 samples) of a PD + PI run on the base-relative circle. On main
+    # before the reference was planned window by window it grew by ~3 kB per sample (60 s:
+    # 477 MB, 600 s: 2085 MB); now the longer run may only add the time vector (1.6 MB)
+    # and noise. A first short run fills the numba cache (compiling takes memory of its own).
+    _peak_rss_kB(LONG_PD, tmp_path / "warm", 0.05)
+    short = _peak_rss_kB(LONG_PD, tmp_path / "short", 20.0)
+    long = _peak_rss_kB(LONG_PD, tmp_path / "long", 200.0)
+    print(f"\npeak RSS: 20 s {short / 1e3:.0f} MB, 200 s {long / 1e3:.0f} MB")
+    assert long < 1.3 * short + 50_000, (short, long)
+    record = read_record(tmp_path / "long" / "long-pd")
+    assert record is not None and record["status"] == "ok" and record["samples"] == 200_000
+    rows = {
+        r["stat"]: r for r in csv.DictReader((tmp_path / "long" / "long-pd" / "metrics.csv").open())
+    }
+    whole = SimulationResult.load(tmp_path / "long" / "long-pd" / "result.h5")
+    assert whole.n_samples == 200_000 and np.all(np.isfinite(whole.reference["q"]))
+    # the chunked metrics equal the in-memory ones to round-off
+    want = metrics_rows(whole, case="x", method="y", friction="z")
+    for row in want:
+        for axis in ("x", "y", "z", "rx", "ry", "rz"):
+            assert float(rows[row["stat"]][axis]) == pytest.approx(row[axis], rel=1e-12, abs=0)
+
+
+@pytest.mark.slow
+def test_a_reference_singular_mid_run_stops_the_run_and_keeps_its_samples(tmp_path: Path) -> None:
+    # The paper's helix leaves the workspace at t = 44.011 s (docs/long_horizon.md). Planned
+    # window by window, that is found while the run is at t = 40.96 s, the start of the
+    # window: the run stops there as diverged, with the planner's message and the file.
+    path = tmp_path / "helix-pd.toml"
+    text = PD_CASE.format(name="helix-pd", system="paper", duration=45.0)
+    text = text.replace('kind = "pd"', 'kind = "pd_track"').replace(
+        "gains = { Kp = 50.0, Kd = 10.0 }", ""
+    )
+    path.write_text(text + '[reference]\nplan_on = "plant"\n', encoding="utf-8")
+    case = load_case(path)
+    outcome = runner.run_case(case, tmp_path / "out")
+    assert outcome.status == "diverged", outcome.message
+    assert outcome.message.startswith("the reference could not be planned further at t = ")
+    assert f"{path}:" in outcome.message and "singular at t = 44.011 s" in outcome.message
+    record = read_record(tmp_path / "out" / "helix-pd")
+    assert record is not None and record["status"] == "diverged"
+    assert 40_000 < record["samples"] < 44_011
+    back = SimulationResult.load(tmp_path / "out" / "helix-pd" / "result.h5")
+    assert back.n_samples == record["samples"] and np.all(np.isfinite(back.q))
