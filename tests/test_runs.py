@@ -404,17 +404,16 @@ def _peak(case: Path, duration: float, mode: str, out: Path) -> int:
 @pytest.mark.slow
 def test_streamed_run_memory_does_not_grow_with_the_samples(tmp_path: Path) -> None:
     # Peak Python-heap memory (tracemalloc sees every numpy buffer) of simulate() at 5 s and
-    # 40 s (5000 and 40000 samples). Streamed, the sample buffers are one block; what still
-    # grows is the controller's reference table (2n doubles per sample for the joint PD) and
-    # the time vector, which the compiled kernel indexes by the global sample.
+    # 40 s (5000 and 40000 samples). Streamed, the sample buffers are one block and the joint
+    # PD's reference rows are made per segment; what still grows is the time vector handed
+    # to the controller (one double per sample).
     case = pd_case(tmp_path, duration=40.0)
-    n = 12
     growth = {}
     for mode in ("stream", "memory"):
         a = _peak(case, 5.0, mode, tmp_path / f"{mode}-a.h5")
         b = _peak(case, 40.0, mode, tmp_path / f"{mode}-b.h5")
         growth[mode] = (b - a) / 35_000  # bytes per added sample
-    allowed = 8 * (2 * n + 1) * 1.5  # reference table + t, generous
+    allowed = 8 * 1 * 3  # t, generous
     assert growth["stream"] < allowed, growth
     assert growth["memory"] > 4 * allowed, growth  # the unstreamed loop keeps every sample
     back = SimulationResult.load(tmp_path / "stream-b.h5")

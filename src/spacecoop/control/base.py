@@ -10,6 +10,7 @@ step); both paths give the same result. The protocol itself lives in
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,6 +47,9 @@ class CompiledLaw:
     failure : str
         Why ``rows`` could not give a segment's reference (set when :meth:`run` returns
         :data:`.closed_loop.BAD_REFERENCE`).
+    reference_seconds : float
+        Wall time spent making the segments' reference rows (planning them, for a
+        reference planned window by window) [s]; the simulator reports it apart.
     """
 
     bundle: Any
@@ -54,6 +58,7 @@ class CompiledLaw:
     log: dict[str, tuple[int, tuple[int, ...], str]] = field(default_factory=dict)
     rows: Callable[[int, int], Any] | None = None
     failure: str = ""
+    reference_seconds: float = 0.0
 
     @property
     def log_size(self) -> int:
@@ -72,11 +77,14 @@ class CompiledLaw:
         from ..planning import SingularReference
         from .closed_loop import BAD_REFERENCE, run
 
+        t0 = time.perf_counter()
         try:
             ref = self.segment(k0, out.t.shape[0])
         except SingularReference as exc:
             self.failure = str(exc)
             return 0, BAD_REFERENCE
+        finally:
+            self.reference_seconds += time.perf_counter() - t0
         k, status = run(self.bundle, pm, pd, x, k0, ref, out)
         return int(k), int(status)
 

@@ -225,10 +225,11 @@ def warm_up(plant: Plant, dt: float) -> float:
 #: Doubles per sample (per joint, per arm, fixed) of a run's ``result.h5``: the fixed
 #: datasets, controller logs of up to 10 values per joint and the reference signals.
 _FILE_DOUBLES = (3 + 10 + 2, 12 + 6, 1 + 13 + 13 + 6 + 1 + 7)
-#: ... and of its memory: the samples are streamed (one block), but the planned reference
-#: (q, qd, qdd, base, targets), the controller's reference table (4n), the time vector and,
-#: after the run, the result loaded back for metrics and figures grow with the duration.
-_MEMORY_DOUBLES = (3 + 4 + _FILE_DOUBLES[0], _FILE_DOUBLES[1], 24 + 1 + _FILE_DOUBLES[2])
+#: ... and of its memory: the samples stream to the file (one block in memory), the
+#: reference is planned window by window, metrics are read back in chunks and figures from
+#: at most ``figures.FIGURE_SAMPLES`` samples; only the run's time vector (one double per
+#: sample, handed to the controller) grows with the duration.
+_MEMORY_DOUBLES = (0, 0, 1)
 
 
 def _per_sample(doubles: tuple[int, int, int], n: int, m: int) -> int:

@@ -175,7 +175,9 @@ def simulate(
                 break
             if progress and k0 % max(1, n_steps // 50) == 0:
                 progress(done / n_steps)
-    wall = time.perf_counter() - t_wall - writing[0]
+    # the sink's writing and the reference planned during the run are reported apart
+    planning = float(getattr(law, "reference_seconds", 0.0))
+    wall = time.perf_counter() - t_wall - writing[0] - planning
     if sink is not None and done > off:  # the Python path: streamed once, at the end
         writing[0] += _flush(sink, res, out, log, model, done - off)
         off = done
@@ -200,6 +202,7 @@ def simulate(
             "wall_time_s": wall,
             "samples": done,
             **({"write_time_s": writing[0]} if sink is not None else {}),
+            **({"reference_time_s": planning} if planning else {}),
         },
         "units": {f"controller/{k}": u for k, (_, _, u) in log.items()},
     }
