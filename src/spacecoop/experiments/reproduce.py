@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+import logging
 import math
 import multiprocessing
 import os
@@ -265,6 +266,28 @@ def _run_local(
             raise
 
 
+#: Loggers of the client's event loop, quiet while a Ctrl-C stops a dask reproduction.
+_DASK_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+def _stop_dask(stop: Any) -> Callable[[], None]:
+    """Set ``stop`` and quiet the client's event-loop loggers until the returned function
+    restores them: a Ctrl-C that lands inside a call the loop is still serving leaves that
+    call's callback to fail later, and its traceback would be logged; the user asked to
+    stop, and what was stopped is reported by :class:`Interrupted`."""
+    loggers = [logging.getLogger(name) for name in _DASK_LOGGERS]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    stop.set()
+
+    def restore() -> None:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+    return restore
+
+
 def _run_dask(
     jobs: Sequence[Job], workers: int, scheduler: str | None, display: _Display
 ) -> tuple[dict[str, RunOutcome], bool]:
@@ -293,6 +316,7 @@ def _run_dask(
             signal.signal(signal.SIGINT, sigint)
         client = Client(cluster)
     futures: dict[Any, Job] = {}
+    stopping: list[Callable[[], None]] = []
     try:
         q = Queue(f"spacecoop-progress-{uuid.uuid4().hex}", client=client)
         stop = Event(f"spacecoop-stop-{uuid.uuid4().hex}", client=client)
@@ -307,12 +331,15 @@ def _run_dask(
         # cancelled on a worker (its event loop would log the cancelled task). A second
         # Ctrl-C stops waiting; closing a LocalCluster then stops its workers (their
         # unfinished run folders stay partial siblings, removed by the next --resume).
-        return _watch(futures, drain, display, stop.set, cancel=False)
+        return _watch(futures, drain, display, lambda: stopping.append(_stop_dask(stop)),
+                      cancel=False)  # fmt: skip
     finally:
         client.cancel(list(futures))  # release the finished tasks' results before closing
         if cluster is not None:  # scheduler and workers first: the client then has nothing
             cluster.close()  # left to hear about (no "closed comm" reports)
         client.close()
+        for restore in stopping:
+            restore()
 
 
 def _rms_section(outcomes: Sequence[RunOutcome], duration: float | None) -> str:
