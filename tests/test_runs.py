@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import csv
+import dataclasses
 import errno
 import os
 import shlex
@@ -29,7 +31,9 @@ import pytest
 
 from spacecoop.cli import main
 from spacecoop.experiments import runner
-from spacecoop.experiments.cases import case_path, load_case
+from spacecoop.experiments.cases import case_path, load_case, modified_from_paper
+from spacecoop.experiments.metrics import metrics_rows
+from spacecoop.experiments.report import write_report
 from spacecoop.experiments.reproduce import rebuild_report, select_cases
 from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
 from spacecoop.model.io import save_system
@@ -191,6 +195,34 @@ def test_an_edited_copy_is_not_labelled_as_the_paper_case(tmp_path: Path) -> Non
     assert 'name = "my-copy"' in text and "delay_steps = 2" in text
 
 
+def test_a_registered_case_with_another_duration_is_kept_out_of_the_comparison(
+    tmp_path: Path,
+) -> None:
+    # `spacecoop run A-afismc-none --duration 0.03`: the registered settings, so the paper's
+    # name and code, but not the paper's 10-s run: marked, and no ratio to the paper's value
+    case = load_case("A-afismc-none")
+    assert modified_from_paper(case.dumps()) == ""
+    assert modified_from_paper(case.dumps(0.03)) == "duration 0.03 s"
+    assert modified_from_paper(pd_case(tmp_path).read_text(encoding="utf-8")) == ""
+    out = tmp_path / "out"
+    runner.run_case(case, out, duration=0.03)
+    table4 = rebuild_report(out).read_text(encoding="utf-8").split("### Table 4:")[1]
+    table4 = table4.split("### Table 5:")[0]
+    ours = [ln for ln in table4.splitlines() if "A-afismc-none" in ln]
+    assert ours and all("`A-afismc-none` (modified: duration 0.03 s)" in ln for ln in ours)
+    assert not any("ours/paper" in ln for ln in ours)
+    assert "Runs marked *modified* were not run as the paper ran them (duration 0.03 s" in (
+        out / "report.md"
+    ).read_text(encoding="utf-8")
+    # the same run of the paper's duration keeps its ratios (report from its record alone)
+    record = runner.read_outcome(out / "A-afismc-none")
+    assert record is not None
+    paper_like = dataclasses.replace(record, config=case.dumps()).record(out)
+    assert paper_like.modified == ""
+    text = write_report(tmp_path / "r", [paper_like]).read_text(encoding="utf-8")
+    assert any("A-afismc-none" in ln and "ours/paper" in ln for ln in text.splitlines())
+
+
 # ------------------------------------------------------------------------- errors up front
 
 
@@ -281,9 +313,13 @@ CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
 
 
 @pytest.mark.slow
-def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Path) -> None:
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(
+    tmp_path: Path, executor: str
+) -> None:
     out = tmp_path / "cut"
     args = ["reproduce", "--out", str(out), "--cases", CASES, "--duration", "0.5", "--jobs", "1"]
+    args += ["--executor", executor]
 
     # a shell starts background jobs with SIGINT ignored, which Python would keep: restore it
     def default_sigint() -> None:
@@ -308,7 +344,7 @@ def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(tmp_path: Pa
     assert 1 <= len(complete) < 4
     assert all(not p.name.startswith(".") for p in out.iterdir())  # no partial run left
     assert main(command[1:]) == 0
-    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:]]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:-2]]) == 0
     cut = (out / "metrics.csv").read_text()
     assert cut == (tmp_path / "whole" / "metrics.csv").read_text()
     assert len(cut.splitlines()) == 1 + 4 * 2
@@ -368,18 +404,83 @@ def _peak(case: Path, duration: float, mode: str, out: Path) -> int:
 @pytest.mark.slow
 def test_streamed_run_memory_does_not_grow_with_the_samples(tmp_path: Path) -> None:
     # Peak Python-heap memory (tracemalloc sees every numpy buffer) of simulate() at 5 s and
-    # 40 s (5000 and 40000 samples). Streamed, the sample buffers are one block; what still
-    # grows is the controller's reference table (2n doubles per sample for the joint PD) and
-    # the time vector, which the compiled kernel indexes by the global sample.
+    # 40 s (5000 and 40000 samples). Streamed, the sample buffers are one block and the joint
+    # PD's reference rows are made per segment; what still grows is the time vector handed
+    # to the controller (one double per sample).
     case = pd_case(tmp_path, duration=40.0)
-    n = 12
     growth = {}
     for mode in ("stream", "memory"):
         a = _peak(case, 5.0, mode, tmp_path / f"{mode}-a.h5")
         b = _peak(case, 40.0, mode, tmp_path / f"{mode}-b.h5")
         growth[mode] = (b - a) / 35_000  # bytes per added sample
-    allowed = 8 * (2 * n + 1) * 1.5  # reference table + t, generous
+    allowed = 8 * 1 * 3  # t, generous
     assert growth["stream"] < allowed, growth
     assert growth["memory"] > 4 * allowed, growth  # the unstreamed loop keeps every sample
     back = SimulationResult.load(tmp_path / "stream-b.h5")
     assert back.n_samples == 40_000 and np.all(np.isfinite(back.q))
+
+
+LONG_PD = Path(__file__).parent / "data" / "long_pd.toml"
+RSS = """
+import resource, sys
+from spacecoop.cli import main
+code = main(["run", sys.argv[1], "--out", sys.argv[2], "--duration", sys.argv[3]])
+print("peak_kB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, code)
+"""
+
+
+def _peak_rss_kB(case: Path, out: Path, duration: float) -> int:
+    done = subprocess.run([sys.executable, "-c", RSS, str(case), str(out), str(duration)],
+                          capture_output=True, text=True, timeout=1200, check=True)  # fmt: skip
+    _, peak, code = done.stdout.split()[-3:]
+    assert code == "0", done.stderr
+    return int(peak)
+
+
+@pytest.mark.slow
+def test_a_long_run_folder_is_written_in_flat_memory(tmp_path: Path) -> None:
+    # Peak RSS of `spacecoop run` (planning, simulation, result.h5, metrics, figures) at 20 s
+    # and 200 s (2e4 and 2e5 samples) of a PD + PI run on the base-relative circle. On main
+    # before the reference was planned window by window it grew by ~3 kB per sample (60 s:
+    # 477 MB, 600 s: 2085 MB); now the longer run may only add the time vector (1.6 MB)
+    # and noise. A first short run fills the numba cache (compiling takes memory of its own).
+    _peak_rss_kB(LONG_PD, tmp_path / "warm", 0.05)
+    short = _peak_rss_kB(LONG_PD, tmp_path / "short", 20.0)
+    long = _peak_rss_kB(LONG_PD, tmp_path / "long", 200.0)
+    print(f"\npeak RSS: 20 s {short / 1e3:.0f} MB, 200 s {long / 1e3:.0f} MB")
+    assert long < 1.3 * short + 50_000, (short, long)
+    record = read_record(tmp_path / "long" / "long-pd")
+    assert record is not None and record["status"] == "ok" and record["samples"] == 200_000
+    rows = {
+        r["stat"]: r for r in csv.DictReader((tmp_path / "long" / "long-pd" / "metrics.csv").open())
+    }
+    whole = SimulationResult.load(tmp_path / "long" / "long-pd" / "result.h5")
+    assert whole.n_samples == 200_000 and np.all(np.isfinite(whole.reference["q"]))
+    # the chunked metrics equal the in-memory ones to round-off
+    want = metrics_rows(whole, case="x", method="y", friction="z")
+    for row in want:
+        for axis in ("x", "y", "z", "rx", "ry", "rz"):
+            assert float(rows[row["stat"]][axis]) == pytest.approx(row[axis], rel=1e-12, abs=0)
+
+
+@pytest.mark.slow
+def test_a_reference_singular_mid_run_stops_the_run_and_keeps_its_samples(tmp_path: Path) -> None:
+    # The paper's helix leaves the workspace at t = 44.011 s (docs/long_horizon.md). Planned
+    # window by window, that is found while the run is at t = 40.96 s, the start of the
+    # window: the run stops there as diverged, with the planner's message and the file.
+    path = tmp_path / "helix-pd.toml"
+    text = PD_CASE.format(name="helix-pd", system="paper", duration=45.0)
+    text = text.replace('kind = "pd"', 'kind = "pd_track"').replace(
+        "gains = { Kp = 50.0, Kd = 10.0 }", ""
+    )
+    path.write_text(text + '[reference]\nplan_on = "plant"\n', encoding="utf-8")
+    case = load_case(path)
+    outcome = runner.run_case(case, tmp_path / "out")
+    assert outcome.status == "diverged", outcome.message
+    assert outcome.message.startswith("the reference could not be planned further at t = ")
+    assert f"{path}:" in outcome.message and "singular at t = 44.011 s" in outcome.message
+    record = read_record(tmp_path / "out" / "helix-pd")
+    assert record is not None and record["status"] == "diverged"
+    assert 40_000 < record["samples"] < 44_011
+    back = SimulationResult.load(tmp_path / "out" / "helix-pd" / "result.h5")
+    assert back.n_samples == record["samples"] and np.all(np.isfinite(back.q))

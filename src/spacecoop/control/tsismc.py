@@ -86,6 +86,7 @@ from ..dynamics.layout import (
     arm_offset,
     target_offset,
 )
+from ..planning.joint_reference import ReferencePlan
 from ..sim.kernels import OK
 from .base import CompiledLaw
 from .closed_loop import SINGULAR_GJM, register_law
@@ -517,15 +518,33 @@ class TDETSISMC(PackedController):
                 "controller tsismc needs 6 joints per arm (a square GJM); the model has "
                 f"{law.model.n_joints} joints on {law.model.n_arms} arms"
             )
-        ref, K_ = self.reference, np.asarray(t).size
-        X = np.concatenate([ref.base[:K_], ref.q[:K_], ref.base_twist[:K_], ref.qd[:K_]], axis=1)
-        _, _, V = target_motion(law.model, X)
-        R = np.array([_rot(qq) for qq in ref.target_quaternion[:K_]]).reshape(K_, 9)
-        law.ref = law.ref._replace(
-            x_p=np.ascontiguousarray(ref.target_position[:K_], dtype=float),
-            x_r=np.ascontiguousarray(R), x_v=V,
-        )  # fmt: skip
+        model, plan = law.model, self.reference
+        if isinstance(plan, ReferencePlan):  # planned window by window: task rows per segment
+            joint_rows = law.rows
+            assert joint_rows is not None  # PackedController.compiled gives a plan's rows
+
+            def rows(k0: int, count: int) -> Any:
+                return _with_task_rows(joint_rows(k0, count), plan.rows(k0, count), model)
+
+            law.rows = rows
+        else:
+            K_ = np.asarray(t).size
+            law.ref = _with_task_rows(law.ref, plan, model, K_)
         return law
+
+
+def _with_task_rows(joint: Any, ref: Any, model: CompiledModel, count: int | None = None) -> Any:
+    """``joint`` (a :class:`.closed_loop.Ref`) with the task-space rows of the first ``count``
+    samples of ``ref`` (a :class:`~spacecoop.planning.JointReference`; all of them by
+    default): the target pose and twist of the planned motion."""
+    K_ = ref.t.size if count is None else count
+    X = np.concatenate([ref.base[:K_], ref.q[:K_], ref.base_twist[:K_], ref.qd[:K_]], axis=1)
+    _, _, V = target_motion(model, X)
+    R = np.array([_rot(qq) for qq in ref.target_quaternion[:K_]]).reshape(K_, 9)
+    return joint._replace(
+        x_p=np.ascontiguousarray(ref.target_position[:K_], dtype=float),
+        x_r=np.ascontiguousarray(R), x_v=V,
+    )  # fmt: skip
 
 
 def _rot(quat: np.ndarray) -> np.ndarray:

@@ -26,8 +26,8 @@ from .metrics import fft_amplitude, pose_errors  # noqa: E402
 from .paper import AXES, method_order  # noqa: E402
 
 __all__ = [
-    "DPI", "DWARF_RATIO", "case_figures", "dwarfed", "long_figures", "method_label",
-    "run_figures",
+    "DPI", "DWARF_RATIO", "FIGURE_SAMPLES", "case_figures", "dwarfed", "long_figures",
+    "method_label", "run_figures",
 ]  # fmt: skip
 
 DPI = 110
@@ -43,6 +43,10 @@ _BUCKETS = 500  # decimation buckets per line, about one per horizontal pixel
 #: law chatters at +-40 N where the others stay within 1 N); such figures then get one
 #: panel per method or a log-magnitude axis.
 DWARF_RATIO = 10.0
+#: Samples read from a result file for figures (``SimulationResult.load(...,
+#: max_samples=...)``): a 10-s run's 10^4 samples are all read; a longer run is read at
+#: every k-th sample, 40 per decimation bucket, so its figures need bounded memory.
+FIGURE_SAMPLES = 20_000
 
 
 def dwarfed(curves: Any, ratio: float = DWARF_RATIO) -> bool:
