@@ -31,10 +31,10 @@ import pytest
 
 from spacecoop.cli import main
 from spacecoop.experiments import runner
-from spacecoop.experiments.cases import case_path, load_case, modified_from_paper
+from spacecoop.experiments.cases import case_names, case_path, load_case, modified_from_paper
 from spacecoop.experiments.metrics import metrics_rows
 from spacecoop.experiments.report import write_report
-from spacecoop.experiments.reproduce import rebuild_report, select_cases
+from spacecoop.experiments.reproduce import PHI_SWEEP, rebuild_report, select_cases
 from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset
@@ -277,10 +277,12 @@ def test_a_duration_that_cannot_fit_is_refused_with_the_estimate(
     assert err.startswith("spacecoop: error: duration 1e+09 s (1000000000000 samples")
     assert "TB" in err and "free" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
-    # reproduce adds up its 27 + 4 runs before starting any
+    # reproduce adds up the runs of the paper and beyond groups and the Φ sweep before
+    # starting any (the long group's are checked as a set of their own)
+    runs = len(case_names("paper")) + len(case_names("beyond")) + len(PHI_SWEEP)
     assert main(["reproduce", "--out", str(tmp_path / "out"), "--duration", "1e7"]) == 2
     err = capsys.readouterr().err
-    assert "for result.h5 of 31 runs" in err and not (tmp_path / "out").exists()
+    assert f"for result.h5 of {runs} runs" in err and not (tmp_path / "out").exists()
 
 
 def test_reproduce_refusal_names_command_line_options(
@@ -293,7 +295,10 @@ def test_reproduce_refusal_names_command_line_options(
 
 
 def test_cases_patterns_select_registered_cases() -> None:
-    assert select_cases("A-*") == ["A-afismc-none", "A-ismc_sat-none", "A-ismc_sign-none"]
+    paper_a = ["A-afismc-none", "A-ismc_sat-none", "A-ismc_sign-none"]
+    assert select_cases("A-*", "paper") == paper_a
+    # the default groups include "beyond": spacecoop's own laws on case A
+    assert select_cases("A-*") == sorted([*paper_a, "A-pismc-none", "A-tsismc-none"])
     assert select_cases("C5-afismc-*, BN-ismc_sign-linear") == [
         "BN-ismc_sign-linear", "C5-afismc-linear", "C5-afismc-stribeck"]  # fmt: skip
     with pytest.raises(ValueError, match="'Z\\*' matches no registered case"):
