@@ -7,10 +7,14 @@ random state.
 
 Measured, as the median over repeats of the mean time of a loop of calls, in microseconds:
 
-* spacecoop's public wrappers ``mass_matrix``, ``bias_forces``, ``forward_dynamics``,
-  ``gjm`` (allocate their outputs, check shapes, return arrays or a dict);
-* the raw compiled entries of :mod:`spacecoop.dynamics.entry` with preallocated outputs,
-  which shows the wrapper overhead;
+* spacecoop's per-call API (:mod:`spacecoop.dynamics.percall`): ``mass_matrix``, ``bias``,
+  ``forward_dynamics`` (articulated-body algorithm), ``gjm`` with ``(model, data, ...)``,
+  writing into preallocated ``data`` (debug checks off, the default);
+* the raw compiled entries behind it (the state and ``data.buf``), which shows the Python
+  layer's overhead;
+* for context, the typed wrappers of :mod:`spacecoop.dynamics` that allocate their outputs
+  (``forward_dynamics(model, q, v, tau)`` etc.) and the mass-matrix route of forward
+  dynamics (CRBA + L^T L, :func:`spacecoop.dynamics.entry.forward_dynamics_entry`);
 * Pinocchio's ``crba``, ``nle``, ``aba`` and a GJM assembled from Pinocchio calls:
   ``computeCentroidalMap`` (which also fills ``data.J``), ``getFrameJacobian`` for both end
   effectors, then ``J_m - J_o Ag_b^-1 Ag_m`` with numpy. (The GJM is independent of the
@@ -22,7 +26,7 @@ empty, private ``NUMBA_CACHE_DIR`` import spacecoop and call every public dynami
 once: the first run compiles everything (``compile_s``), the second loads the cache
 (``cached_start_s``); both are whole-process wall times, interpreter start-up included.
 
-The last line is machine-readable; ``fd_us`` and ``gjm_us`` are the public wrappers. Targets
+The last line is machine-readable; ``fd_us`` and ``gjm_us`` are the per-call API. Targets
 (reported, never asserted): ``ratio_fd <= 0.5``, ``ratio_gjm <= 0.5``, ``compile_s <= 30``,
 ``cached_start_s <= 1``.
 """
@@ -56,6 +60,7 @@ from spacecoop.dynamics import (  # noqa: E402
     forward_dynamics,
     gjm,
     mass_matrix,
+    percall,
 )
 from spacecoop.model.presets import load_preset  # noqa: E402
 
@@ -129,9 +134,10 @@ def timings():
     q, v, tau = s["q"], s["v"], s["tau"]
     qp, vp, taup, T = ps["q"], ps["v"], ps["tau"], ps["T"]
     mf, mi, ws = model.mf, model.mi, model.new_workspace()
-    nv, n, m = model.nv, model.n_joints, model.n_arms
-    M_out, c_out, a_out = np.empty((nv, nv)), np.empty(nv), np.empty(nv)
-    H1, H2, Jbm, Jg = np.empty((6, 6)), np.empty((6, n)), np.empty((6, n)), np.empty((6 * m, n))
+    nv = model.nv
+    a_out = np.empty(nv)
+    data = percall.create_data(model)
+    buf = data.buf
 
     # agreement with Pinocchio at the benchmark state (reported, not asserted)
     Mp = pin.crba(pm, pd, qp)
@@ -140,10 +146,13 @@ def timings():
     a0 = np.zeros(nv)
     a0[:3] = -np.cross(vp[3:6], vp[:3])  # Pinocchio acceleration for nu_dot = 0
     checks = {
-        "M": (mass_matrix(model, q), T @ Mp @ T.T),
-        "C": (bias_forces(model, q, v), T @ pin.rnea(pm, pd, qp, vp, a0)),
-        "FD": (forward_dynamics(model, q, v, tau), T @ pin.aba(pm, pd, qp, vp, taup) + accel_off),
-        "GJM": (gjm(model, q)["Jg"], pin_gjm(pm, pd, ee_frames, qp)),
+        "M": (percall.mass_matrix(model, data, q).copy(), T @ Mp @ T.T),
+        "C": (percall.bias(model, data, q, v).copy(), T @ pin.rnea(pm, pd, qp, vp, a0)),
+        "FD": (
+            percall.forward_dynamics(model, data, q, v, tau).copy(),
+            T @ pin.aba(pm, pd, qp, vp, taup) + accel_off,
+        ),
+        "GJM": (percall.gjm(model, data, q).copy(), pin_gjm(pm, pd, ee_frames, qp)),
     }
     err = {
         k: float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
@@ -156,29 +165,29 @@ def timings():
     rows = [
         (
             "mass matrix (crba)",
-            per_call_us(lambda: mass_matrix(model, q)),
-            per_call_us(lambda: entry.mass_matrix_entry(mf, mi, q, M_out, ws)),
+            per_call_us(lambda: percall.mass_matrix(model, data, q)),
+            per_call_us(lambda: percall._mass(q, buf)),
             per_call_us(lambda: pin.crba(pm, pd, qp)),
             err["M"],
         ),
         (
             "bias forces (nle)",
-            per_call_us(lambda: bias_forces(model, q, v)),
-            per_call_us(lambda: entry.bias_entry(mf, mi, q, v, c_out, ws)),
+            per_call_us(lambda: percall.bias(model, data, q, v)),
+            per_call_us(lambda: percall._rnea(q, v, v, buf, True)),
             per_call_us(lambda: pin.nle(pm, pd, qp, vp)),
             err["C"],
         ),
         (
             "forward dyn. (aba)",
-            per_call_us(lambda: forward_dynamics(model, q, v, tau)),
-            per_call_us(lambda: entry.forward_dynamics_entry(mf, mi, q, v, tau, a_out, ws)),
+            per_call_us(lambda: percall.forward_dynamics(model, data, q, v, tau)),
+            per_call_us(lambda: percall._fd(q, v, tau, buf)),
             per_call_us(lambda: pin.aba(pm, pd, qp, vp, taup)),
             err["FD"],
         ),
         (
             "GJM",
-            per_call_us(lambda: gjm(model, q)),
-            per_call_us(lambda: entry.gjm_entry(mf, mi, q, H1, H2, Jbm, Jg, ws)),
+            per_call_us(lambda: percall.gjm(model, data, q)),
+            per_call_us(lambda: percall._gjm(q, buf)),
             per_call_us(lambda: pin_gjm(pm, pd, ee_frames, qp)),
             err["GJM"],
         ),
@@ -186,6 +195,15 @@ def timings():
     # context: the Pinocchio calls of the GJM alone, without the numpy assembly, and ABA in
     # Pinocchio's WORLD convention (an alternative implementation of the same algorithm)
     extra = {
+        "typed wrappers, allocating: mass_matrix": per_call_us(lambda: mass_matrix(model, q)),
+        "typed wrappers, allocating: bias_forces": per_call_us(lambda: bias_forces(model, q, v)),
+        "typed wrappers, allocating: forward_dynamics (aba)": per_call_us(
+            lambda: forward_dynamics(model, q, v, tau)
+        ),
+        "typed wrappers, allocating: gjm": per_call_us(lambda: gjm(model, q)),
+        "forward dynamics by the mass matrix (CRBA + L^T L entry)": per_call_us(
+            lambda: entry.forward_dynamics_entry(mf, mi, q, v, tau, a_out, ws)
+        ),
         "GJM, Pinocchio calls alone (computeCentroidalMap + 2 getFrameJacobian)": per_call_us(
             lambda: (
                 pin.computeCentroidalMap(pm, pd, qp),
@@ -223,6 +241,11 @@ CHILD = textwrap.dedent(
     D.bias_forces(model, q, v)
     D.inverse_dynamics(model, q, v, v)
     D.forward_dynamics(model, q, v, v)
+    data = D.percall.create_data(model)
+    D.percall.forward_dynamics(model, data, q, v, v)
+    D.percall.mass_matrix(model, data, q)
+    D.percall.bias(model, data, q, v)
+    D.percall.gjm(model, data, q)
     t2 = time.perf_counter()
     disp = {k: f for k, f in vars(entry).items() if isinstance(f, numba.core.dispatcher.Dispatcher)}
     uncalled = sorted(k for k, f in disp.items() if not f.signatures)
@@ -283,9 +306,9 @@ def main() -> None:
             f"{ours - raw:>9.2f}{e:>10.1e}"
         )
     print()
-    print("ours = public wrapper, raw = compiled entry with preallocated outputs,")
+    print("ours = per-call API (model, data, ...), raw = its compiled entry (state, data.buf),")
     print("wrap = wrapper overhead (ours - raw), rel.err = max|ours - pin| / max(|pin|, 1)")
-    print("Pinocchio, for context (not in the ratios):")
+    print("For context (not in the ratios):")
     for label, us in extra.items():
         print(f"  {label}: {us:.2f} us")
     print()

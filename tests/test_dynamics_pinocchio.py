@@ -45,6 +45,7 @@ from spacecoop.dynamics import (
     mass_matrix,
     momentum,
     momentum_matrices,
+    percall,
     target_pose,
 )
 from spacecoop.model.presets import load_preset
@@ -191,6 +192,27 @@ def test_forward_dynamics(case: Case) -> None:
         ap = pin.aba(c.pmodel, c.pdata, qp, vp, T.T @ tau)
         ref = T @ ap + P.accel_offset(q, vp)
         assert rel_err(forward_dynamics(c.model, q, v, tau), ref) <= RTOL
+
+
+def test_percall_against_pinocchio(case: Case) -> None:
+    """The per-call API (:mod:`spacecoop.dynamics.percall`) against Pinocchio: forward
+    dynamics by the articulated-body algorithm against ``aba``, the mass matrix against
+    ``crba``, inverse dynamics against ``rnea``; the GJM and the bias equal the typed
+    wrappers' (the same kernels, checked against Pinocchio above) bit for bit."""
+    c = case
+    data = percall.create_data(c.model)
+    for q, v, tau, a in c.states:
+        qp, T, Ti, vp = c.pin_state(q, v)
+        ref = T @ pin.aba(c.pmodel, c.pdata, qp, vp, T.T @ tau) + P.accel_offset(q, vp)
+        assert rel_err(percall.forward_dynamics(c.model, data, q, v, tau), ref) <= RTOL
+        Mp = pin.crba(c.pmodel, c.pdata, qp)
+        Mp = np.triu(Mp) + np.triu(Mp, 1).T
+        assert rel_err(percall.mass_matrix(c.model, data, q), T @ Mp @ T.T) <= RTOL
+        ap = Ti @ (a - P.accel_offset(q, vp))
+        ref = T @ pin.rnea(c.pmodel, c.pdata, qp, vp, ap)
+        assert rel_err(percall.inverse_dynamics(c.model, data, q, v, a), ref) <= RTOL
+        assert np.array_equal(percall.bias(c.model, data, q, v), bias_forces(c.model, q, v))
+        assert np.array_equal(percall.gjm(c.model, data, q), gjm(c.model, q)["Jg"])
 
 
 def test_inverse_dynamics(case: Case) -> None:

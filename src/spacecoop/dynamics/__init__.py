@@ -1,5 +1,6 @@
 """Spatial algebra, kinematics and dynamics of free-floating multi-arm systems."""
 
+from . import percall
 from .compiled import CompiledModel, compile_system
 from .kinematics import (
     end_effector_poses,
@@ -27,5 +28,6 @@ __all__ = [
     "mass_matrix",
     "momentum",
     "momentum_matrices",
+    "percall",
     "target_pose",
 ]

@@ -116,7 +116,8 @@ class CompiledModel:
         object.__setattr__(self, "nq", 7 + nb)
         # velocity: base [v_b; w] (6), joint rates
         object.__setattr__(self, "nv", 6 + nb)
-        object.__setattr__(self, "ws_size", L.ws_size(nb, na))
+        # the kernels' views, then the articulated-body algorithm's scratch
+        object.__setattr__(self, "ws_size", int(L.ws_size(nb, na)) + L.aba_size(nb))
         object.__setattr__(self, "arrays", L.Model(self.mf, self.mi, self.clf))
 
     def arm_joints(self, a: int) -> slice:

@@ -8,7 +8,8 @@ scratch array ``ws``; it returns nothing or a success flag. The typed wrappers l
 from __future__ import annotations
 
 from .._jit import borrowing, kernel
-from .factor import ltl, ltl_solve
+from .aba import aba
+from .factor import chol6_solve, ltl, ltl_solve
 from .kernels import (
     accelerations,
     axes_and_inertias,
@@ -22,7 +23,7 @@ from .kernels import (
     velocities,
     views,
 )
-from .layout import A_PEE, MI_NA, MI_NB, arm_end, arm_first, arm_offset
+from .layout import A_PEE, MI_NA, MI_NB, arm_end, arm_first, arm_offset, ws_size
 
 
 @borrowing
@@ -89,7 +90,9 @@ def tree_terms(mf, mi, q, v, vw):
 
 @kernel
 def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
-    """Accelerations of the open tree under generalized forces ``tau`` (CRBA + LTL)."""
+    """Accelerations of the open tree under generalized forces ``tau`` by the mass matrix
+    (CRBA + sparse L^T L solve): the route the closed chain builds on, kept beside
+    :func:`aba_entry` as its cross-check (``tests/test_percall.py``)."""
     vw = prepare(mf, mi, q, ws)
     if not tree_terms(mf, mi, q, v, vw):
         return False
@@ -98,6 +101,23 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
         out[i] = tau[i] - t1[i]
     ltl_solve(mi, M, out)
     return True
+
+
+@kernel
+def aba_entry(mf, mi, q, v, tau, out, ws):
+    """Accelerations of the open tree under ``tau`` by the articulated-body algorithm
+    (:mod:`.aba`); ``ws`` holds the views of :func:`.kernels.views` followed by the ABA's
+    own scratch (:func:`.layout.aba_size`). Returns False for a malformed model."""
+    nb = mi[MI_NB]
+    vw = prepare(mf, mi, q, ws)
+    o = ws_size(nb, mi[MI_NA])
+    n1 = nb + 1
+    IA = ws[o : o + 36 * n1].reshape((n1, 6, 6))
+    o += 36 * n1
+    U = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    Du = ws[o : o + 2 * n1].reshape((2, n1))
+    return aba(mi, q, v, tau, vw, IA, U, Du, out)
 
 
 @kernel
@@ -113,36 +133,6 @@ def momentum_entry(mf, mi, q, v, out, ws):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
         for i in range(6):
             out[i] += tmp[i]
-
-
-@borrowing
-def _chol6_solve(A, B, ncol):
-    """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
-    for j in range(6):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if d <= 0.0:
-            return False
-        d = d**0.5
-        A[j, j] = d
-        for i in range(j + 1, 6):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    for c in range(ncol):
-        for i in range(6):
-            s = B[i, c]
-            for k in range(i):
-                s -= A[i, k] * B[k, c]
-            B[i, c] = s / A[i, i]
-        for i in range(5, -1, -1):
-            s = B[i, c]
-            for k in range(i + 1, 6):
-                s -= A[k, i] * B[k, c]
-            B[i, c] = s / A[i, i]
-    return True
 
 
 @borrowing
@@ -194,7 +184,7 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         for j in range(3):
             A[i + 3, j] = A[j, i + 3]
             A[i + 3, j + 3] = Ib0[i, j]
-    if not _chol6_solve(A, Jbm, nb):
+    if not chol6_solve(A, Jbm, nb):
         return False
     px, py, pz = q[0], q[1], q[2]
     for k in range(nb):

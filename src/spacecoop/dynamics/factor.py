@@ -157,3 +157,33 @@ def ltl_solve(mi, L, x):
     """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
     ltl_solve_upper(mi, L, x)
     ltl_solve_lower(mi, L, x)
+
+
+@borrowing
+def chol6_solve(A, B, ncol):
+    """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
+    for j in range(6):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if d <= 0.0:
+            return False
+        d = d**0.5
+        A[j, j] = d
+        for i in range(j + 1, 6):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for c in range(ncol):
+        for i in range(6):
+            s = B[i, c]
+            for k in range(i):
+                s -= A[i, k] * B[k, c]
+            B[i, c] = s / A[i, i]
+        for i in range(5, -1, -1):
+            s = B[i, c]
+            for k in range(i + 1, 6):
+                s -= A[k, i] * B[k, c]
+            B[i, c] = s / A[i, i]
+    return True

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 from .._jit import borrowing, kernel
 
 # the L^T L factorisation lives in .factor; re-exported so ``kernels.ltl`` etc. keep working
@@ -53,9 +55,13 @@ from .layout import (
     parent,
 )
 
+#: Compiled into each caller (numba IR inlining) with the caller's options: reference
+#: counted in :func:`views`, not in :func:`views_borrowed`.
+_inlined = njit(inline="always")
 
-@kernel
-def views(nb, na, ws):
+
+@_inlined
+def _carve(nb, na, ws):
     """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`) as a
     :class:`.layout.Data`.
 
@@ -93,6 +99,22 @@ def views(nb, na, ws):
         Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M,
         T[0], T[1], T[2], T[3], JY[0], JY[1], Sc, Lc[0], Lc[1], Lc[2], sc,
     )  # fmt: skip
+
+
+@kernel
+def views(nb, na, ws):
+    """The :class:`.layout.Data` views of ``ws`` (reference counted: callable from Python
+    and from any kernel; the views keep ``ws`` alive)."""
+    return _carve(nb, na, ws)
+
+
+@borrowing
+def views_borrowed(nb, na, ws):
+    """:func:`views` without reference counting, for ``@borrowing`` callers only (the per-call
+    entry points of :mod:`.percall`): carving the 25 views with their incref/decref pairs
+    cost about as much as the forward kinematics. Never call it from Python or a
+    reference-counted kernel (the views would not hold ``ws``)."""
+    return _carve(nb, na, ws)
 
 
 @borrowing

@@ -132,22 +132,123 @@ def arm_end(mi, a):
     return mi[MI_HEADER + mi[MI_NB] + a + 1]
 
 
-def mf_size(nb: int, na: int) -> int:
+@borrowing
+def mf_size(nb, na):
     """Length of ``mf`` for ``nb`` links and ``na`` arms."""
     return target_offset(nb, na) + TARGET_SIZE
 
 
-def mi_size(nb: int, na: int) -> int:
+@borrowing
+def mi_size(nb, na):
     """Length of ``mi`` for ``nb`` links and ``na`` arms."""
     return MI_HEADER + nb + na + 1
 
 
-def ws_size(nb: int, na: int) -> int:
-    """Length of the scratch array the kernels carve their views from."""
+@borrowing
+def ws_size(nb, na):
+    """Length of the scratch array the kernels carve their views from (:class:`Data`)."""
     nv = 6 + nb
     nc = 6 * max(na - 1, 0)
     per_body = 9 + 3 + 6 + 6 + 6 + 6 + 1 + 3 + 9 + 1 + 3 + 9 + 6
     return (nb + 1) * per_body + nv * nv + 4 * nv + nc * nv * 2 + nc * nc + 3 * nc + 64
+
+
+@borrowing
+def aba_size(nb):
+    """Length of the articulated-body algorithm's scratch, after :func:`ws_size`'s: per
+    body an articulated inertia (36), ``U`` (6), ``1/D`` and ``u`` (2)."""
+    return (nb + 1) * 44
+
+
+# State ``x = [q; nu]`` of the plant, ``q = [p_b (3), quaternion (4), theta (n)]``,
+# ``nu = [v_b (3), w (3), theta_dot (n)]``: the offsets of the base blocks and the joints.
+#: Entries of the base in ``q`` (position, quaternion w x y z) and in ``nu`` (twist).
+Q_BASE = 7
+V_BASE = 6
+#: First entry of the base quaternion in ``q``.
+Q_QUAT = 3
+
+
+@borrowing
+def nq_of(nb):
+    """Length of ``q`` for ``nb`` joints."""
+    return Q_BASE + nb
+
+
+@borrowing
+def nv_of(nb):
+    """Length of ``nu`` for ``nb`` joints."""
+    return V_BASE + nb
+
+
+@borrowing
+def joint_angle(x, j):
+    """``theta_j`` of the state ``x`` (or of a configuration ``q``)."""
+    return x[Q_BASE + j]
+
+
+@borrowing
+def joint_rate(x, nb, j):
+    """``theta_dot_j`` of the state ``x = [q; nu]`` of a system with ``nb`` joints."""
+    return x[Q_BASE + nb + V_BASE + j]
+
+
+class PerCall(NamedTuple):
+    """Offsets of the blocks of a per-call buffer (:mod:`.percall`), in order; ``end`` its
+    length. The buffer carries a copy of the model, so that an entry point takes only the
+    state and this one array (numba's dispatch cost grows with every array argument)."""
+
+    mf: int  # model floats (after a header of PC_HEADER entries: nb, na)
+    mi: int  # model ints, stored as the bits of int64 in float64 slots
+    clf: int  # loop closures
+    ws: int  # kernel scratch (ws_size) then the ABA's (aba_size)
+    ddq: int  # (nv,) forward or closed-chain dynamics
+    tau: int  # (nv,) inverse dynamics
+    c: int  # (nv,) bias
+    M: int  # (nv, nv) mass matrix
+    H1: int  # (6, 6)
+    H2: int  # (6, n)
+    Jbm: int  # (6, n)
+    Jg: int  # (6m, n)
+    lam: int  # (6 (m-1),) loop forces
+    W: int  # (m, 6) end-effector wrenches
+    WI: int  # (m, 6) internal force
+    pe: int  # (m, 3) end-effector origins
+    pt: int  # (3,) target origin
+    Vt: int  # (6,) target twist
+    end: int
+
+
+#: Header of a per-call buffer: ``buf[0] = nb``, ``buf[1] = na``.
+PC_HEADER = 2
+
+
+@borrowing
+def percall_layout(nb, na):
+    """The :class:`PerCall` offsets for ``nb`` joints and ``na`` arms."""
+    nv = 6 + nb
+    o_mf = PC_HEADER
+    o_mi = o_mf + mf_size(nb, na)
+    o_clf = o_mi + mi_size(nb, na)
+    o_ws = o_clf + CLF_SIZE * na
+    o_ddq = o_ws + ws_size(nb, na) + aba_size(nb)
+    o_tau = o_ddq + nv
+    o_c = o_tau + nv
+    o_M = o_c + nv
+    o_H1 = o_M + nv * nv
+    o_H2 = o_H1 + 36
+    o_Jbm = o_H2 + 6 * nb
+    o_Jg = o_Jbm + 6 * nb
+    o_lam = o_Jg + 6 * na * nb
+    o_W = o_lam + 6 * max(na - 1, 0)
+    o_WI = o_W + 6 * na
+    o_pe = o_WI + 6 * na
+    o_pt = o_pe + 3 * na
+    o_Vt = o_pt + 3
+    return PerCall(
+        o_mf, o_mi, o_clf, o_ws, o_ddq, o_tau, o_c, o_M, o_H1, o_H2, o_Jbm, o_Jg, o_lam,
+        o_W, o_WI, o_pe, o_pt, o_Vt, o_Vt + 6,
+    )  # fmt: skip
 
 
 class Model(NamedTuple):

@@ -59,15 +59,18 @@ def inverse_dynamics(
 def forward_dynamics(
     model: CompiledModel, q: np.ndarray, v: np.ndarray, tau: np.ndarray
 ) -> np.ndarray:
-    """Accelerations ``nu_dot`` of the open tree under ``tau`` (CRBA + sparse L^T L).
+    """Accelerations ``nu_dot`` of the open tree under ``tau`` (articulated-body algorithm,
+    :mod:`.aba`; :func:`.entry.forward_dynamics_entry` is the mass-matrix route).
+
+    Allocates its result; :func:`.percall.forward_dynamics` writes into preallocated data.
 
     Raises
     ------
     numpy.linalg.LinAlgError
-        If the mass matrix is not positive definite (a malformed model).
+        If the inertia is not positive definite (a malformed model).
     """
     out = np.empty(model.nv)
-    ok = entry.forward_dynamics_entry(
+    ok = entry.aba_entry(
         model.mf,
         model.mi,
         _vec(q, model.nq, "q"),
@@ -77,5 +80,5 @@ def forward_dynamics(
         scratch(model),
     )
     if not ok:
-        raise np.linalg.LinAlgError("mass matrix is not positive definite")
+        raise np.linalg.LinAlgError("the inertia is not positive definite")
     return out
