@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from _helpers import loop_jacobian, rel_err
+from _reduced import reduced_model, solve_reduced
 from _systems import random_system
 
 from spacecoop.dynamics import (
@@ -43,7 +44,6 @@ from spacecoop.dynamics import (
 )
 from spacecoop.dynamics.closed_chain import closed_chain_dynamics
 from spacecoop.dynamics.kinematics import skew
-from spacecoop.dynamics.reduced import reduced_model, solve_reduced
 from spacecoop.model.presets import load_preset
 from spacecoop.model.system import System
 

@@ -11,18 +11,7 @@ import numpy as np
 from .._jit import exact
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
-from .packed import PackedController
-from .tde import (
-    TDE,
-    SlidingSurface,
-    TDEParams,
-    TDEState,
-    tde_joint,
-    tde_log_layout,
-    tde_sample,
-    tde_state,
-    tde_store,
-)
+from .tde import TDEController, TDEParams, TDEState, tde_joint, tde_sample, tde_store
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
 LAMBDA1_PAPER = (360.0, 400.0, 360.0, 360.0, 360.0, 360.0) * 2
@@ -134,31 +123,25 @@ register_law(AFISMCParams, afismc_law)
 
 
 @dataclass
-class TDEAFISMC(PackedController):
+class TDEAFISMC(TDEController):
     """TDE-based AFISMC, Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat +
     Lambda1 f_hat(s | r) + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` and ``r_i' = s_i
     P_i(s_i)``; plus the PI internal-force loop (Eq. 39), ``tau = tau_p + tau_I``."""
 
-    tde: TDE = field(default_factory=TDE)
-    surface: SlidingSurface = field(default_factory=SlidingSurface)
     lambda1: float | tuple[float, ...] = LAMBDA1_PAPER
     lambda2: float | tuple[float, ...] = LAMBDA2_PAPER
     fuzzy: FuzzySets = field(default_factory=FuzzySets)
-    tau_max: float | tuple[float, ...] | None = None
 
     def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
+        tde, tde_st, warm = self._tde_bundles(n)
         centres = self.fuzzy.centres()
         p = centres.size
         params = AFISMCParams(
-            self.tde.params(self.surface, n), per_joint(self.lambda1, n, "Lambda1"),
-            per_joint(self.lambda2, n, "Lambda2"), centres, float(self.fuzzy.width),
-            self._log_r(n, m),
+            tde, per_joint(self.lambda1, n, "Lambda1"), per_joint(self.lambda2, n, "Lambda2"),
+            centres, float(self.fuzzy.width), self._log_r(n, m),
         )  # fmt: skip
-        state = AFISMCState(
-            tde_state(n, self.tde.delay_steps), np.full((n, p), float(self.fuzzy.r0)),
-            np.zeros(p),
-        )  # fmt: skip
-        return params, state, self.tde.delay_steps + 2
+        state = AFISMCState(tde_st, np.full((n, p), float(self.fuzzy.r0)), np.zeros(p))
+        return params, state, warm
 
     @staticmethod
     def _log_r(n: int, m: int) -> int:
@@ -166,6 +149,6 @@ class TDEAFISMC(PackedController):
 
     def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
         return {
-            **tde_log_layout(n, m),
+            **super()._logs(n, m),
             "r": (self._log_r(n, m), (n, self.fuzzy.sets), "N m s/rad"),
         }

@@ -50,14 +50,18 @@ class InternalForcePI:
                 f"InternalForcePI.mode must be one of {sorted(MODES)}; got {self.mode!r}"
             )
 
-    def arrays(self, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(
+        self, m: int, dt: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Validated ``(kp, ki, f_id)`` for ``m`` arms; with the control period ``dt`` [s]
+        also the causal loop's stability bound."""
         nm = 6 * m
         kp = per_joint(self.kp, nm, "InternalForcePI.kp", positive=False)
         ki = per_joint(self.ki, nm, "InternalForcePI.ki", positive=False)
         fd = np.asarray(self.f_id if self.f_id is not None else paper_f_id(m), dtype=float)
         if fd.shape != (nm,) or not np.all(np.isfinite(fd)):
             raise ValueError(f"InternalForcePI.f_id must be {nm} finite numbers; got {self.f_id!r}")
-        if self.mode == "causal":
+        if self.mode == "causal" and dt is not None:
             bad = (kp >= 1.0) | (ki * dt >= 2.0 * (1.0 - kp))
             if np.any(bad):
                 raise ValueError(

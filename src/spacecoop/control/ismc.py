@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -10,18 +10,7 @@ import numpy as np
 from .._jit import exact
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
-from .packed import PackedController
-from .tde import (
-    TDE,
-    SlidingSurface,
-    TDEParams,
-    TDEState,
-    tde_joint,
-    tde_log_layout,
-    tde_sample,
-    tde_state,
-    tde_store,
-)
+from .tde import TDEController, TDEParams, TDEState, tde_joint, tde_sample, tde_store
 
 #: Table 3 switching gain G = 3 on every joint.
 G_PAPER = 3.0
@@ -67,29 +56,23 @@ register_law(ISMCParams, ismc_law)
 
 
 @dataclass
-class TDEISMC(PackedController):
+class TDEISMC(TDEController):
     """TDE-based ISMC, Eq. 30: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat +
     G sw(s)``, ``sw = sgn`` or ``sat(. / Phi)``; plus the PI internal-force loop (Eq. 39)
     and ``tau = tau_p + tau_I`` (Eq. 22)."""
 
-    tde: TDE = field(default_factory=TDE)
-    surface: SlidingSurface = field(default_factory=SlidingSurface)
     g: float | tuple[float, ...] = G_PAPER
     switching: str = "sign"
     phi: float = PHI_DEFAULT
-    tau_max: float | tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.switching not in SWITCHING:
             raise ValueError(f"TDEISMC.switching must be 'sign' or 'sat'; got {self.switching!r}")
         positive_scalar(self.phi, "TDEISMC.phi")
+        super().__post_init__()
 
     def _bundles(self, n: int, m: int) -> tuple[ISMCParams, TDEState, int]:
-        params = ISMCParams(
-            self.tde.params(self.surface, n), per_joint(self.g, n, "G"),
-            SWITCHING[self.switching], positive_scalar(self.phi, "Phi"),
-        )  # fmt: skip
-        return params, tde_state(n, self.tde.delay_steps), self.tde.delay_steps + 2
-
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return tde_log_layout(n, m)
+        tde, state, warm = self._tde_bundles(n)
+        g = per_joint(self.g, n, "G")
+        params = ISMCParams(tde, g, SWITCHING[self.switching], positive_scalar(self.phi, "Phi"))
+        return params, state, warm

@@ -76,8 +76,40 @@ class PackedController:
     _law: CompiledLaw | None = field(default=None, init=False, repr=False)
     _k: int = field(default=0, init=False, repr=False)
     _geom: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
+    _cm: CompiledModel | None = field(default=None, init=False, repr=False, compare=False)
 
     tau_max: Any = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """Validate every gain now, with the joints and arms of the controller's model: a
+        bad value fails at construction, naming the gain, not when a run is packed. What
+        depends on the plant and the control period is checked by :meth:`check`."""
+        cm = self._model()
+        n, m = cm.n_joints, cm.n_arms
+        self._bundles(n, m)
+        self.internal.arrays(m)
+        if self.tau_max is not None:
+            per_joint(self.tau_max, n, "tau_max")
+
+    def _model(self) -> CompiledModel:
+        """The controller's model compiled once (again if ``model`` was replaced)."""
+        if self._cm is None or self._cm.system is not self.model:
+            self._cm = compile_system(self.model)
+        return self._cm
+
+    def check(self, plant: CompiledModel, dt: float) -> CompiledModel:
+        """Check this controller against ``plant`` and the control period ``dt`` [s] (joints
+        and arms, the causal internal-force loop's stability bound) without packing a run;
+        returns the controller's compiled model."""
+        cm = self._model()
+        n, m = cm.n_joints, cm.n_arms
+        if (n, m) != (plant.n_joints, plant.n_arms):
+            raise ValueError(
+                f"controller model {self.model.name!r} has {n} joints / {m} arms but the plant "
+                f"has {plant.n_joints} / {plant.n_arms}"
+            )
+        self._loop(plant, cm, dt)
+        return cm
 
     def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
         raise NotImplementedError
@@ -99,13 +131,8 @@ class PackedController:
 
     def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         """The law and its bundles for the compiled loop (see :mod:`.closed_loop`)."""
-        cm = compile_system(self.model)
+        cm = self.check(plant, dt)
         n, m = cm.n_joints, cm.n_arms
-        if (n, m) != (plant.n_joints, plant.n_arms):
-            raise ValueError(
-                f"controller model {self.model.name!r} has {n} joints / {m} arms but the plant "
-                f"has {plant.n_joints} / {plant.n_arms}"
-            )
         params, state, warm = self._bundles(n, m)
         loop = self._loop(plant, cm, dt)
         ref = reference_rows(self.reference, t, cm, warm)

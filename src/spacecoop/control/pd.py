@@ -73,6 +73,14 @@ class JointPD:
         kd = per_joint(self.kd, n, "JointPD.kd", positive=False)
         return kp, kd, np.asarray(self.posture if self.posture is not None else [], dtype=float)
 
+    def check(self, plant: CompiledModel, dt: float) -> None:
+        """Validate the gains and the posture for ``plant``'s joints (the constructor does
+        not know them)."""
+        n = plant.n_joints
+        post = self._gains(n)[2]
+        if post.size and post.shape != (n,):
+            raise ValueError(f"JointPD.posture must have {n} angles; got {post.size}")
+
     def reset(self, model: CompiledModel, dt: float) -> None:
         self._kp, self._kd, post = self._gains(model.n_joints)
         self._post = post if post.size else model.initial_configuration()[7:]

@@ -8,13 +8,14 @@ adds its switching term and calls :func:`tde_store` (see :mod:`.ismc`, :mod:`.af
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import exact
 from .gains import per_joint
+from .packed import PackedController
 
 #: Table 3: Hbar = diag(hbar, hbar), hbar = diag(0.26, 0.57, 0.15, 0.25, 0.02, 0.02).
 HBAR_PAPER = (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) * 2
@@ -215,3 +216,23 @@ class SlidingSurface:
 
     def gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         return per_joint(self.k1, n, "K1"), per_joint(self.k2, n, "K2")
+
+
+@dataclass
+class TDEController(PackedController):
+    """Base of the TDE laws (:mod:`.ismc`, :mod:`.afismc`): the time-delay estimation, the
+    integral sliding surface and the optional torque limits; a subclass adds its switching
+    term's gains and bundles (its ``_bundles`` starts from :meth:`_tde_bundles`)."""
+
+    tde: TDE = field(default_factory=TDE)
+    surface: SlidingSurface = field(default_factory=SlidingSurface)
+    tau_max: float | tuple[float, ...] | None = None
+
+    def _tde_bundles(self, n: int) -> tuple[TDEParams, TDEState, int]:
+        """TDE parameters and a fresh state for ``n`` joints, and the warm-start rows (the
+        samples before delta of history exists)."""
+        d = self.tde.delay_steps
+        return self.tde.params(self.surface, n), tde_state(n, d), d + 2
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        return tde_log_layout(n, m)

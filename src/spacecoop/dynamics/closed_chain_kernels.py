@@ -24,9 +24,8 @@ import math
 from .._jit import borrowing
 from .entry import tree_terms
 from .factor import ltl_solve
-from .kernels import accelerations, inertia_times
+from .kernels import accelerations, ee_origin, inertia_times
 from .layout import (
-    A_PEE,
     B_COM,
     B_ICOM,
     B_MASS,
@@ -40,14 +39,15 @@ from .layout import (
     T_RG,
     arm_end,
     arm_first,
-    arm_offset,
     target_offset,
 )
+from .rotations import rotation_error
 
 
 @borrowing
 def loop_error(mi, Rw, pw, clf, a, e):
-    """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e``.
+    """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e[:6]``
+    (``e`` has 15 entries: 6:15 hold the desired attitude as scratch).
 
     ``clf[12 a : 12 a + 12]`` is arm a's last kernel frame in arm 1's last kernel frame at
     the grasp (rotation row-major, then translation). Returns the position error norm [m].
@@ -63,26 +63,14 @@ def loop_error(mi, Rw, pw, clf, a, e):
         ex -= Rw[l0, 0, j] * clf[o + C_P + j]
         ey -= Rw[l0, 1, j] * clf[o + C_P + j]
         ez -= Rw[l0, 2, j] * clf[o + C_P + j]
-    # rotation error R_a R_d^T; only its skew part is needed (small-angle vee)
-    r = e  # use the output as scratch for the six off-diagonal entries
-    idx = 0
-    for i in range(3):
-        for j in range(3):
-            if i == j:
-                continue
-            # (R_a R_d^T)[i, j] = sum_c R_a[i, c] R_d[j, c], R_d[j, c] = sum_k R_0[j, k] C[k, c]
-            acc = 0.0
-            for c in range(3):
-                rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
-                rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
-                acc += Rw[la, i, c] * rd
-            r[idx] = acc
-            idx += 1
-    # order: (0,1) (0,2) (1,0) (1,2) (2,0) (2,1)
-    r01, r02, r10, r12, r20, r21 = r[0], r[1], r[2], r[3], r[4], r[5]
-    phx = 0.5 * (r21 - r12)
-    phy = 0.5 * (r02 - r20)
-    phz = 0.5 * (r10 - r01)
+    Rd = e[6:15].reshape((3, 3))
+    for j in range(3):
+        for c in range(3):
+            rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
+            rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
+            Rd[j, c] = rd
+    # rotation error R_a R_d^T, small-angle vee of its skew part
+    phx, phy, phz = rotation_error(Rw[la], Rd)
     px, py, pz = pw[la, 0], pw[la, 1], pw[la, 2]
     # point error at p_a -> spatial vector at O: [dp + p_a x dphi; dphi]
     e[0] = ex + py * phz - pz * phy
@@ -259,7 +247,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
             Z[k, r] = 0.0
     first0 = arm_first(mi, 0)
     l0 = arm_end(mi, 0)
-    e = sc[0:6]
+    e = sc[0:15]
     for a in range(1, na):
         r0 = 6 * (a - 1)
         la = arm_end(mi, a)
@@ -333,13 +321,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     accelerations(mi, q, a, S, Ab, A)
     l0 = arm_end(mi, 0)
     for arm in range(na):
-        la = arm_end(mi, arm)
-        o = arm_offset(nb, arm)
-        for i in range(3):
-            acc = pw[la, i]
-            for j in range(3):
-                acc += Rw[la, i, j] * mf[o + A_PEE + j]
-            pe[arm, i] = acc
+        ee_origin(mf, mi, Rw, pw, arm, pe[arm])
     # target Newton-Euler at O: sum of EE wrenches = I_t A_t + V_t x* (I_t V_t)
     ot = target_offset(nb, na)
     mt = mf[ot + B_MASS]

@@ -17,13 +17,14 @@ from .kernels import (
     body_forces,
     composite_inertias,
     crba,
+    ee_origin,
     fk,
     inertia_times,
     project_forces,
     velocities,
     views,
 )
-from .layout import A_PEE, MI_NA, MI_NB, arm_end, arm_first, arm_offset, ws_size
+from .layout import MI_NA, MI_NB, arm_end, arm_first, ws_size
 
 
 @borrowing
@@ -192,18 +193,11 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         Jbm[0, k] -= py * wz - pz * wy
         Jbm[1, k] -= pz * wx - px * wz
         Jbm[2, k] -= px * wy - py * wx
+    pe = vw.sc[54:57]
     for a in range(na):
         last = arm_end(mi, a)  # first link of the next arm = last link (0-based) + 1
-        o = arm_offset(nb, a)
-        ex = pw[last, 0]
-        ey = pw[last, 1]
-        ez = pw[last, 2]
-        for j in range(3):
-            ex += Rw[last, 0, j] * mf[o + A_PEE + j]
-        for j in range(3):
-            ey += Rw[last, 1, j] * mf[o + A_PEE + j]
-        for j in range(3):
-            ez += Rw[last, 2, j] * mf[o + A_PEE + j]
+        ee_origin(mf, mi, Rw, pw, a, pe)
+        ex, ey, ez = pe[0], pe[1], pe[2]
         rx, ry, rz = ex - px, ey - py, ez - pz
         first = arm_first(mi, a)
         r0 = 6 * a

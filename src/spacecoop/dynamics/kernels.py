@@ -43,6 +43,8 @@ from .factor import (  # noqa: F401
     ltl_solve_upper,
 )
 from .layout import (
+    A_PEE,
+    A_REE,
     B_COM,
     B_ICOM,
     B_MASS,
@@ -50,10 +52,13 @@ from .layout import (
     L_RTREE,
     MI_NB,
     Data,
+    arm_end,
+    arm_offset,
     body_inertia_offset,
     link_offset,
     parent,
 )
+from .rotations import quat_to_rot
 
 #: Compiled into each caller (numba IR inlining) with the caller's options: reference
 #: counted in :func:`views`, not in :func:`views_borrowed`.
@@ -118,21 +123,6 @@ def views_borrowed(nb, na, ws):
 
 
 @borrowing
-def quat_to_rot(qw, qx, qy, qz, R):
-    """Rotation matrix of the quaternion (w, x, y, z), normalised on the fly, into ``R``."""
-    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    R[0, 0] = 1.0 - s * (qy * qy + qz * qz)
-    R[0, 1] = s * (qx * qy - qw * qz)
-    R[0, 2] = s * (qx * qz + qw * qy)
-    R[1, 0] = s * (qx * qy + qw * qz)
-    R[1, 1] = 1.0 - s * (qx * qx + qz * qz)
-    R[1, 2] = s * (qy * qz - qw * qx)
-    R[2, 0] = s * (qx * qz - qw * qy)
-    R[2, 1] = s * (qy * qz + qw * qx)
-    R[2, 2] = 1.0 - s * (qx * qx + qy * qy)
-
-
-@borrowing
 def configuration_rate(q, vb, qd, out):
     """``q_dot = [v_b; 0.5 [0; w] (x) quat; theta_dot]`` into ``out`` (nq).
 
@@ -177,6 +167,32 @@ def fk(mf, mi, q, Rw, pw):
             Rw[k + 1, i, 1] = c * j1 - s * j0
             Rw[k + 1, i, 2] = j2
             pw[k + 1, i] = pw[par, i] + r0 * mf[op] + r1 * mf[op + 1] + r2 * mf[op + 2]
+
+
+@_inlined
+def ee_origin(mf, mi, Rw, pw, a, p):
+    """Origin of arm ``a``'s end-effector frame (inertial) into ``p`` (3), from the kernel
+    frames of :func:`fk`. Compiled into each caller, with its floating-point options."""
+    last = arm_end(mi, a)  # the arm's last link's body index
+    o = arm_offset(mi[MI_NB], a) + A_PEE
+    for i in range(3):
+        acc = pw[last, i]
+        for j in range(3):
+            acc += Rw[last, i, j] * mf[o + j]
+        p[i] = acc
+
+
+@_inlined
+def ee_rotation(mf, mi, Rw, a, R):
+    """Attitude of arm ``a``'s end-effector frame (inertial) into ``R`` (3, 3)."""
+    last = arm_end(mi, a)
+    o = arm_offset(mi[MI_NB], a) + A_REE
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rw[last, i, k] * mf[o + 3 * k + j]
+            R[i, j] = acc
 
 
 @borrowing

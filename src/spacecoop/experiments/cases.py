@@ -381,8 +381,11 @@ class Case:
         spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, reference)
-            if hasattr(controller, "compiled"):  # packing validates the gains: now, not mid-run
-                controller.compiled(plant.model, dt, reference.t[:3])
+            # the constructor validated the gains; what depends on the plant and the period
+            # is checked here (before the run, without packing it)
+            check = getattr(controller, "check", None)
+            if check is not None:
+                check(plant.model, dt)
         except ValueError as exc:
             raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
         self._check_f_Id(plant)

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..dynamics.compiled import CompiledModel, compile_system
 from ..dynamics.kinematics import base_pose, gjm, target_pose
+from ..dynamics.rotations import rot_to_quat
 from ..model.system import System
 from . import kernels as K
 from .trajectories import Trajectory, sample
@@ -73,8 +74,6 @@ class JointReference:
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
-    from ..sim.kernels import rot_to_quat
-
     out = np.empty(4)
     rot_to_quat(np.ascontiguousarray(R), out)
     return out

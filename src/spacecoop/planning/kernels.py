@@ -16,8 +16,9 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.integrate import register_rate, rk4
-from ..dynamics.kernels import configuration_rate, views
-from ..dynamics.layout import A_PEE, A_REE, MI_NA, MI_NB, Data, Model, arm_end, arm_offset
+from ..dynamics.kernels import configuration_rate, ee_origin, ee_rotation, views
+from ..dynamics.layout import MI_NA, MI_NB, Data, Model
+from ..dynamics.rotations import rotation_error
 from .trajectories import FRAME_BASE, base_held_jacobian, desired_pose
 
 OK, SINGULAR, NOT_FINITE = 0, 1, 2
@@ -88,18 +89,8 @@ def rates(pm, d, q, t, qd, vb):
     ped = np.empty(3)
     err[0] = 0.0
     for a in range(na):
-        last = arm_end(mi, a)
-        o = arm_offset(nb, a)
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += Rw[last, i, k] * mf[o + A_REE + 3 * k + j]
-                Re[i, j] = acc
-            acc = pw[last, i]
-            for k in range(3):
-                acc += Rw[last, i, k] * mf[o + A_PEE + k]
-            pe[i] = acc
+        ee_rotation(mf, mi, Rw, a, Re)
+        ee_origin(mf, mi, Rw, pw, a, pe)
         if int(hp[1]) == FRAME_BASE:
             base_held_jacobian(Jg, Jbm, 6 * a, pe, q)
         # desired EE pose: T_t,d G^-1
@@ -116,26 +107,7 @@ def rates(pm, d, q, t, qd, vb):
                 acc -= Rd[i, j] * G[a, j, 3]
             ped[i] = acc
         # rotation error: vee of the skew part of R_d R_e^T
-        e01 = e02 = e10 = e12 = e20 = e21 = 0.0
-        for i in range(3):
-            for j in range(3):
-                if i == j:
-                    continue
-                acc = 0.0
-                for k in range(3):
-                    acc += Rd[i, k] * Re[j, k]
-                if i == 0 and j == 1:
-                    e01 = acc
-                elif i == 0 and j == 2:
-                    e02 = acc
-                elif i == 1 and j == 0:
-                    e10 = acc
-                elif i == 1 and j == 2:
-                    e12 = acc
-                elif i == 2 and j == 0:
-                    e20 = acc
-                else:
-                    e21 = acc
+        ex_r, ey_r, ez_r = rotation_error(Rd, Re)
         r0 = 6 * a
         ex, ey, ez = ped[0] - pe[0], ped[1] - pe[1], ped[2] - pe[2]
         err[0] = max(err[0], math.sqrt(ex * ex + ey * ey + ez * ez))
@@ -144,9 +116,10 @@ def rates(pm, d, q, t, qd, vb):
         rhs[r0] = vd[0] + (wd[1] * lz - wd[2] * ly) + clik * (ped[0] - pe[0])
         rhs[r0 + 1] = vd[1] + (wd[2] * lx - wd[0] * lz) + clik * (ped[1] - pe[1])
         rhs[r0 + 2] = vd[2] + (wd[0] * ly - wd[1] * lx) + clik * (ped[2] - pe[2])
-        rhs[r0 + 3] = wd[0] + clik * 0.5 * (e21 - e12)
-        rhs[r0 + 4] = wd[1] + clik * 0.5 * (e02 - e20)
-        rhs[r0 + 5] = wd[2] + clik * 0.5 * (e10 - e01)
+        # (clik * 0.5) d as before: scaling by 0.5 is exact, so this is clik (0.5 d) bit for bit
+        rhs[r0 + 3] = wd[0] + clik * ex_r
+        rhs[r0 + 4] = wd[1] + clik * ey_r
+        rhs[r0 + 5] = wd[2] + clik * ez_r
     sol = np.linalg.lstsq(Jg, rhs)[0] if Jg.shape[0] != Jg.shape[1] else np.linalg.solve(Jg, rhs)
     for j in range(nb):
         if not math.isfinite(sol[j]):

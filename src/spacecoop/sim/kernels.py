@@ -35,6 +35,7 @@ from ..dynamics.entry import prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, inertia_times, views
 from ..dynamics.layout import MI_NA, MI_NB, Data, Model
+from ..dynamics.rotations import rot_to_quat
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
 INTEGRATORS = {"rk4": 0, "heun": 1}
@@ -160,47 +161,6 @@ def derivative(pm, pd, x, t, tau, dx):
 
 
 @borrowing
-def rot_to_quat(R, out):
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        w, x, y, z = (
-            0.25 * s,
-            (R[2, 1] - R[1, 2]) / s,
-            (R[0, 2] - R[2, 0]) / s,
-            (R[1, 0] - R[0, 1]) / s,
-        )
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, x, y, z = (
-            (R[2, 1] - R[1, 2]) / s,
-            0.25 * s,
-            (R[0, 1] + R[1, 0]) / s,
-            (R[0, 2] + R[2, 0]) / s,
-        )
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        w, x, y, z = (
-            (R[0, 2] - R[2, 0]) / s,
-            (R[0, 1] + R[1, 0]) / s,
-            0.25 * s,
-            (R[1, 2] + R[2, 1]) / s,
-        )
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        w, x, y, z = (
-            (R[1, 0] - R[0, 1]) / s,
-            (R[0, 2] + R[2, 0]) / s,
-            (R[1, 2] + R[2, 1]) / s,
-            0.25 * s,
-        )
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    out[0], out[1], out[2], out[3] = w, x, y, z
-
-
-@borrowing
 def record(pm, pd, x, out, k):
     """Outputs of sample ``k`` from the derivative evaluation just done at ``x``.
 
@@ -235,7 +195,7 @@ def record(pm, pd, x, out, k):
     target_rotation(mf, mi, Rw, Rt)
     rot_to_quat(Rt, out.qt[k])
     err = 0.0
-    e = sc[55:61]
+    e = sc[0:15]  # free again: grasp_wrenches is done with sc[6:39]
     for arm in range(1, na):
         err = max(err, loop_error(mi, Rw, pw, clf, arm, e))
     return err

@@ -1,6 +1,7 @@
 """Reduced joint-space model of the closed chain, paper Eq. 20-21, and its exact counterpart.
 
-The simulation itself never uses this model: :mod:`.closed_chain` solves the full KKT system.
+A test helper (a cross-check of the closed chain): the simulation never uses this model,
+:mod:`spacecoop.dynamics.closed_chain` solves the full KKT system.
 The reduced model is what a model-based controller (the nominal ``H̄`` of TDE, Eq. 23-30)
 works with, so it is built here from the same compiled models, in plain numpy (not hot), in
 two forms whose difference is the paper's approximation. See :func:`reduced_model`.
@@ -10,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compiled import CompiledModel
-from .kernels import accelerations, velocities
-from .kinematics import _kernel_state, end_effector_poses, gjm, skew
-from .tree import _vec, bias_forces, mass_matrix
+from spacecoop.dynamics.compiled import CompiledModel
+from spacecoop.dynamics.kernels import accelerations, velocities
+from spacecoop.dynamics.kinematics import _kernel_state, end_effector_poses, gjm, skew
+from spacecoop.dynamics.tree import _vec, bias_forces, mass_matrix
 
 __all__ = ["reduced_model", "solve_reduced"]
 
