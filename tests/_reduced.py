@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from spacecoop.dynamics.compiled import CompiledModel
+from spacecoop.dynamics.compiled import CompiledModel, as_vector
 from spacecoop.dynamics.kernels import accelerations, velocities
 from spacecoop.dynamics.kinematics import _kernel_state, end_effector_poses, gjm, skew
-from spacecoop.dynamics.tree import _vec, bias_forces, mass_matrix
+from spacecoop.dynamics.tree import bias_forces, mass_matrix
 
 __all__ = ["reduced_model", "solve_reduced"]
 
@@ -164,8 +164,8 @@ def reduced_model(
         ``target_twist`` (6,).
     """
     _same_robot(open_model, model)
-    q = _vec(q, model.nq, "q")
-    v = _vec(v, model.nv, "v")
+    q = as_vector(q, model.nq, "q")
+    v = as_vector(v, model.nv, "v")
     n, m = model.n_joints, model.n_arms
 
     # Eq. 14 exactly: base + arms without the target, base eliminated by its rows.
@@ -267,6 +267,6 @@ def solve_reduced(
     K[:n, :n] = H
     K[:n, n:] = Jf.T @ B
     K[n:, :n] = B.T @ Jg
-    rhs = np.r_[_vec(tau, n, "tau") - N, -B.T @ (red["Jg_dot_qd"] - red["at"])]
+    rhs = np.r_[as_vector(tau, n, "tau") - N, -B.T @ (red["Jg_dot_qd"] - red["at"])]
     x = np.linalg.solve(K, rhs)
     return x[:n], (B @ x[n:]).reshape(-1, 6)

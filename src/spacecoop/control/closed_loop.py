@@ -35,7 +35,7 @@ from numba.extending import overload
 from .._jit import exact, kernel
 from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force
 from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.layout import Data, Model
+from ..dynamics.layout import Data, Model, nq_of
 from ..sim.kernels import BAD_TORQUE, LOOP_OPEN, OK, advance, derivative, sample
 from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
 
@@ -169,7 +169,7 @@ def law_step(c, k, kg, x, ref, tau, log):
         return s
     if c.loop.pi_mode != PI_OFF:
         mf, mi, _ = c.model
-        q = x[: 7 + tau.shape[0]]
+        q = x[: nq_of(tau.shape[0])]
         prepare_views(mf, mi, q, c.vw)
         if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg):
             return SINGULAR_GJM
@@ -218,7 +218,7 @@ def run(c, pm, pd, x, k0, ref, out):
                 s = derivative(pm, pd, x, t, tau, K0)
                 if s != OK:
                     return k, s
-                grasp_wrenches(mf, mi, x[: 7 + nb], pd.vw.t2, pd.lam, pd.vw, Wg, pe, pt, Vt)
+                grasp_wrenches(mf, mi, x[: nq_of(nb)], pd.vw.t2, pd.lam, pd.vw, Wg, pe, pt, Vt)
                 internal_force(Wg, pe, pt, WIg)
                 for a in range(na):
                     for i in range(6):

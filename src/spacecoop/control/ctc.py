@@ -10,7 +10,7 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.closed_chain_kernels import constrained_dynamics
 from ..dynamics.entry import prepare_views
-from ..dynamics.layout import MI_NA
+from ..dynamics.layout import MI_NA, V_BASE, joint_angle, joint_rate, nq_of, nv_of
 from .closed_loop import SINGULAR_GJM, register_law
 from .gains import per_joint
 from .packed import PackedController
@@ -42,8 +42,8 @@ def ctc_law(c, k, kg, x, ref, tau, log):
     mf, mi, clf = c.model
     vw = c.vw
     n = tau.shape[0]
-    nq = 7 + n
-    nv = 6 + n
+    nq = nq_of(n)
+    nv = nv_of(n)
     q = x[:nq]
     v = x[nq:]
     prepare_views(mf, mi, q, vw)
@@ -55,18 +55,18 @@ def ctc_law(c, k, kg, x, ref, tau, log):
     if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
         return SINGULAR_GJM
     for i in range(n):
-        b[i] = a[6 + i]
+        b[i] = a[V_BASE + i]
     for j in range(n):
-        g[6 + j] = 1.0
+        g[V_BASE + j] = 1.0
         if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
             return SINGULAR_GJM
-        g[6 + j] = 0.0
+        g[V_BASE + j] = 0.0
         for i in range(n):
-            A[i, j] = a[6 + i] - b[i]
+            A[i, j] = a[V_BASE + i] - b[i]
     rhs = np.zeros(n)
     for i in range(n):
-        e = ref.q[k, i] - x[7 + i]
-        ed = ref.qd[k, i] - x[nq + 6 + i]
+        e = ref.q[k, i] - joint_angle(x, i)
+        ed = ref.qd[k, i] - joint_rate(x, n, i)
         rhs[i] = ref.qdd[k, i] + p.kd[i] * ed + p.kp[i] * e - b[i]
         log[p.log_e + i] = e
     sol = np.linalg.lstsq(A, rhs, 1e-10)[0]

@@ -50,9 +50,7 @@ class InternalForcePI:
                 f"InternalForcePI.mode must be one of {sorted(MODES)}; got {self.mode!r}"
             )
 
-    def arrays(
-        self, m: int, dt: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(self, m: int, dt: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validated ``(kp, ki, f_id)`` for ``m`` arms; with the control period ``dt`` [s]
         also the causal loop's stability bound."""
         nm = 6 * m

@@ -11,6 +11,7 @@ import numpy as np
 
 from .._jit import exact
 from ..dynamics.compiled import CompiledModel
+from ..dynamics.layout import Q_BASE, joint_angle, joint_rate
 from .base import CompiledLaw, Measurement
 from .closed_loop import Ref, register_law
 from .gains import per_joint
@@ -37,10 +38,9 @@ def pd_law(c, k, kg, x, ref, tau, log):
     """``tau_p = Kp e + Kd e_dot`` on the reference rows."""
     p = c.params
     n = tau.shape[0]
-    nq = 7 + n
     for j in range(n):
-        e = ref.q[k, j] - x[7 + j]
-        ed = ref.qd[k, j] - x[nq + 6 + j]
+        e = ref.q[k, j] - joint_angle(x, j)
+        ed = ref.qd[k, j] - joint_rate(x, n, j)
         tau[j] = p.kp[j] * e + p.kd[j] * ed
         if p.log_e >= 0:
             log[p.log_e + j] = e
@@ -83,7 +83,7 @@ class JointPD:
 
     def reset(self, model: CompiledModel, dt: float) -> None:
         self._kp, self._kd, post = self._gains(model.n_joints)
-        self._post = post if post.size else model.initial_configuration()[7:]
+        self._post = post if post.size else model.initial_configuration()[Q_BASE:]
 
     def step(self, meas: Measurement) -> np.ndarray:
         return self._kp * (self._post - meas.q) - self._kd * meas.qd

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import exact
+from ..dynamics.layout import joint_angle, joint_rate
 from .gains import per_joint
 from .packed import PackedController
 
@@ -62,11 +63,10 @@ def tde_sample(st, kg, x):
     """Store the measured ``theta``, ``theta_dot`` of run sample ``kg`` in the histories."""
     n = st.hq.shape[1]
     D = st.hq.shape[0]
-    nq = 7 + n
     slot = kg % D
     for j in range(n):
-        st.hq[slot, j] = x[7 + j]
-        st.hqd[slot, j] = x[nq + 6 + j]
+        st.hq[slot, j] = joint_angle(x, j)
+        st.hqd[slot, j] = joint_rate(x, n, j)
 
 
 @exact
@@ -76,7 +76,6 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     (theta_ddot_d + K1 e_dot + K2 e) + N_hat`` (Eq. 30 without its switching term)."""
     n = st.hq.shape[1]
     D = st.hq.shape[0]
-    nq = 7 + n
     d = p.delay
     est = p.estimator
     have = kg - d >= 0 if est == EST_VELOCITY else kg - d - 1 >= 0
@@ -86,8 +85,8 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     thd = ref.q[k, j]
     thdd = ref.qd[k, j]
     thddd = ref.qdd[k, j]
-    e = thd - x[7 + j]
-    ed = thdd - x[nq + 6 + j]
+    e = thd - joint_angle(x, j)
+    ed = thdd - joint_rate(x, n, j)
     if kg == 0:
         st.e0[j] = e
         st.ed0[j] = ed

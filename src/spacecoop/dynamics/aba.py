@@ -28,7 +28,7 @@ from __future__ import annotations
 from .._jit import borrowing
 from .factor import chol6_solve
 from .kernels import body_forces, velocities
-from .layout import MI_NB, parent
+from .layout import MI_NB, V_BASE, parent
 
 
 @borrowing
@@ -78,7 +78,7 @@ def aba(mi, q, v, tau, vw, IA, U, Du, out):
         Ik = IA[b]
         Ub = U[b]
         d = 0.0
-        u = tau[6 + k]
+        u = tau[V_BASE + k]
         for i in range(6):
             acc = 0.0
             for j in range(6):
@@ -127,7 +127,7 @@ def aba(mi, q, v, tau, vw, IA, U, Du, out):
         for i in range(6):
             acc -= Ub[i] * A[par, i]
         qdd = acc * Dinv[b]
-        out[6 + k] = qdd
+        out[V_BASE + k] = qdd
         for i in range(6):
             A[b, i] = A[par, i] + S[b, i] * qdd
     return True

@@ -12,9 +12,8 @@ import numpy as np
 
 from .._jit import kernel
 from .closed_chain_kernels import constrained_dynamics, grasp_wrenches, internal_force
-from .compiled import CompiledModel, scratch
+from .compiled import CompiledModel, as_vector, scratch
 from .entry import prepare
-from .tree import _vec
 
 #: Default Baumgarte gains (alpha [1/s], beta [1/s]): critically damped constraint-error
 #: dynamics e'' + 2 alpha e' + beta^2 e = 0 with a 20 ms time constant, slow against the
@@ -108,7 +107,7 @@ def closed_chain_dynamics(
     pt = np.empty(3)
     Vt = np.empty(6)
     status = _closed_chain_entry(
-        model.arrays, _vec(q, model.nq, "q"), _vec(v, nv, "v"), _vec(tau, nv, "tau"),
+        model.arrays, as_vector(q, model.nq, "q"), as_vector(v, nv, "v"), as_vector(tau, nv, "tau"),
         float(baumgarte[0]), float(baumgarte[1]), scratch(model), (a, lam, W, WI, pe, pt, Vt),
     )  # fmt: skip
     if status == 1:

@@ -37,8 +37,10 @@ from .layout import (
     MI_TARGET,
     T_PG,
     T_RG,
+    V_BASE,
     arm_end,
     arm_first,
+    nv_of,
     target_offset,
 )
 from .rotations import rotation_error
@@ -216,7 +218,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
     mf, mi, clf = model
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    nv = 6 + nb
+    nv = nv_of(nb)
     Rw, pw, S, V, Ab = vw.Rw, vw.pw, vw.S, vw.V, vw.Ab
     M, t2 = vw.M, vw.t2
     Jc, Y, Sc, l1 = vw.Jc, vw.Y, vw.Sc, vw.l1
@@ -254,10 +256,10 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
         firsta = arm_first(mi, a)
         for k in range(firsta, la):
             for r in range(6):
-                Z[6 + k, r0 + r] = S[k + 1, r]
+                Z[V_BASE + k, r0 + r] = S[k + 1, r]
         for k in range(first0, l0):
             for r in range(6):
-                Z[6 + k, r0 + r] = -S[k + 1, r]
+                Z[V_BASE + k, r0 + r] = -S[k + 1, r]
         loop_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]

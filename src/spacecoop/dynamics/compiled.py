@@ -113,9 +113,9 @@ class CompiledModel:
         object.__setattr__(self, "n_joints", nb)
         object.__setattr__(self, "n_arms", na)
         # configuration: base position (3), quaternion w x y z (4), joints
-        object.__setattr__(self, "nq", 7 + nb)
+        object.__setattr__(self, "nq", int(L.nq_of(nb)))
         # velocity: base [v_b; w] (6), joint rates
-        object.__setattr__(self, "nv", 6 + nb)
+        object.__setattr__(self, "nv", int(L.nv_of(nb)))
         # the kernels' views, then the articulated-body algorithm's scratch
         object.__setattr__(self, "ws_size", int(L.ws_size(nb, na)) + L.aba_size(nb))
         object.__setattr__(self, "arrays", L.Model(self.mf, self.mi, self.clf))
@@ -132,11 +132,19 @@ class CompiledModel:
         """Base at the inertial origin, identity attitude, joints at ``system.q0``."""
         q = np.zeros(self.nq)
         q[3] = 1.0
-        q[7:] = self.system.q0
+        q[L.Q_BASE :] = self.system.q0
         return q
 
 
 _local = threading.local()
+
+
+def as_vector(x: np.ndarray, n: int, name: str) -> np.ndarray:
+    """``x`` as a contiguous float64 vector of length ``n``, or a ValueError naming it."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},); got {a.shape}")
+    return a
 
 
 def scratch(model: CompiledModel) -> np.ndarray:

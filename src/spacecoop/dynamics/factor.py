@@ -71,6 +71,8 @@ def ltl(mi, M):
             i = max(i, 0)
             row = M[i]
             d = row[i]
+            # deliberately unrolled over the six base columns (registers), as in the base
+            # chain's loop below: `duplicates` pairs the two, by design
             b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
             for k in range(e - 1, i, -1):
                 rk = M[max(k, 0)]
@@ -101,6 +103,7 @@ def ltl(mi, M):
     # the base chain: every arm coordinate and the later base ones are its descendants
     for i in range(5, -1, -1):
         row = M[i]
+        # deliberately unrolled, as the arms' loop above (paired by `duplicates`, by design)
         b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
         for k in range(n - 1, i, -1):
             rk = M[max(k, 0)]

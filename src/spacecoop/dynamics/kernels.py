@@ -51,11 +51,15 @@ from .layout import (
     L_PTREE,
     L_RTREE,
     MI_NB,
+    Q_BASE,
+    V_BASE,
     Data,
     arm_end,
     arm_offset,
     body_inertia_offset,
+    joint_angle,
     link_offset,
+    nv_of,
     parent,
 )
 from .rotations import quat_to_rot
@@ -74,7 +78,7 @@ def _carve(nb, na, ws):
     numba, and this runs once per kernel call).
     """
     n1 = nb + 1
-    nv = 6 + nb
+    nv = nv_of(nb)
     nc = 6 * max(na - 1, 0)
     o = 0
     B33 = ws[o : o + 27 * n1].reshape((3, n1, 3, 3))
@@ -139,7 +143,7 @@ def configuration_rate(q, vb, qd, out):
     out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
     out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
     for j in range(qd.shape[0]):
-        out[7 + j] = qd[j]
+        out[Q_BASE + j] = qd[j]
 
 
 @borrowing
@@ -154,8 +158,8 @@ def fk(mf, mi, q, Rw, pw):
         par = parent(mi, k)
         o = link_offset(k) + L_RTREE
         op = link_offset(k) + L_PTREE
-        c = math.cos(q[7 + k])
-        s = math.sin(q[7 + k])
+        c = math.cos(joint_angle(q, k))
+        s = math.sin(joint_angle(q, k))
         for i in range(3):
             r0 = Rw[par, i, 0]
             r1 = Rw[par, i, 1]
@@ -299,7 +303,7 @@ def velocities(mi, q, v, S, V, Ab):
     for k in range(nb):
         par = parent(mi, k)
         b = k + 1
-        qd = v[6 + k]
+        qd = v[V_BASE + k]
         Vp = V[par]
         s = S[b]
         for i in range(6):
@@ -331,7 +335,7 @@ def accelerations(mi, q, a, S, Ab, A):
         par = parent(mi, k)
         b = k + 1
         for i in range(6):
-            A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
+            A[b, i] = A[par, i] + S[b, i] * a[V_BASE + k] + (Ab[b, i] - Ab[par, i])
 
 
 @borrowing
@@ -368,7 +372,7 @@ def project_forces(mi, q, S, F, tau):
         for i in range(6):
             acc += S[b, i] * F[b, i]
             F[par, i] += F[b, i]
-        tau[6 + k] = acc
+        tau[V_BASE + k] = acc
     px, py, pz = q[0], q[1], q[2]
     fx, fy, fz = F[0, 0], F[0, 1], F[0, 2]
     tau[0] = fx
@@ -442,14 +446,15 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         acc = 0.0
         for i in range(6):
             acc += S[b, i] * Fi[i]
-        M[6 + k, 6 + k] = acc
+        d = V_BASE + k  # row and column of joint k; body j (1-based) is joint j - 1
+        M[d, d] = acc
         j = parent(mi, k)
         while j > 0:
             acc = 0.0
             for i in range(6):
                 acc += S[j, i] * Fi[i]
-            M[6 + k, 5 + j] = acc
-            M[5 + j, 6 + k] = acc
+            M[d, V_BASE - 1 + j] = acc
+            M[V_BASE - 1 + j, d] = acc
             j = parent(mi, j - 1)
         fx, fy, fz = Fi[0], Fi[1], Fi[2]
         bcol = (
@@ -461,8 +466,8 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
             Fi[5] - (px * fy - py * fx),
         )
         for i in range(6):
-            M[i, 6 + k] = bcol[i]
-            M[6 + k, i] = bcol[i]
+            M[i, d] = bcol[i]
+            M[d, i] = bcol[i]
     # base block: S0^T C0 S0, column by column
     H1 = sc[18:54].reshape((6, 6))
     base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import entry
+from . import entry, percall
 from . import layout as L
-from .compiled import CompiledModel, scratch
+from .compiled import CompiledModel, as_vector, scratch
 from .kernels import quat_to_rot
-from .tree import _vec
 
 
 def skew(p: np.ndarray) -> np.ndarray:
@@ -25,7 +24,9 @@ def _kernel_state(model: CompiledModel, q: np.ndarray):
     Rw = np.empty((n1, 3, 3))
     pw = np.empty((n1, 3))
     S = np.empty((n1, 6))
-    entry.kinematics_entry(model.mf, model.mi, _vec(q, model.nq, "q"), Rw, pw, S, scratch(model))
+    entry.kinematics_entry(
+        model.mf, model.mi, as_vector(q, model.nq, "q"), Rw, pw, S, scratch(model)
+    )
     return Rw, pw, S
 
 
@@ -104,7 +105,12 @@ def momentum(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Total momentum ``[P; L_O]``: linear, then angular about the inertial origin."""
     out = np.empty(6)
     entry.momentum_entry(
-        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, scratch(model)
+        model.mf,
+        model.mi,
+        as_vector(q, model.nq, "q"),
+        as_vector(v, model.nv, "v"),
+        out,
+        scratch(model),
     )
     return out
 
@@ -121,17 +127,9 @@ def gjm(model: CompiledModel, q: np.ndarray) -> dict[str, np.ndarray]:
         (Eq. 9). J_bm does not depend on the reference point of the angular momentum, so
         taking it about the inertial origin (rather than the system CoM) changes nothing.
     """
-    n = model.n_joints
-    H1 = np.empty((6, 6))
-    H2 = np.empty((6, n))
-    Jbm = np.empty((6, n))
-    Jg = np.empty((6 * model.n_arms, n))
-    ok = entry.gjm_entry(
-        model.mf, model.mi, _vec(q, model.nq, "q"), H1, H2, Jbm, Jg, scratch(model)
-    )
-    if not ok:
-        raise np.linalg.LinAlgError("the system's composite inertia is singular")
-    return {"H1": H1, "H2": H2, "Jbm": Jbm, "Jg": Jg}
+    d = percall.thread_data(model)
+    percall.gjm(model, d, as_vector(q, model.nq, "q"))
+    return {"H1": d.H1.copy(), "H2": d.H2.copy(), "Jbm": d.Jbm.copy(), "Jg": d.Jg.copy()}
 
 
 def momentum_matrices(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

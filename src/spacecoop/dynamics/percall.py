@@ -26,6 +26,7 @@ articulated-body algorithm (:mod:`.aba`); the rest are the kernels of the typed 
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 
@@ -110,20 +111,24 @@ def create_data(model: CompiledModel) -> DynamicsData:
     return DynamicsData(model)
 
 
+_local = threading.local()
+#: Models whose data one thread keeps for :func:`thread_data` (the oldest are dropped).
+THREAD_DATA_MODELS = 32
+
+
+def thread_data(model: CompiledModel) -> DynamicsData:
+    """This thread's :class:`DynamicsData` for ``model``, made on first use: the scratch of
+    the allocating wrappers (:mod:`.tree`, :mod:`.kinematics`)."""
+    cache = _local.__dict__.setdefault("data", {})
+    d = cache.get(id(model))
+    if d is None or d.model is not model:
+        if len(cache) >= THREAD_DATA_MODELS:
+            cache.pop(next(iter(cache)))
+        d = cache[id(model)] = DynamicsData(model)
+    return d
+
+
 # ---- compiled entries: (state..., buf) -> status -------------------------------------------
-
-
-@borrowing
-def _unpack(buf):
-    """Model, layout, kernel views and the ABA's scratch of a per-call buffer."""
-    nb = int(buf[0])
-    na = int(buf[1])
-    lay = L.percall_layout(nb, na)
-    mf = buf[lay.mf : lay.mi]
-    mi = buf[lay.mi : lay.clf].view(np.int64)
-    clf = buf[lay.clf : lay.ws]
-    ws = buf[lay.ws : lay.ddq]
-    return L.Model(mf, mi, clf), lay, views_borrowed(nb, na, ws), ws[L.ws_size(nb, na) :]
 
 
 @borrowing
@@ -145,15 +150,32 @@ def _check(buf, q, v, tau):
 
 
 @borrowing
-def _fd(q, v, tau, buf):
+def _prepared(buf, q, v, tau):
+    """Status of the arguments (:func:`_check`), then the model, layout, kernel views and
+    the ABA's scratch of the buffer; the views are filled for ``q`` (FK, joint axes, world
+    inertias) only when the status is OK. A buffer not made by :class:`DynamicsData` fails
+    in the carving (numba's reshape error) or with BAD_BUFFER."""
     s = _check(buf, q, v, tau)
+    short = buf.shape[0] < L.PC_HEADER  # then nothing below is read from it
+    nb = 0 if short else int(buf[0])
+    na = 0 if short else int(buf[1])
+    lay = L.percall_layout(nb, na)
+    mf = buf[lay.mf : lay.mi]
+    mi = buf[lay.mi : lay.clf].view(np.int64)
+    ws = buf[lay.ws : lay.ddq]
+    vw = views_borrowed(nb, na, ws)
+    if s == OK:
+        prepare_views(mf, mi, q, vw)
+    return s, L.Model(mf, mi, buf[lay.clf : lay.ws]), lay, vw, ws[L.ws_size(nb, na) :]
+
+
+@borrowing
+def _fd(q, v, tau, buf):
+    s, model, lay, vw, wa = _prepared(buf, q, v, tau)
     if s != OK:
         return s
-    model, lay, vw, wa = _unpack(buf)
-    mf, mi, _ = model
-    nb = mi[L.MI_NB]
-    n1 = nb + 1
-    prepare_views(mf, mi, q, vw)
+    mi = model.mi
+    n1 = mi[L.MI_NB] + 1
     IA = wa[: 36 * n1].reshape((n1, 6, 6))
     U = wa[36 * n1 : 42 * n1].reshape((n1, 6))
     Du = wa[42 * n1 : 44 * n1].reshape((2, n1))
@@ -163,13 +185,11 @@ def _fd(q, v, tau, buf):
 
 @borrowing
 def _mass(q, buf):
-    s = _check(buf, q, None, None)
+    s, model, lay, vw, _ = _prepared(buf, q, None, None)
     if s != OK:
         return s
-    model, lay, vw, _ = _unpack(buf)
-    mf, mi, _ = model
+    mi = model.mi
     nv = L.nv_of(mi[L.MI_NB])
-    prepare_views(mf, mi, q, vw)
     composite_inertias(mi, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb)
     crba(mi, q, vw.S, vw.Cm, vw.Ch, vw.Cb, buf[lay.M : lay.H1].reshape((nv, nv)), vw.sc)
     return OK
@@ -177,12 +197,10 @@ def _mass(q, buf):
 
 @borrowing
 def _rnea(q, v, a, buf, bias_only):
-    s = _check(buf, q, v, a)
+    s, model, lay, vw, _ = _prepared(buf, q, v, a)
     if s != OK:
         return s
-    model, lay, vw, _ = _unpack(buf)
-    mf, mi, _ = model
-    prepare_views(mf, mi, q, vw)
+    mi = model.mi
     velocities(mi, q, v, vw.S, vw.V, vw.Ab)
     if bias_only:
         body_forces(mi, vw.V, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.F, vw.sc)
@@ -196,14 +214,12 @@ def _rnea(q, v, a, buf, bias_only):
 
 @borrowing
 def _gjm(q, buf):
-    s = _check(buf, q, None, None)
+    s, model, lay, vw, _ = _prepared(buf, q, None, None)
     if s != OK:
         return s
-    model, lay, vw, _ = _unpack(buf)
     mf, mi, _ = model
     nb = mi[L.MI_NB]
     na = mi[L.MI_NA]
-    prepare_views(mf, mi, q, vw)
     H1 = buf[lay.H1 : lay.H2].reshape((6, 6))
     H2 = buf[lay.H2 : lay.Jbm].reshape((6, nb))
     Jbm = buf[lay.Jbm : lay.Jg].reshape((6, nb))
@@ -213,13 +229,11 @@ def _gjm(q, buf):
 
 @borrowing
 def _closed(q, v, tau, alpha, beta, buf):
-    s = _check(buf, q, v, tau)
+    s, model, lay, vw, _ = _prepared(buf, q, v, tau)
     if s != OK:
         return s
-    model, lay, vw, _ = _unpack(buf)
     mf, mi, _ = model
     na = mi[L.MI_NA]
-    prepare_views(mf, mi, q, vw)
     a = buf[lay.ddq : lay.tau]
     lam = buf[lay.lam : lay.W]
     s = constrained_dynamics(model, q, v, tau, alpha, beta, vw, a, lam)
@@ -292,8 +306,7 @@ def forward_dynamics(
     is eliminated; articulated-body algorithm, :mod:`.aba`) into ``data.ddq``."""
     if _DEBUG:
         validate(model, data, q, v, tau, where="forward_dynamics")
-    s = _fd(q, v, tau, data.buf)
-    if s:
+    if s := _fd(q, v, tau, data.buf):
         _fail(s, model, "forward_dynamics")
     return data.ddq
 
@@ -302,8 +315,7 @@ def mass_matrix(model: CompiledModel, data: DynamicsData, q: np.ndarray) -> np.n
     """Joint-space mass matrix ``M(q)`` (CRBA) into ``data.M``."""
     if _DEBUG:
         validate(model, data, q, where="mass_matrix")
-    s = _mass(q, data.buf)
-    if s:
+    if s := _mass(q, data.buf):
         _fail(s, model, "mass_matrix")
     return data.M
 
@@ -313,8 +325,7 @@ def bias(model: CompiledModel, data: DynamicsData, q: np.ndarray, v: np.ndarray)
     ``data.C``."""
     if _DEBUG:
         validate(model, data, q, v, where="bias")
-    s = _rnea(q, v, v, data.buf, True)
-    if s:
+    if s := _rnea(q, v, v, data.buf, True):
         _fail(s, model, "bias")
     return data.C
 
@@ -325,8 +336,7 @@ def inverse_dynamics(
     """Generalized forces ``M a + C`` (RNEA) into ``data.tau``; ``a`` has length nv."""
     if _DEBUG:
         validate(model, data, q, v, a, where="inverse_dynamics")
-    s = _rnea(q, v, a, data.buf, False)
-    if s:
+    if s := _rnea(q, v, a, data.buf, False):
         _fail(s, model, "inverse_dynamics")
     return data.tau
 
@@ -336,8 +346,7 @@ def gjm(model: CompiledModel, data: DynamicsData, q: np.ndarray) -> np.ndarray:
     ``data.H2`` (Eq. 7) and ``data.Jbm = -H1^-1 H2`` (Eq. 8)."""
     if _DEBUG:
         validate(model, data, q, where="gjm")
-    s = _gjm(q, data.buf)
-    if s:
+    if s := _gjm(q, data.buf):
         _fail(s, model, "gjm")
     return data.Jg
 
@@ -358,7 +367,6 @@ def closed_chain_acceleration(
     :data:`.closed_chain.BAUMGARTE`)."""
     if _DEBUG:
         validate(model, data, q, v, tau, where="closed_chain_acceleration")
-    s = _closed(q, v, tau, float(alpha), float(beta), data.buf)
-    if s:
+    if s := _closed(q, v, tau, float(alpha), float(beta), data.buf):
         _fail(s, model, "closed_chain_acceleration")
     return data.ddq

@@ -6,54 +6,40 @@ origin and ``w`` the base angular velocity, both in the inertial frame. The equa
 motion are ``M(q) nu_dot + C(q, nu) = tau`` (paper Eq. 14 before the base is eliminated);
 ``tau`` holds the force and moment about the base origin (inertial frame) first, then the
 joint torques.
+
+These wrappers accept any array-like, check its shape and return a new array; they run the
+per-call functions of :mod:`.percall` on this thread's data (``percall.thread_data``),
+which is what a loop that wants no allocation calls directly.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import entry
-from .compiled import CompiledModel, scratch
-
-
-def _vec(x: np.ndarray, n: int, name: str) -> np.ndarray:
-    a = np.ascontiguousarray(x, dtype=np.float64)
-    if a.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},); got {a.shape}")
-    return a
+from . import percall
+from .compiled import CompiledModel, as_vector
 
 
 def mass_matrix(model: CompiledModel, q: np.ndarray) -> np.ndarray:
     """Joint-space mass matrix ``M(q)`` (nv x nv), by the composite-rigid-body algorithm."""
-    out = np.empty((model.nv, model.nv))
-    entry.mass_matrix_entry(model.mf, model.mi, _vec(q, model.nq, "q"), out, scratch(model))
-    return out
+    d = percall.thread_data(model)
+    return percall.mass_matrix(model, d, as_vector(q, model.nq, "q")).copy()
 
 
 def bias_forces(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Coriolis and centrifugal forces ``C(q, nu)`` (recursive Newton-Euler, zero accel.)."""
-    out = np.empty(model.nv)
-    entry.bias_entry(
-        model.mf, model.mi, _vec(q, model.nq, "q"), _vec(v, model.nv, "v"), out, scratch(model)
-    )
-    return out
+    d = percall.thread_data(model)
+    q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    return percall.bias(model, d, q, v).copy()
 
 
 def inverse_dynamics(
     model: CompiledModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
 ) -> np.ndarray:
     """Generalized forces ``M a + C`` that produce acceleration ``a`` (RNEA)."""
-    out = np.empty(model.nv)
-    entry.inverse_dynamics_entry(
-        model.mf,
-        model.mi,
-        _vec(q, model.nq, "q"),
-        _vec(v, model.nv, "v"),
-        _vec(a, model.nv, "a"),
-        out,
-        scratch(model),
-    )
-    return out
+    d = percall.thread_data(model)
+    q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    return percall.inverse_dynamics(model, d, q, v, as_vector(a, model.nv, "a")).copy()
 
 
 def forward_dynamics(
@@ -62,23 +48,11 @@ def forward_dynamics(
     """Accelerations ``nu_dot`` of the open tree under ``tau`` (articulated-body algorithm,
     :mod:`.aba`; :func:`.entry.forward_dynamics_entry` is the mass-matrix route).
 
-    Allocates its result; :func:`.percall.forward_dynamics` writes into preallocated data.
-
     Raises
     ------
     numpy.linalg.LinAlgError
         If the inertia is not positive definite (a malformed model).
     """
-    out = np.empty(model.nv)
-    ok = entry.aba_entry(
-        model.mf,
-        model.mi,
-        _vec(q, model.nq, "q"),
-        _vec(v, model.nv, "v"),
-        _vec(tau, model.nv, "tau"),
-        out,
-        scratch(model),
-    )
-    if not ok:
-        raise np.linalg.LinAlgError("the inertia is not positive definite")
-    return out
+    d = percall.thread_data(model)
+    q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    return percall.forward_dynamics(model, d, q, v, as_vector(tau, model.nv, "tau")).copy()

@@ -17,7 +17,7 @@ from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, ee_origin, ee_rotation, views
-from ..dynamics.layout import MI_NA, MI_NB, Data, Model
+from ..dynamics.layout import MI_NA, MI_NB, Data, Model, nq_of
 from ..dynamics.rotations import rotation_error
 from .trajectories import FRAME_BASE, base_held_jacobian, desired_pose
 
@@ -165,7 +165,7 @@ def plan(pm, d, q0, t, out):
     n_sub, check_every, tol = pm.n_sub, pm.check_every, pm.tol
     Jg, err = d.Jg, d.err
     nb = mi[MI_NB]
-    nq = 7 + nb
+    nq = nq_of(nb)
     qd, vb = d.qd, d.vb
     Kst = np.empty((4, nq))
     k1 = Kst[0]

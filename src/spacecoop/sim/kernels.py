@@ -34,7 +34,7 @@ from ..dynamics.closed_chain_kernels import (
 from ..dynamics.entry import prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, inertia_times, views
-from ..dynamics.layout import MI_NA, MI_NB, Data, Model
+from ..dynamics.layout import MI_NA, MI_NB, V_BASE, Data, Model, nq_of, nv_of
 from ..dynamics.rotations import rot_to_quat
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
@@ -133,8 +133,8 @@ def derivative(pm, pd, x, t, tau, dx):
     ``pd.vw.t2`` for :func:`record`."""
     mf, mi, clf = pm.model
     nb = mi[MI_NB]
-    nq = 7 + nb
-    nv = 6 + nb
+    nq = nq_of(nb)
+    nv = nv_of(nb)
     q = x[:nq]
     v = x[nq:]
     vw = pd.vw
@@ -142,21 +142,21 @@ def derivative(pm, pd, x, t, tau, dx):
     prepare_views(mf, mi, q, vw)
     tf = gen[nv : nv + nb]
     td = gen[nv + nb : nv + 2 * nb]
-    friction_torque(pm.friction, pm.fp, v[6:], tf)
+    friction_torque(pm.friction, pm.fp, v[V_BASE:], tf)
     disturbance_torque(t, pm.amp, pm.dw, pm.dph, td)
     g = gen[:nv]
     for i in range(6):
         g[i] = 0.0
     # Eq. 20: the plant sees tau - tau_f - tau_d
     for j in range(nb):
-        g[6 + j] = tau[j] - tf[j] - td[j]
+        g[V_BASE + j] = tau[j] - tf[j] - td[j]
     a = dx[nq:]
     status = constrained_dynamics(pm.model, q, v, g, pm.alpha, pm.beta, vw, a, pd.lam)
     if status == 1:
         return NOT_PD
     if status == 2:
         return SINGULAR
-    configuration_rate(q, v[:6], v[6:], dx[:nq])
+    configuration_rate(q, v[:V_BASE], v[V_BASE:], dx[:nq])
     return OK
 
 
@@ -170,7 +170,7 @@ def record(pm, pd, x, out, k):
     mf, mi, clf = pm.model
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    nq = 7 + nb
+    nq = nq_of(nb)
     q = x[:nq]
     vw = pd.vw
     Rw, pw, V, Im, Ih, Ib, sc = vw.Rw, vw.pw, vw.V, vw.Im, vw.Ih, vw.Ib, vw.sc

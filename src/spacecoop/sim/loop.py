@@ -12,6 +12,7 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
+from ..dynamics.layout import Q_BASE, Q_QUAT, V_BASE
 from . import kernels as K
 from .kernels import INTEGRATORS, PlantData, PlantModel, Samples
 from .plant import Plant
@@ -161,9 +162,9 @@ def simulate(
         tau = np.zeros((1, n))
         for k0 in range(n_steps):
             meas = Measurement(
-                t=k0 * dt_control, q=x[7:nq].copy(), qd=x[nq + 6 :].copy(),
-                base_position=x[:3].copy(), base_quaternion=x[3:7].copy(),
-                base_twist=x[nq : nq + 6].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
+                t=k0 * dt_control, q=x[Q_BASE:nq].copy(), qd=x[nq + V_BASE :].copy(),
+                base_position=x[:Q_QUAT].copy(), base_quaternion=x[Q_QUAT:Q_BASE].copy(),
+                base_twist=x[nq : nq + V_BASE].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
             )  # fmt: skip
             tau[0] = np.asarray(controller.step(meas), dtype=float)
             k, status = K.run_torques(pm, pd, x, k0, tau, segment(k0, 1))
@@ -241,11 +242,11 @@ def plant_data(plant: Plant) -> PlantData:
 
 def _fill(res, X, W, WI, LOG, log, model, done) -> None:
     nq = model.nq
-    res.base_position[:done] = X[:, :3]
-    res.base_quaternion[:done] = X[:, 3:7]
-    res.base_twist[:done] = X[:, nq : nq + 6]
-    res.q[:done] = X[:, 7:nq]
-    res.qd[:done] = X[:, nq + 6 :]
+    res.base_position[:done] = X[:, :Q_QUAT]
+    res.base_quaternion[:done] = X[:, Q_QUAT:Q_BASE]
+    res.base_twist[:done] = X[:, nq : nq + V_BASE]
+    res.q[:done] = X[:, Q_BASE:nq]
+    res.qd[:done] = X[:, nq + V_BASE :]
     res.ee_wrench[:done] = W
     res.internal_force[:done] = WI.reshape(done, 6 * model.n_arms)
     for name, (o, shape, _) in log.items():
