@@ -107,7 +107,7 @@ def apply_law(c, k, kg, x, ref, tau, log):  # pragma: no cover - compiled code o
 _JIT_OPTIONS: Any = {"cache": True, "nogil": True}  # numba's stubs do not list "cache"
 
 
-@overload(apply_law, jit_options=_JIT_OPTIONS)
+@overload(apply_law, jit_options=_JIT_OPTIONS, inline="always")
 def _apply_law(c, k, kg, x, ref, tau, log):
     params = c.types[c.fields.index("params")]
     cls = getattr(params, "instance_class", None)
@@ -160,19 +160,30 @@ def limit_torques(loop, lstate, tau):
         lstate.hits[0] += 1.0
 
 
+@exact
+def controller_gjm(c, x, nb):
+    """The controller model's GJM at the measured state ``x`` into ``c.Jg`` (for ``tau_I =
+    J_g^T u``, Eq. 39); False if the model's composite inertia is singular."""
+    mf, mi, _ = c.model
+    q = x[: nq_of(nb)]
+    prepare_views(mf, mi, q, c.vw)
+    return gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg)
+
+
 @kernel
 def law_step(c, k, kg, x, ref, tau, log):
     """``tau_p`` of ``c``'s law at sample ``k`` (run sample ``kg``); with the internal-force
-    loop on, the controller model's GJM at ``x`` is left in ``c.Jg``. Returns a status."""
+    loop on, the controller model's GJM at ``x`` is left in ``c.Jg``. Returns a status.
+
+    One sample from Python (:meth:`.packed.PackedController.step`); :func:`run` does the same
+    inline: a reference-counted function that takes the bundle ``c`` increfs and decrefs
+    each of its ~40 arrays on every call, which made the joint-PD loop ~12 % slower in CPU
+    time than the pre-bundle core (14.5 against 12.9 us per period, side by side)."""
     s = apply_law(c, k, kg, x, ref, tau, log)
     if s != OK:
         return s
-    if c.loop.pi_mode != PI_OFF:
-        mf, mi, _ = c.model
-        q = x[: nq_of(tau.shape[0])]
-        prepare_views(mf, mi, q, c.vw)
-        if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg):
-            return SINGULAR_GJM
+    if c.loop.pi_mode != PI_OFF and not controller_gjm(c, x, tau.shape[0]):
+        return SINGULAR_GJM
     return OK
 
 
@@ -205,9 +216,13 @@ def run(c, pm, pd, x, k0, ref, out):
         kg = k0 + k
         t = kg * dt
         log = LOG[k]
-        s = law_step(c, k, kg, x, ref, tau, log)
+        # law_step written out: apply_law is compiled into this loop (inline), the law and
+        # controller_gjm take the bundle without reference counting
+        s = apply_law(c, k, kg, x, ref, tau, log)
         if s != OK:
             return k, s
+        if pi_mode != PI_OFF and not controller_gjm(c, x, nb):
+            return k, SINGULAR_GJM
         for j in range(nb):
             if not math.isfinite(tau[j]):
                 return k, BAD_TORQUE

@@ -154,7 +154,8 @@ def _prepared(buf, q, v, tau):
     """Status of the arguments (:func:`_check`), then the model, layout, kernel views and
     the ABA's scratch of the buffer; the views are filled for ``q`` (FK, joint axes, world
     inertias) only when the status is OK. A buffer not made by :class:`DynamicsData` fails
-    in the carving (numba's reshape error) or with BAD_BUFFER."""
+    in the carving (numba's reshape error) or with BAD_BUFFER. Returns unreferenced views:
+    ``@borrowing`` callers only (a reference-counted caller would free ``buf`` under them)."""
     s = _check(buf, q, v, tau)
     short = buf.shape[0] < L.PC_HEADER  # then nothing below is read from it
     nb = 0 if short else int(buf[0])
