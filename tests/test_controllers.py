@@ -985,6 +985,6 @@ def test_tde_applied_torque_option(name):
 
 
 def test_tde_applied_torque_refused_without_tde(system, plant, ref):
-    ctc = ComputedTorque(model=system, reference=ref, tde_torque="applied")
+    # refused when the controller is built (where its gains are validated), before any run
     with pytest.raises(ValueError, match="tde_torque = 'applied' needs a TDE law"):
-        simulate(plant, ctc, duration=0.002, dt_control=DT)
+        ComputedTorque(model=system, reference=ref, tde_torque="applied")

@@ -217,7 +217,7 @@ def test_pismc_cases_are_labelled_beside_the_paper_methods() -> None:
     from spacecoop.experiments.cases import case_names
     from spacecoop.experiments.figures import method_label
 
-    names = case_names("beyond")
+    names = [n for n in case_names("beyond") if "-pismc-" in n]  # not tsismc's
     assert {"A-pismc-none", "B-pismc-linear", "B-pismc-stribeck", "C3-pismc-linear",
             "C5-pismc-linear"} <= set(names)  # fmt: skip
     for name in names + ["LA-pismc-none", "LB-pismc-linear"]:

@@ -8,13 +8,15 @@ adds its switching term and calls :func:`tde_store` (see :mod:`.ismc`, :mod:`.af
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import exact
+from ..dynamics.layout import joint_angle, joint_rate
 from .gains import per_joint
+from .packed import PackedController
 
 #: Table 3: Hbar = diag(hbar, hbar), hbar = diag(0.26, 0.57, 0.15, 0.25, 0.02, 0.02).
 HBAR_PAPER = (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) * 2
@@ -61,11 +63,10 @@ def tde_sample(st, kg, x):
     """Store the measured ``theta``, ``theta_dot`` of run sample ``kg`` in the histories."""
     n = st.hq.shape[1]
     D = st.hq.shape[0]
-    nq = 7 + n
     slot = kg % D
     for j in range(n):
-        st.hq[slot, j] = x[7 + j]
-        st.hqd[slot, j] = x[nq + 6 + j]
+        st.hq[slot, j] = joint_angle(x, j)
+        st.hqd[slot, j] = joint_rate(x, n, j)
 
 
 @exact
@@ -75,7 +76,6 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     (theta_ddot_d + K1 e_dot + K2 e) + N_hat`` (Eq. 30 without its switching term)."""
     n = st.hq.shape[1]
     D = st.hq.shape[0]
-    nq = 7 + n
     d = p.delay
     est = p.estimator
     have = kg - d >= 0 if est == EST_VELOCITY else kg - d - 1 >= 0
@@ -85,8 +85,8 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     thd = ref.q[k, j]
     thdd = ref.qd[k, j]
     thddd = ref.qdd[k, j]
-    e = thd - x[7 + j]
-    ed = thdd - x[nq + 6 + j]
+    e = thd - joint_angle(x, j)
+    ed = thdd - joint_rate(x, n, j)
     if kg == 0:
         st.e0[j] = e
         st.ed0[j] = ed
@@ -224,3 +224,23 @@ class SlidingSurface:
 
     def gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         return per_joint(self.k1, n, "K1"), per_joint(self.k2, n, "K2")
+
+
+@dataclass
+class TDEController(PackedController):
+    """Base of the TDE laws (:mod:`.ismc`, :mod:`.afismc`): the time-delay estimation, the
+    integral sliding surface and the optional torque limits; a subclass adds its switching
+    term's gains and bundles (its ``_bundles`` starts from :meth:`_tde_bundles`)."""
+
+    tde: TDE = field(default_factory=TDE)
+    surface: SlidingSurface = field(default_factory=SlidingSurface)
+    tau_max: float | tuple[float, ...] | None = None
+
+    def _tde_bundles(self, n: int) -> tuple[TDEParams, TDEState, int]:
+        """TDE parameters and a fresh state for ``n`` joints, and the warm-start rows (the
+        samples before delta of history exists)."""
+        d = self.tde.delay_steps
+        return self.tde.params(self.surface, n), tde_state(n, d), d + 2
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        return tde_log_layout(n, m)

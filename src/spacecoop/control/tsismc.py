@@ -486,6 +486,7 @@ class TDETSISMC(PackedController):
             )
         for attr, name in (("k1", "K1"), ("k2", "K2"), ("g", "G"), ("phi", "Phi")):
             _six(getattr(self, attr), name)
+        super().__post_init__()
 
     def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
         D = self.delay_steps + 2

@@ -24,9 +24,8 @@ import math
 from .._jit import borrowing
 from .entry import tree_terms
 from .factor import ltl_solve
-from .kernels import accelerations, inertia_times
+from .kernels import accelerations, ee_origin, inertia_times
 from .layout import (
-    A_PEE,
     B_COM,
     B_ICOM,
     B_MASS,
@@ -38,16 +37,19 @@ from .layout import (
     MI_TARGET,
     T_PG,
     T_RG,
+    V_BASE,
     arm_end,
     arm_first,
-    arm_offset,
+    nv_of,
     target_offset,
 )
+from .rotations import rotation_error
 
 
 @borrowing
 def loop_error(mi, Rw, pw, clf, a, e):
-    """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e``.
+    """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e[:6]``
+    (``e`` has 15 entries: 6:15 hold the desired attitude as scratch).
 
     ``clf[12 a : 12 a + 12]`` is arm a's last kernel frame in arm 1's last kernel frame at
     the grasp (rotation row-major, then translation). Returns the position error norm [m].
@@ -63,26 +65,14 @@ def loop_error(mi, Rw, pw, clf, a, e):
         ex -= Rw[l0, 0, j] * clf[o + C_P + j]
         ey -= Rw[l0, 1, j] * clf[o + C_P + j]
         ez -= Rw[l0, 2, j] * clf[o + C_P + j]
-    # rotation error R_a R_d^T; only its skew part is needed (small-angle vee)
-    r = e  # use the output as scratch for the six off-diagonal entries
-    idx = 0
-    for i in range(3):
-        for j in range(3):
-            if i == j:
-                continue
-            # (R_a R_d^T)[i, j] = sum_c R_a[i, c] R_d[j, c], R_d[j, c] = sum_k R_0[j, k] C[k, c]
-            acc = 0.0
-            for c in range(3):
-                rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
-                rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
-                acc += Rw[la, i, c] * rd
-            r[idx] = acc
-            idx += 1
-    # order: (0,1) (0,2) (1,0) (1,2) (2,0) (2,1)
-    r01, r02, r10, r12, r20, r21 = r[0], r[1], r[2], r[3], r[4], r[5]
-    phx = 0.5 * (r21 - r12)
-    phy = 0.5 * (r02 - r20)
-    phz = 0.5 * (r10 - r01)
+    Rd = e[6:15].reshape((3, 3))
+    for j in range(3):
+        for c in range(3):
+            rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
+            rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
+            Rd[j, c] = rd
+    # rotation error R_a R_d^T, small-angle vee of its skew part
+    phx, phy, phz = rotation_error(Rw[la], Rd)
     px, py, pz = pw[la, 0], pw[la, 1], pw[la, 2]
     # point error at p_a -> spatial vector at O: [dp + p_a x dphi; dphi]
     e[0] = ex + py * phz - pz * phy
@@ -228,7 +218,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
     mf, mi, clf = model
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    nv = 6 + nb
+    nv = nv_of(nb)
     Rw, pw, S, V, Ab = vw.Rw, vw.pw, vw.S, vw.V, vw.Ab
     M, t2 = vw.M, vw.t2
     Jc, Y, Sc, l1 = vw.Jc, vw.Y, vw.Sc, vw.l1
@@ -259,17 +249,17 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
             Z[k, r] = 0.0
     first0 = arm_first(mi, 0)
     l0 = arm_end(mi, 0)
-    e = sc[0:6]
+    e = sc[0:15]
     for a in range(1, na):
         r0 = 6 * (a - 1)
         la = arm_end(mi, a)
         firsta = arm_first(mi, a)
         for k in range(firsta, la):
             for r in range(6):
-                Z[6 + k, r0 + r] = S[k + 1, r]
+                Z[V_BASE + k, r0 + r] = S[k + 1, r]
         for k in range(first0, l0):
             for r in range(6):
-                Z[6 + k, r0 + r] = -S[k + 1, r]
+                Z[V_BASE + k, r0 + r] = -S[k + 1, r]
         loop_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]
@@ -322,16 +312,9 @@ def target_rotation(mf, mi, Rw, Rt):
 @borrowing
 def ee_origins(mf, mi, Rw, pw, pe):
     """End-effector origins ``pe`` (m, 3), inertial frame, from the kernel frames ``Rw``,
-    ``pw`` of the forward kinematics."""
-    nb = mi[MI_NB]
+    ``pw`` of the forward kinematics (:func:`.kernels.ee_origin` of every arm)."""
     for arm in range(mi[MI_NA]):
-        la = arm_end(mi, arm)
-        o = arm_offset(nb, arm)
-        for i in range(3):
-            acc = pw[la, i]
-            for j in range(3):
-                acc += Rw[la, i, j] * mf[o + A_PEE + j]
-            pe[arm, i] = acc
+        ee_origin(mf, mi, Rw, pw, arm, pe[arm])
 
 
 @borrowing

@@ -8,7 +8,8 @@ scratch array ``ws``; it returns nothing or a success flag. The typed wrappers l
 from __future__ import annotations
 
 from .._jit import borrowing, kernel
-from .factor import ltl, ltl_solve
+from .aba import aba
+from .factor import chol6_solve, ltl, ltl_solve
 from .kernels import (
     accelerations,
     axes_and_inertias,
@@ -16,13 +17,14 @@ from .kernels import (
     body_forces,
     composite_inertias,
     crba,
+    ee_origin,
     fk,
     inertia_times,
     project_forces,
     velocities,
     views,
 )
-from .layout import A_PEE, MI_NA, MI_NB, arm_end, arm_first, arm_offset
+from .layout import MI_NA, MI_NB, arm_end, arm_first, ws_size
 
 
 @borrowing
@@ -89,7 +91,9 @@ def tree_terms(mf, mi, q, v, vw):
 
 @kernel
 def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
-    """Accelerations of the open tree under generalized forces ``tau`` (CRBA + LTL)."""
+    """Accelerations of the open tree under generalized forces ``tau`` by the mass matrix
+    (CRBA + sparse L^T L solve): the route the closed chain builds on, kept beside
+    :func:`aba_entry` as its cross-check (``tests/test_percall.py``)."""
     vw = prepare(mf, mi, q, ws)
     if not tree_terms(mf, mi, q, v, vw):
         return False
@@ -98,6 +102,23 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
         out[i] = tau[i] - t1[i]
     ltl_solve(mi, M, out)
     return True
+
+
+@kernel
+def aba_entry(mf, mi, q, v, tau, out, ws):
+    """Accelerations of the open tree under ``tau`` by the articulated-body algorithm
+    (:mod:`.aba`); ``ws`` holds the views of :func:`.kernels.views` followed by the ABA's
+    own scratch (:func:`.layout.aba_size`). Returns False for a malformed model."""
+    nb = mi[MI_NB]
+    vw = prepare(mf, mi, q, ws)
+    o = ws_size(nb, mi[MI_NA])
+    n1 = nb + 1
+    IA = ws[o : o + 36 * n1].reshape((n1, 6, 6))
+    o += 36 * n1
+    U = ws[o : o + 6 * n1].reshape((n1, 6))
+    o += 6 * n1
+    Du = ws[o : o + 2 * n1].reshape((2, n1))
+    return aba(mi, q, v, tau, vw, IA, U, Du, out)
 
 
 @kernel
@@ -113,36 +134,6 @@ def momentum_entry(mf, mi, q, v, out, ws):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
         for i in range(6):
             out[i] += tmp[i]
-
-
-@borrowing
-def _chol6_solve(A, B, ncol):
-    """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
-    for j in range(6):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if d <= 0.0:
-            return False
-        d = d**0.5
-        A[j, j] = d
-        for i in range(j + 1, 6):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    for c in range(ncol):
-        for i in range(6):
-            s = B[i, c]
-            for k in range(i):
-                s -= A[i, k] * B[k, c]
-            B[i, c] = s / A[i, i]
-        for i in range(5, -1, -1):
-            s = B[i, c]
-            for k in range(i + 1, 6):
-                s -= A[k, i] * B[k, c]
-            B[i, c] = s / A[i, i]
-    return True
 
 
 @borrowing
@@ -194,7 +185,7 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         for j in range(3):
             A[i + 3, j] = A[j, i + 3]
             A[i + 3, j + 3] = Ib0[i, j]
-    if not _chol6_solve(A, Jbm, nb):
+    if not chol6_solve(A, Jbm, nb):
         return False
     px, py, pz = q[0], q[1], q[2]
     for k in range(nb):
@@ -202,18 +193,11 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         Jbm[0, k] -= py * wz - pz * wy
         Jbm[1, k] -= pz * wx - px * wz
         Jbm[2, k] -= px * wy - py * wx
+    pe = vw.sc[54:57]
     for a in range(na):
         last = arm_end(mi, a)  # first link of the next arm = last link (0-based) + 1
-        o = arm_offset(nb, a)
-        ex = pw[last, 0]
-        ey = pw[last, 1]
-        ez = pw[last, 2]
-        for j in range(3):
-            ex += Rw[last, 0, j] * mf[o + A_PEE + j]
-        for j in range(3):
-            ey += Rw[last, 1, j] * mf[o + A_PEE + j]
-        for j in range(3):
-            ez += Rw[last, 2, j] * mf[o + A_PEE + j]
+        ee_origin(mf, mi, Rw, pw, a, pe)
+        ex, ey, ez = pe[0], pe[1], pe[2]
         rx, ry, rz = ex - px, ey - py, ez - pz
         first = arm_first(mi, a)
         r0 = 6 * a

@@ -71,6 +71,8 @@ def ltl(mi, M):
             i = max(i, 0)
             row = M[i]
             d = row[i]
+            # deliberately unrolled over the six base columns (registers), as in the base
+            # chain's loop below: `duplicates` pairs the two, by design
             b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
             for k in range(e - 1, i, -1):
                 rk = M[max(k, 0)]
@@ -101,6 +103,7 @@ def ltl(mi, M):
     # the base chain: every arm coordinate and the later base ones are its descendants
     for i in range(5, -1, -1):
         row = M[i]
+        # deliberately unrolled, as the arms' loop above (paired by `duplicates`, by design)
         b0, b1, b2, b3, b4, b5 = row[0], row[1], row[2], row[3], row[4], row[5]
         for k in range(n - 1, i, -1):
             rk = M[max(k, 0)]
@@ -157,3 +160,33 @@ def ltl_solve(mi, L, x):
     """Solve ``L^T L y = x`` in place, with ``L`` from :func:`ltl`."""
     ltl_solve_upper(mi, L, x)
     ltl_solve_lower(mi, L, x)
+
+
+@borrowing
+def chol6_solve(A, B, ncol):
+    """Solve ``A X = B`` in place for a 6x6 SPD ``A`` (destroyed) and ``ncol`` columns."""
+    for j in range(6):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if d <= 0.0:
+            return False
+        d = d**0.5
+        A[j, j] = d
+        for i in range(j + 1, 6):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for c in range(ncol):
+        for i in range(6):
+            s = B[i, c]
+            for k in range(i):
+                s -= A[i, k] * B[k, c]
+            B[i, c] = s / A[i, i]
+        for i in range(5, -1, -1):
+            s = B[i, c]
+            for k in range(i + 1, 6):
+                s -= A[k, i] * B[k, c]
+            B[i, c] = s / A[i, i]
+    return True

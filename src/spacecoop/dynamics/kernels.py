@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 from .._jit import borrowing, kernel
 
 # the L^T L factorisation lives in .factor; re-exported so ``kernels.ltl`` etc. keep working
@@ -41,21 +43,34 @@ from .factor import (  # noqa: F401
     ltl_solve_upper,
 )
 from .layout import (
+    A_PEE,
+    A_REE,
     B_COM,
     B_ICOM,
     B_MASS,
     L_PTREE,
     L_RTREE,
     MI_NB,
+    Q_BASE,
+    V_BASE,
     Data,
+    arm_end,
+    arm_offset,
     body_inertia_offset,
+    joint_angle,
     link_offset,
+    nv_of,
     parent,
 )
+from .rotations import quat_to_rot
+
+#: Compiled into each caller (numba IR inlining) with the caller's options: reference
+#: counted in :func:`views`, not in :func:`views_borrowed`.
+_inlined = njit(inline="always")
 
 
-@kernel
-def views(nb, na, ws):
+@_inlined
+def _carve(nb, na, ws):
     """Carve the per-call buffers out of ``ws`` (see :func:`.layout.ws_size`) as a
     :class:`.layout.Data`.
 
@@ -63,7 +78,7 @@ def views(nb, na, ws):
     numba, and this runs once per kernel call).
     """
     n1 = nb + 1
-    nv = 6 + nb
+    nv = nv_of(nb)
     nc = 6 * max(na - 1, 0)
     o = 0
     B33 = ws[o : o + 27 * n1].reshape((3, n1, 3, 3))
@@ -95,19 +110,20 @@ def views(nb, na, ws):
     )  # fmt: skip
 
 
+@kernel
+def views(nb, na, ws):
+    """The :class:`.layout.Data` views of ``ws`` (reference counted: callable from Python
+    and from any kernel; the views keep ``ws`` alive)."""
+    return _carve(nb, na, ws)
+
+
 @borrowing
-def quat_to_rot(qw, qx, qy, qz, R):
-    """Rotation matrix of the quaternion (w, x, y, z), normalised on the fly, into ``R``."""
-    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    R[0, 0] = 1.0 - s * (qy * qy + qz * qz)
-    R[0, 1] = s * (qx * qy - qw * qz)
-    R[0, 2] = s * (qx * qz + qw * qy)
-    R[1, 0] = s * (qx * qy + qw * qz)
-    R[1, 1] = 1.0 - s * (qx * qx + qz * qz)
-    R[1, 2] = s * (qy * qz - qw * qx)
-    R[2, 0] = s * (qx * qz - qw * qy)
-    R[2, 1] = s * (qy * qz + qw * qx)
-    R[2, 2] = 1.0 - s * (qx * qx + qy * qy)
+def views_borrowed(nb, na, ws):
+    """:func:`views` without reference counting, for ``@borrowing`` callers only (the per-call
+    entry points of :mod:`.percall`): carving the 25 views with their incref/decref pairs
+    cost about as much as the forward kinematics. Never call it from Python or a
+    reference-counted kernel (the views would not hold ``ws``)."""
+    return _carve(nb, na, ws)
 
 
 @borrowing
@@ -127,7 +143,7 @@ def configuration_rate(q, vb, qd, out):
     out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
     out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
     for j in range(qd.shape[0]):
-        out[7 + j] = qd[j]
+        out[Q_BASE + j] = qd[j]
 
 
 @borrowing
@@ -142,8 +158,8 @@ def fk(mf, mi, q, Rw, pw):
         par = parent(mi, k)
         o = link_offset(k) + L_RTREE
         op = link_offset(k) + L_PTREE
-        c = math.cos(q[7 + k])
-        s = math.sin(q[7 + k])
+        c = math.cos(joint_angle(q, k))
+        s = math.sin(joint_angle(q, k))
         for i in range(3):
             r0 = Rw[par, i, 0]
             r1 = Rw[par, i, 1]
@@ -155,6 +171,32 @@ def fk(mf, mi, q, Rw, pw):
             Rw[k + 1, i, 1] = c * j1 - s * j0
             Rw[k + 1, i, 2] = j2
             pw[k + 1, i] = pw[par, i] + r0 * mf[op] + r1 * mf[op + 1] + r2 * mf[op + 2]
+
+
+@_inlined
+def ee_origin(mf, mi, Rw, pw, a, p):
+    """Origin of arm ``a``'s end-effector frame (inertial) into ``p`` (3), from the kernel
+    frames of :func:`fk`. Compiled into each caller, with its floating-point options."""
+    last = arm_end(mi, a)  # the arm's last link's body index
+    o = arm_offset(mi[MI_NB], a) + A_PEE
+    for i in range(3):
+        acc = pw[last, i]
+        for j in range(3):
+            acc += Rw[last, i, j] * mf[o + j]
+        p[i] = acc
+
+
+@_inlined
+def ee_rotation(mf, mi, Rw, a, R):
+    """Attitude of arm ``a``'s end-effector frame (inertial) into ``R`` (3, 3)."""
+    last = arm_end(mi, a)
+    o = arm_offset(mi[MI_NB], a) + A_REE
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rw[last, i, k] * mf[o + 3 * k + j]
+            R[i, j] = acc
 
 
 @borrowing
@@ -261,7 +303,7 @@ def velocities(mi, q, v, S, V, Ab):
     for k in range(nb):
         par = parent(mi, k)
         b = k + 1
-        qd = v[6 + k]
+        qd = v[V_BASE + k]
         Vp = V[par]
         s = S[b]
         for i in range(6):
@@ -293,7 +335,7 @@ def accelerations(mi, q, a, S, Ab, A):
         par = parent(mi, k)
         b = k + 1
         for i in range(6):
-            A[b, i] = A[par, i] + S[b, i] * a[6 + k] + (Ab[b, i] - Ab[par, i])
+            A[b, i] = A[par, i] + S[b, i] * a[V_BASE + k] + (Ab[b, i] - Ab[par, i])
 
 
 @borrowing
@@ -330,7 +372,7 @@ def project_forces(mi, q, S, F, tau):
         for i in range(6):
             acc += S[b, i] * F[b, i]
             F[par, i] += F[b, i]
-        tau[6 + k] = acc
+        tau[V_BASE + k] = acc
     px, py, pz = q[0], q[1], q[2]
     fx, fy, fz = F[0, 0], F[0, 1], F[0, 2]
     tau[0] = fx
@@ -404,14 +446,15 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
         acc = 0.0
         for i in range(6):
             acc += S[b, i] * Fi[i]
-        M[6 + k, 6 + k] = acc
+        d = V_BASE + k  # row and column of joint k; body j (1-based) is joint j - 1
+        M[d, d] = acc
         j = parent(mi, k)
         while j > 0:
             acc = 0.0
             for i in range(6):
                 acc += S[j, i] * Fi[i]
-            M[6 + k, 5 + j] = acc
-            M[5 + j, 6 + k] = acc
+            M[d, V_BASE - 1 + j] = acc
+            M[V_BASE - 1 + j, d] = acc
             j = parent(mi, j - 1)
         fx, fy, fz = Fi[0], Fi[1], Fi[2]
         bcol = (
@@ -423,8 +466,8 @@ def crba(mi, q, S, Cm, Ch, Cb, M, sc):
             Fi[5] - (px * fy - py * fx),
         )
         for i in range(6):
-            M[i, 6 + k] = bcol[i]
-            M[6 + k, i] = bcol[i]
+            M[i, d] = bcol[i]
+            M[d, i] = bcol[i]
     # base block: S0^T C0 S0, column by column
     H1 = sc[18:54].reshape((6, 6))
     base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)

@@ -424,8 +424,11 @@ class Case:
             if isinstance(ref, ReferencePlan) and not hasattr(controller, "compiled"):
                 ref = ref.whole()  # a Python-path controller indexes the whole reference
                 controller = build_controller(spec, self.controller_system, ref)
-            if hasattr(controller, "compiled"):  # packing validates the gains: now, not mid-run
-                controller.compiled(plant.model, dt, np.arange(min(3, n_samples)) * dt)
+            # the constructor validated the gains; what depends on the plant and the period
+            # is checked here (before the run, without packing it)
+            check = getattr(controller, "check", None)
+            if check is not None:
+                check(plant.model, dt)
         except ValueError as exc:
             raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
         self._check_f_Id(plant)
