@@ -371,9 +371,11 @@ def _pi_params(mode: int, kp, ki, dt=DT):
     kp = np.broadcast_to(np.asarray(kp, dtype=float), 12).copy()
     ki = np.broadcast_to(np.asarray(ki, dtype=float), 12).copy()
     loop = Loop(
-        mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False
-    )
-    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1))
+        mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False,
+        False, -1,
+    )  # fmt: skip
+    z3 = np.zeros((3, 3))
+    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.eye(3), z3, z3)
     return loop, ls
 
 
@@ -390,7 +392,7 @@ def test_pi_algebraic_closed_form():
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        pi_update(loop, ls, g, DT, u, ef)
+        pi_update(loop, ls, loop.f_d, g, DT, u, ef)
         e = F_ID - (g + u)
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-12)
@@ -410,7 +412,7 @@ def test_pi_causal_form():
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        pi_update(loop, ls, g, DT, u, ef)
+        pi_update(loop, ls, loop.f_d, g, DT, u, ef)
         e = F_ID - g
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-13)

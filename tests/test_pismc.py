@@ -23,7 +23,7 @@ from spacecoop.dynamics.closure import closure_basis
 from spacecoop.dynamics.compiled import compile_system
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.metrics import pose_errors
-from spacecoop.experiments.runner import simulate_case, with_reference
+from spacecoop.experiments.runner import force_reference, simulate_case, with_reference
 from spacecoop.experiments.windows import inconsistent_norms, window_metrics
 from spacecoop.sim.loop import simulate
 
@@ -35,7 +35,8 @@ def _run(name: str, duration: float, changes: dict | None = None):
     if changes:
         case = case.derive(changes)
     plant, ctl, ref, _, kw = case.build(duration)
-    res = with_reference(simulate(plant, ctl, **kw), ref, case.f_Id)
+    res = simulate(plant, ctl, **kw)
+    res = with_reference(res, ref, force_reference(case, res))
     return case, plant, ctl, ref, res
 
 
@@ -181,12 +182,13 @@ def test_long_case_sixty_seconds(name: str) -> None:
     attitude) within 2x that of 1-11 s; |f_Id - f_I| RMS there <= 2 N; loop closure
     <= 1e-9 m throughout.
 
-    Over 300 s the force target is missed (docs/long_horizon.md, part 5: 4.3 N in the last
-    window, growing ~0.15 N per 10 s; measured 0.85 N at 50-60 s): the constant inertial
-    f_Id = (+-20, 0, ...) N stops being internal as the free base, and with it the grasp
-    line of this base-relative circle, turns (31 deg in 300 s); the controller can only
-    hold the internal part. The internal part of the error stays small, which is asserted
-    here too (measured: RMS 0.06 N in every window, at most 0.12 N, over 300 s)."""
+    The cases hold f_Id in the target frame (controller.internal_force.frame = "target"):
+    with the inertial f_Id = (+-20, 0, ...) N the error grew ~0.15 N per 10 s (0.85 N at
+    50-60 s, 4.3 N at 290-300 s, docs/long_horizon.md part 5) as the free base, and with it
+    the grasp line, turned; against the turned reference it must stay at its 1-11 s level
+    (<= 0.5 N, tighter than the issue's 2 N). The error is internal (its non-internal part
+    was the whole creep), asserted at every 500th sample against the reference used there.
+    """
     case = load_case(name)
     res = simulate_case(case, 60.0)
     assert res.status == "ok", res.message
@@ -198,9 +200,11 @@ def test_long_case_sixty_seconds(name: str) -> None:
     assert pl[:3].max() <= 2.0 * p1[:3].max()
     assert pl[3:].max() <= 2.0 * p1[3:].max()
     assert wm.force_rms[-1] <= 2.0
+    assert wm.force_rms[-1] <= 0.5
     assert res.loop_closure.max() <= 1e-9
-    f_id = np.asarray(case.f_Id, dtype=float)
-    inner = [np.linalg.norm(_internal_part(model, res, f_id - res.internal_force[k], k))
+    f_id = np.asarray(res.reference["internal_force"], dtype=float)
+    err = f_id - res.internal_force
+    inner = [np.linalg.norm(_internal_part(model, res, err[k], k))
              for k in range(1000, res.n_samples, 500)]  # fmt: skip
     print(name, "internal part of the error, largest", max(inner))
     assert max(inner) <= 0.5

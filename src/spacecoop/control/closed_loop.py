@@ -5,7 +5,9 @@ One control period of :func:`run` (paper Eq. 22: ``tau = tau_p + tau_I``):
 1. the law (a compiled function of its own module, passed in as ``law``) computes the
    trajectory torques ``tau_p`` from the sampled state and its reference rows;
 2. with the internal-force loop on, the controller model's GJM at the measured state gives
-   ``tau_I = J_g^T u`` with ``u`` from the PI of Eq. 39 (:mod:`.internal_force`);
+   ``tau_I = J_g^T u`` with ``u`` from the PI of Eq. 39 (:mod:`.internal_force`), whose
+   reference is ``Loop.f_d`` or, in the target frame, that turned with the measured target
+   attitude (:func:`force_reference`, logged when ``Loop.log_f_d`` is set);
 3. optional torque limits clip ``tau``; with ``Loop.tde_applied`` the law's TDE history then
    receives this applied torque (its hook, :func:`register_law`) instead of ``tau_p``;
 4. the plant (:mod:`spacecoop.sim.kernels`) samples its outputs and integrates the period.
@@ -34,7 +36,7 @@ import numpy as np
 from numba.extending import overload
 
 from .._jit import exact, kernel
-from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force
+from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force, target_rotation
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.layout import Data, Model
 from ..sim.kernels import BAD_TORQUE, LOOP_OPEN, OK, advance, derivative, sample
@@ -59,13 +61,15 @@ class Loop(NamedTuple):
     pi_mode: int  # PI_OFF, PI_ALGEBRAIC or PI_CAUSAL of .internal_force
     kp: np.ndarray  # (6m,) Eq. 39 gains
     ki: np.ndarray  # (6m,)
-    f_d: np.ndarray  # (6m,) internal-force reference [N, N m]
+    f_d: np.ndarray  # (6m,) internal-force reference [N, N m] (at t = 0 if target_frame)
     limit: bool  # clip to +-tau_max
     tau_max: np.ndarray  # (n,) [N m]
     reuse: bool  # the algebraic loop's tau_p evaluation is the first RK4 stage
     log_tau_i: int  # log column of tau_I (n wide), -1: not logged
     log_e_f: int  # log column of e_f (6m wide), -1: not logged
     tde_applied: bool  # the law's TDE history gets the applied torque (see register_law)
+    target_frame: bool  # f_d turns with the target (force_reference), else inertial
+    log_f_d: int  # log column of the reference used (6m wide), -1: not logged
 
 
 class LoopState(NamedTuple):
@@ -74,6 +78,10 @@ class LoopState(NamedTuple):
     z: np.ndarray  # (6m,) PI integral of e_f
     wi_prev: np.ndarray  # (6m,) last measured internal force
     hits: np.ndarray  # (1,) samples with a clipped torque
+    fd: np.ndarray  # (6m,) internal-force reference of this period (Loop.target_frame)
+    R0: np.ndarray  # (3, 3) target attitude at run sample 0 (controller model)
+    Rt: np.ndarray  # (3, 3) scratch: target attitude now
+    Q: np.ndarray  # (3, 3) scratch: R_t R_t(0)^T
 
 
 class Ctl(NamedTuple):
@@ -104,7 +112,9 @@ def register_law(
     """Bind a law's parameter bundle class to its compiled function (one entry per law).
 
     ``fills_gjm``: the law itself leaves the controller model's GJM at the measured state in
-    ``c.Jg`` (it needs it for ``tau_p``), so :func:`law_step` does not compute it again.
+    ``c.Jg`` (it needs it for ``tau_p``), so :func:`law_step` does not compute it again;
+    such a law also leaves the forward kinematics of that state in ``c.vw`` (the GJM needs
+    them), which :func:`force_reference` reads.
 
     ``applied(c, kg, tau)``, optional, is the law's hook for the TDE applied-torque option
     (``Loop.tde_applied``): the loop calls it with the torque actually applied at run sample
@@ -231,6 +241,48 @@ def limit_torques(loop, lstate, tau):
         lstate.hits[0] += 1.0
 
 
+@exact
+def force_reference(c, kg):
+    """The internal-force reference of run sample ``kg`` in the target frame, into
+    ``c.lstate.fd`` (6m,) [N, N m] (``Loop.target_frame``; the inertial frame of the paper's
+    Section 4 uses ``Loop.f_d`` as it is).
+
+    ``f_d(t) = blockdiag(Q, Q, ..., Q) f_d(0)`` with ``Q = R_t(t) R_t(0)^T`` applied to the
+    force and the moment of every arm, ``f_d(0) = Loop.f_d`` and ``R_t`` the target attitude
+    of the controller model's forward kinematics at the measured state (arm 1's last frame
+    times its grasp offset, :func:`~spacecoop.dynamics.closed_chain_kernels.
+    target_rotation`), read from ``c.vw``: call after :func:`law_step`, which leaves the
+    kinematics of ``x`` there. The grasp points are fixed on the target, so the lever arms
+    ``p_a - p_t`` turn by the same ``Q``: a reference internal at t = 0 (Eq. 17-19, checked by
+    the case) stays internal at every sample. No allocation.
+    """
+    loop = c.loop
+    ls = c.lstate
+    mf, mi, _ = c.model
+    f0, fd, R0, Rt, Q = loop.f_d, ls.fd, ls.R0, ls.Rt, ls.Q
+    target_rotation(mf, mi, c.vw.Rw, Rt)
+    if kg == 0:
+        for i in range(3):
+            for j in range(3):
+                R0[i, j] = Rt[i, j]
+        for i in range(fd.shape[0]):
+            fd[i] = f0[i]
+        return
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rt[i, k] * R0[j, k]
+            Q[i, j] = acc
+    for b in range(fd.shape[0] // 3):  # the force, then the moment, of each arm
+        o = 3 * b
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += Q[i, j] * f0[o + j]
+            fd[o + i] = acc
+
+
 @kernel
 def law_step(c, k, kg, x, ref, tau, log):
     """``tau_p`` of ``c``'s law at sample ``k`` (run sample ``kg``); with the internal-force
@@ -272,6 +324,8 @@ def run(c, pm, pd, x, k0, ref, out):
     # read inside the loop would cost an incref/decref pair
     LOG, W, WI, wi_prev, Jg, K0 = out.log, out.W, out.WI, ls.wi_prev, c.Jg, pd.K[0]
     pi_mode, o_ti, o_ef, dt, tol = loop.pi_mode, loop.log_tau_i, loop.log_e_f, pm.dt, pm.loop_tol
+    o_fd, target_frame = loop.log_f_d, loop.target_frame
+    fd = ls.fd if target_frame else loop.f_d
     tde_applied = loop.tde_applied
     for k in range(n_steps):
         kg = k0 + k
@@ -285,6 +339,11 @@ def run(c, pm, pd, x, k0, ref, out):
                 return k, BAD_TORQUE
         reuse = False
         if pi_mode != PI_OFF:
+            if target_frame:
+                force_reference(c, kg)
+            if o_fd >= 0:
+                for i in range(nm):
+                    log[o_fd + i] = fd[i]
             if pi_mode == PI_ALGEBRAIC:
                 # the internal force tau_p alone would produce at this instant
                 s = derivative(pm, pd, x, t, tau, K0)
@@ -298,7 +357,7 @@ def run(c, pm, pd, x, k0, ref, out):
             else:
                 for i in range(nm):
                     g[i] = wi_prev[i]
-            pi_update(loop, ls, g, c.dt, u, ef)
+            pi_update(loop, ls, fd, g, c.dt, u, ef)
             if pi_mode == PI_ALGEBRAIC:
                 # keep u internal at the current geometry (pe, pt of the evaluation above):
                 # then J_g^T u moves nothing and adds exactly u to the internal force

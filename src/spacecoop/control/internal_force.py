@@ -11,6 +11,8 @@ from .gains import per_joint
 
 PI_OFF, PI_ALGEBRAIC, PI_CAUSAL = 0, 1, 2
 MODES = {"off": PI_OFF, "algebraic": PI_ALGEBRAIC, "causal": PI_CAUSAL}
+#: Frames of the internal-force reference (:class:`InternalForcePI`'s ``frame``).
+FRAMES = ("inertial", "target")
 
 
 def paper_f_id(n_arms: int = 2) -> tuple[float, ...]:
@@ -37,17 +39,42 @@ class InternalForcePI:
         "causal" feeds back the previous sample's measured wrench: the loop then has a pole
         at ``-K_p`` and is stable only for ``K_p < 1`` and ``K_i h < 2 (1 - K_p)``; gains
         outside that bound are refused.
+    frame : {"inertial", "target"}
+        The frame ``f_id`` is held in. "inertial" (default, the paper's Section 4 and its 10-s
+        runs): ``f_id`` is constant in the inertial frame. "target": ``f_id`` is the
+        reference at t = 0, in inertial axes, and it turns with the target afterwards,
+        ``f_d(t) = blockdiag(R_t(t) R_t(0)^T, ...) f_id`` on each arm's force and moment
+        (:func:`.closed_loop.force_reference`). Over minutes the free base, and with it the
+        line between the grasps, turns (31 deg in 300 s on the long cases): a squeeze fixed
+        in inertial axes then has a net moment on the target that no internal force can
+        match, and the error grows with the turn (``docs/long_horizon.md``, part 5). Given
+        as the t = 0 value rather than in target-body axes so that one ``f_id`` means the
+        same squeeze at t = 0 in both frames (the case's internal check at the initial
+        configuration applies unchanged, and the paper's +-20 N along x stays readable).
+        The PI and the result's ``reference/internal_force`` use the rotated value of each
+        sample. Needs the loop on (``mode`` not "off").
     """
 
     kp: float | tuple[float, ...] = 10.0
     ki: float | tuple[float, ...] = 100.0
     f_id: tuple[float, ...] | None = None
     mode: str = "algebraic"
+    frame: str = "inertial"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(
                 f"InternalForcePI.mode must be one of {sorted(MODES)}; got {self.mode!r}"
+            )
+        if self.frame not in FRAMES:
+            raise ValueError(
+                f"InternalForcePI.frame must be one of {list(FRAMES)}; got {self.frame!r}"
+            )
+        if self.frame == "target" and self.mode == "off":
+            raise ValueError(
+                "InternalForcePI.frame = 'target' turns the reference of the internal-force "
+                "loop, which mode = 'off' switches off: use frame = 'inertial' or turn the "
+                "loop on ('algebraic' or 'causal')"
             )
 
     def arrays(self, m: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -69,9 +96,10 @@ class InternalForcePI:
 
 
 @exact
-def pi_update(loop, ls, g, dt, u, ef):
-    """Internal-force PI of Eq. 39; ``g`` the internal force the loop sees, ``u`` the
-    internal wrench to apply (``tau_I = J_g^T u``), ``ef`` the resulting error.
+def pi_update(loop, ls, fd, g, dt, u, ef):
+    """Internal-force PI of Eq. 39; ``fd`` the reference ``f_Id`` of this period (6m,)
+    (:func:`.closed_loop.force_reference`), ``g`` the internal force the loop sees, ``u``
+    the internal wrench to apply (``tau_I = J_g^T u``), ``ef`` the resulting error.
 
     ``loop`` and ``ls`` are the closed loop's parameter and state bundles
     (:class:`.closed_loop.Loop`, :class:`.closed_loop.LoopState`). Algebraic mode: ``g`` is
@@ -84,15 +112,15 @@ def pi_update(loop, ls, g, dt, u, ef):
     for c in range(u.shape[0]):
         kp = loop.kp[c]
         ki = loop.ki[c]
-        fd = loop.f_d[c]
+        fc = fd[c]
         zc = z[c]
         if loop.pi_mode == PI_ALGEBRAIC:
-            uc = (fd + (kp + ki * dt) * (fd - g[c]) + ki * zc) / (1.0 + kp + ki * dt)
-            e = fd - g[c] - uc
+            uc = (fc + (kp + ki * dt) * (fc - g[c]) + ki * zc) / (1.0 + kp + ki * dt)
+            e = fc - g[c] - uc
             z[c] = zc + dt * e
         else:
-            e = fd - g[c]
+            e = fc - g[c]
             z[c] = zc + dt * e
-            uc = fd + kp * e + ki * z[c]
+            uc = fc + kp * e + ki * z[c]
         u[c] = uc
         ef[c] = e

@@ -21,7 +21,16 @@ from ..dynamics.kernels import views
 from ..model.system import System
 from ..planning.joint_reference import JointReference
 from .base import CompiledLaw, Measurement
-from .closed_loop import Ctl, Loop, LoopState, Ref, feed_applied, law_step, takes_applied_torque
+from .closed_loop import (
+    Ctl,
+    Loop,
+    LoopState,
+    Ref,
+    feed_applied,
+    force_reference,
+    law_step,
+    takes_applied_torque,
+)
 from .gains import per_joint
 from .internal_force import MODES, PI_ALGEBRAIC, PI_CAUSAL, PI_OFF, InternalForcePI, pi_update
 
@@ -49,7 +58,8 @@ def reference_rows(ref: JointReference, t: np.ndarray, model: CompiledModel, war
 def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel, dt: float) -> Ctl:
     """A :class:`.closed_loop.Ctl` with fresh loop state and scratch on ``model``."""
     n, m = model.n_joints, model.n_arms
-    ls = LoopState(np.zeros(6 * m), np.zeros(6 * m), np.zeros(1))
+    ls = LoopState(np.zeros(6 * m), np.zeros(6 * m), np.zeros(1), np.zeros(6 * m),
+                   np.eye(3), np.zeros((3, 3)), np.zeros((3, 3)))  # fmt: skip
     return Ctl(
         params, state, loop, ls, model.arrays, views(n, m, model.new_workspace()),
         np.zeros((6 * m, n)), np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)), float(dt),
@@ -59,7 +69,7 @@ def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel,
 def open_loop(n: int, m: int) -> Loop:
     """A :class:`.closed_loop.Loop` with the internal-force loop and torque limits off."""
     z = np.zeros(6 * m)
-    return Loop(PI_OFF, z, z, z, False, np.zeros(n), False, -1, -1, False)
+    return Loop(PI_OFF, z, z, z, False, np.zeros(n), False, -1, -1, False, False, -1)
 
 
 #: What the TDE history of Eq. 25 holds: the law's own torque tau_p ("planned", the paper's
@@ -105,11 +115,23 @@ class PackedController:
         limit = self.tau_max is not None
         tmax = per_joint(self.tau_max, n, "tau_max") if limit else np.zeros(n)
         reuse = mode == PI_ALGEBRAIC and same_kinematics(plant, cm) and not limit
-        logs = self._logs(n, m)
+        logs = self._all_logs(n, m)
         o_ti = logs["tau_I"][0] if "tau_I" in logs else -1
         o_ef = logs["e_f"][0] if "e_f" in logs else -1
+        o_fd = logs["f_Id"][0] if "f_Id" in logs else -1
         applied = self.tde_torque == "applied"
-        return Loop(mode, kp, ki, fd, limit, tmax, reuse, o_ti, o_ef, applied)
+        target = self.internal.frame == "target"
+        return Loop(mode, kp, ki, fd, limit, tmax, reuse, o_ti, o_ef, applied, target, o_fd)
+
+    def _all_logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        """The law's logs, plus ``f_Id`` (6m,) after them when the internal-force reference
+        turns with the target (``internal.frame = "target"``): the reference the PI used at
+        each sample, which the experiments store as ``reference/internal_force``."""
+        logs = self._logs(n, m)
+        if self.internal.frame != "target":
+            return logs
+        end = max((o + int(np.prod(s)) for o, s, _ in logs.values()), default=0)
+        return {**logs, "f_Id": (end, (6 * m,), "N, N m")}
 
     def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         """The law and its bundles for the compiled loop (see :mod:`.closed_loop`)."""
@@ -133,7 +155,7 @@ class PackedController:
         loop = self._loop(plant, cm, dt)
         ref = reference_rows(self.reference, t, cm, warm)
         c = controller_bundle(params, state, loop, cm, dt)
-        law = CompiledLaw(c, ref, cm, log=self._logs(n, m))
+        law = CompiledLaw(c, ref, cm, log=self._all_logs(n, m))
         self._law = law
         return law
 
@@ -174,7 +196,12 @@ class PackedController:
             internal_force(np.ascontiguousarray(meas.wrenches), pe, pt, wi)
             u = np.zeros(6 * m)
             ef = np.zeros(6 * m)
-            pi_update(c.loop, c.lstate, wi.ravel(), self._dt, u, ef)
+            if c.loop.target_frame:
+                force_reference(c, self._k)
+            fd = c.lstate.fd if c.loop.target_frame else c.loop.f_d
+            if c.loop.log_f_d >= 0:
+                log[c.loop.log_f_d : c.loop.log_f_d + fd.size] = fd
+            pi_update(c.loop, c.lstate, fd, wi.ravel(), self._dt, u, ef)
             tau = tau + c.Jg.T @ u
         if c.loop.tde_applied:
             feed_applied(c, self._k, tau)

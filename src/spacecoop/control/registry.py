@@ -117,8 +117,9 @@ def _internal(spec: Mapping[str, Any]) -> Any:
     from .internal_force import InternalForcePI
 
     pi = dict(spec.get("internal_force", {}))
-    _check_keys(pi, {"mode", "Kp", "Ki", "f_Id"}, "controller.internal_force")
-    return InternalForcePI(**_renamed(pi, {"Kp": "kp", "Ki": "ki", "f_Id": "f_id", "mode": "mode"}))
+    _check_keys(pi, {"mode", "Kp", "Ki", "f_Id", "frame"}, "controller.internal_force")
+    names = {"Kp": "kp", "Ki": "ki", "f_Id": "f_id", "mode": "mode", "frame": "frame"}
+    return InternalForcePI(**_renamed(pi, names))
 
 
 def _ismc(switching: str) -> Builder:

@@ -9,7 +9,8 @@ edit it and run it by path). Tables and keys, defaults in brackets::
                  none | linear (Eq. 52a) | stribeck (Eq. 52b), disturbance ["none"]: none | paper
     [controller] kind, model [plant.system], and the kind's own keys, checked by
                  spacecoop.control.registry.build_controller (lists in [controller.gains]:
-                 one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm)
+                 one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm;
+                 its frame ["inertial"]: inertial | target, the frame f_Id is held in)
     [reference]  trajectory ["paper_helix"] (Eq. 50): paper_helix | figure_eight |
                  point_to_point | hold, frame ["inertial"]: inertial | base, the kind's own
                  keys (paper_helix: amplitude [0.1], omega [2.0], rate [0.01]; figure_eight:
@@ -224,6 +225,16 @@ class Case:
         if f is None:
             return np.zeros(6 * self.plant_system.n_arms)
         return np.broadcast_to(np.asarray(f, dtype=float), (6 * self.plant_system.n_arms,)).copy()
+
+    @property
+    def f_Id_frame(self) -> str:
+        """``controller.internal_force.frame``: "inertial" (default) or "target" (``f_Id`` is
+        the t = 0 reference and turns with the target, :class:`~spacecoop.control.
+        internal_force.InternalForcePI`); the run then logs the reference it used per sample
+        as ``controller/f_Id``."""
+        table = self.controller.get("internal_force", {})
+        frame = table.get("frame") if isinstance(table, Mapping) else None
+        return "inertial" if frame is None else str(frame)
 
     def to_dict(self, *, absolute_paths: bool = False) -> dict[str, Any]:
         """The case as plain nested dicts and lists (what the file would hold).
@@ -456,6 +467,7 @@ _CASE_KEYS = {
     "InternalForcePI.ki": "controller.internal_force.Ki",
     "InternalForcePI.f_id": "controller.internal_force.f_Id",
     "InternalForcePI.mode": "controller.internal_force.mode",
+    "InternalForcePI.frame": "controller.internal_force.frame",
     "TDE.delay_steps": "controller.delay_steps",
     "TDE.estimator": "controller.estimator",
     "TDE.hbar": "controller.gains.Hbar",

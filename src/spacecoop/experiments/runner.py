@@ -51,9 +51,11 @@ from .runfolder import Transaction, config_sha256, move_aside, read_record
 Built = tuple[Any, Any, Any, Any, dict[str, Any]]
 
 __all__ = [
+    "F_ID_LOG",
     "REFERENCE_UNITS",
     "RunOutcome",
     "check_budget",
+    "force_reference",
     "move_aside",
     "read_outcome",
     "run_case",
@@ -128,9 +130,15 @@ class RunOutcome:
 _REFERENCE_PATHS = {f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}
 
 
+#: The controller log that holds the internal-force reference used at each sample when it
+#: turns with the target (``controller.internal_force.frame = "target"``).
+F_ID_LOG = "f_Id"
+
+
 def reference_signals(reference: JointReference, f_Id: np.ndarray, K: int) -> dict[str, Any]:
     """The reference signals stored with a run of ``K`` samples (:data:`REFERENCE_UNITS`),
-    views of ``reference``; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples."""
+    views of ``reference``; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples.
+    """
     f = np.asarray(f_Id, dtype=np.float64)
     return {
         "target_position": reference.target_position[:K],
@@ -141,20 +149,36 @@ def reference_signals(reference: JointReference, f_Id: np.ndarray, K: int) -> di
     }
 
 
+def force_reference(case: Case, result: SimulationResult) -> np.ndarray:
+    """The internal-force reference of ``result``'s samples for ``case``: ``case.f_Id``
+    (6m,) in the inertial frame, or the reference the controller used at each sample (K, 6m)
+    (its log :data:`F_ID_LOG`) when it turns with the target."""
+    if case.f_Id_frame != "target":
+        return case.f_Id
+    if F_ID_LOG not in result.controller:
+        raise ValueError(
+            f"{case.source}: controller.internal_force.frame = 'target' but the run did not "
+            f"log the reference it used (controller/{F_ID_LOG}); run it compiled"
+        )
+    return result.controller[F_ID_LOG]
+
+
 def with_reference(
     result: SimulationResult, reference: JointReference, f_Id: np.ndarray
 ) -> SimulationResult:
     """``result`` with the reference signals of its samples (see :data:`REFERENCE_UNITS`).
 
-    ``internal_force`` is ``f_Id`` (6m,) tiled over the samples.
+    ``internal_force`` is ``f_Id``: (6m,) tiled over the samples, or (K, 6m) per sample
+    (:func:`force_reference`).
     """
     K = result.n_samples
+    f = np.asarray(f_Id, dtype=float)
     ref = {
         "target_position": reference.target_position[:K],
         "target_quaternion": reference.target_quaternion[:K],
         "q": reference.q[:K],
         "qd": reference.qd[:K],
-        "internal_force": np.tile(np.asarray(f_Id, dtype=float), (K, 1)),
+        "internal_force": np.tile(f, (K, 1)) if f.ndim == 1 else f[:K],
     }
     ref = {k: np.array(v, dtype=np.float64) for k, v in ref.items()}
     units = {**result.units, **{f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}}
@@ -178,7 +202,7 @@ def simulate_case(
         result = simulate(plant, controller, **kwargs)
     except SimulationDiverged as exc:
         result = exc.result
-    return with_reference(result, reference, case.f_Id)
+    return with_reference(result, reference, force_reference(case, result))
 
 
 def warm_up(plant: Plant, dt: float) -> float:
@@ -333,8 +357,12 @@ def run_case(
         n, m = plant.model.n_joints, plant.model.n_arms
         K = int(round(kwargs["duration"] / kwargs["dt_control"]))
         signals = reference_signals(reference, case.f_Id, K)
+        logged: dict[str, str] = {}
+        if case.f_Id_frame == "target":  # the reference the controller turned, per sample
+            logged = {"internal_force": F_ID_LOG}
+            del signals["internal_force"]
         with ResultWriter(tx.path / RESULT_FILE, n, m, reference=signals,
-                          units=_REFERENCE_PATHS) as writer:  # fmt: skip
+                          units=_REFERENCE_PATHS, logged_reference=logged) as writer:  # fmt: skip
             try:
                 end = simulate(plant, controller, progress=progress, sink=writer, **kwargs)
             except SimulationDiverged as exc:

@@ -435,7 +435,7 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
             kwargs["x0"] = x0
         result = simulate_case(case, built=built)
         status, message = result.status, result.message
-        values = run_metrics(result, case.f_Id)
+        values = run_metrics(result, result.reference["internal_force"])
         values["samples"] = result.n_samples
         values["sim_time_s"] = float(result.meta.get("wall_time_s", math.nan))
         if spec.keep_dir is not None:

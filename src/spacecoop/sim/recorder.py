@@ -47,6 +47,10 @@ class ResultWriter:
         memory): each :meth:`append` writes their rows of the block's samples.
     units : mapping of str to str, optional
         Units of the ``controller/<name>`` and ``reference/<name>`` datasets.
+    logged_reference : mapping of str to str, optional
+        Reference signals known only as the run goes: ``reference/<key>`` is written from
+        each block's controller log ``<name>`` (``{key: name}``), e.g. an internal-force
+        reference that the controller turns with the target at every sample.
     block : int, default CHUNK_SAMPLES
         Samples per block that ``simulate(..., sink=...)`` keeps in memory.
 
@@ -64,6 +68,7 @@ class ResultWriter:
         *,
         reference: Mapping[str, np.ndarray] | None = None,
         units: Mapping[str, str] | None = None,
+        logged_reference: Mapping[str, str] | None = None,
         block: int = CHUNK_SAMPLES,
     ) -> None:
         self.path = Path(path)
@@ -76,6 +81,10 @@ class ResultWriter:
             "reference": {k: tuple(np.shape(a)[1:]) for k, a in self.reference.items()},
         }
         self.units = dict(units or {})
+        self.logged_reference = dict(logged_reference or {})
+        clash = sorted(set(self.logged_reference) & set(self.reference))
+        if clash:
+            raise ValueError(f"reference {clash[0]!r} given both as a signal and from a log")
         self.block = int(block)
         self.samples = 0
         self._tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.tmp")
@@ -91,6 +100,13 @@ class ResultWriter:
         if self._file is not None:
             raise RuntimeError("declare() after the first append()")
         self.shapes["controller"].update({k: tuple(v) for k, v in controller_shapes.items()})
+        for key, name in self.logged_reference.items():
+            if name not in self.shapes["controller"]:
+                raise ValueError(
+                    f"reference/{key} is to come from the controller log {name!r}, which the "
+                    f"controller does not write (its logs: {sorted(self.shapes['controller'])})"
+                )
+            self.shapes["reference"][key] = self.shapes["controller"][name]
         self.units.update(units or {})
 
     def _open(self) -> None:
@@ -130,6 +146,8 @@ class ResultWriter:
             _extend(f["controller"][key], block.controller[key], k0, k)
         for key, a in self.reference.items():
             _extend(f["reference"][key], a[k0 : k0 + k], k0, k)
+        for key, name in self.logged_reference.items():
+            _extend(f["reference"][key], block.controller[name], k0, k)
         self.samples = k0 + k
 
     def finish(self, *, config: str, status: str, message: str, meta: Mapping[str, Any]) -> Path:
