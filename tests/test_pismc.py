@@ -199,7 +199,8 @@ def test_long_case_sixty_seconds(name: str) -> None:
     print(name, "1-11 s", p1, early.force_rms[0], "last", pl, wm.force_rms[-1])
     assert pl[:3].max() <= 2.0 * p1[:3].max()
     assert pl[3:].max() <= 2.0 * p1[3:].max()
-    assert wm.force_rms[-1] <= 2.0
+    # the target is 2 N; measured 0.065 N (LA) and 0.060 N (LB) at 50-60 s, where the
+    # inertial reference gave 0.85 N: 0.5 N tells the two apart
     assert wm.force_rms[-1] <= 0.5
     assert res.loop_closure.max() <= 1e-9
     f_id = np.asarray(res.reference["internal_force"], dtype=float)
