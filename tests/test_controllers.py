@@ -942,17 +942,21 @@ def test_torque_limit(system, plant, ref, x0):
 # ----------------------------------------------------------------------------- 10. paths
 
 
-def _causal(system, ref, cls=TDEAFISMC):
-    return cls(model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=50))
+def _causal(system, ref, cls=TDEAFISMC, frame="inertial"):
+    pi = InternalForcePI(mode="causal", kp=0.5, ki=50, frame=frame)
+    return cls(model=system, reference=ref, internal=pi)
 
 
 FIELDS = ("q", "qd", "tau", "internal_force", "target_position", "base_twist")
 
 
-def test_compiled_matches_python_path(system, plant, ref, x0):
-    """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI)."""
-    r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
-    r2 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
+@pytest.mark.parametrize("frame", ["inertial", "target"])
+def test_compiled_matches_python_path(system, plant, ref, x0, frame):
+    """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI), with the
+    internal-force reference fixed or turned with the target."""
+    r1 = simulate(plant, _causal(system, ref, frame=frame), duration=0.3, x0=x0)
+    r2 = simulate(plant, _causal(system, ref, frame=frame), duration=0.3, x0=x0, compiled=False)
+    assert ("f_Id" in r1.controller) == (frame == "target")
     for f in FIELDS:
         np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
 

@@ -215,8 +215,9 @@ def warm_up(plant: Plant, dt: float) -> float:
 
 
 #: Doubles per sample (per joint, per arm, fixed) of a run's ``result.h5``: the fixed
-#: datasets, controller logs of up to 10 values per joint and the reference signals.
-_FILE_DOUBLES = (3 + 10 + 2, 12 + 6, 1 + 13 + 13 + 6 + 1 + 7)
+#: datasets, controller logs of up to 10 values per joint and 12 per arm (e_f and, in a
+#: target-frame run, the internal-force reference it used) and the reference signals.
+_FILE_DOUBLES = (3 + 10 + 2, 12 + 6 + 12, 1 + 13 + 13 + 6 + 1 + 7)
 #: ... and of its memory: the samples are streamed (one block), but the planned reference
 #: (q, qd, qdd, base, targets), the controller's reference table (4n), the time vector and,
 #: after the run, the result loaded back for metrics and figures grow with the duration.
