@@ -374,8 +374,8 @@ def _pi_params(mode: int, kp, ki, dt=DT):
         mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False,
         False, -1,
     )  # fmt: skip
-    z3 = np.zeros((3, 3))
-    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.eye(3), z3, z3)
+    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.zeros(12),
+                   np.zeros((3, 3)))  # fmt: skip
     return loop, ls
 
 

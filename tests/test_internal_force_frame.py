@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _helpers import quat_to_rot
 
 from spacecoop.dynamics import end_effector_poses
 from spacecoop.dynamics.compiled import compile_system
@@ -21,21 +22,11 @@ from spacecoop.experiments.runner import RESULT_FILE, run_case, simulate_case
 from spacecoop.sim.result import SimulationResult
 
 
-def _rotation(qwxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z), the textbook formula."""
-    w, x, y, z = qwxyz / np.linalg.norm(qwxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
-
-
 def _rebuilt(res: SimulationResult, f0: np.ndarray) -> np.ndarray:
-    R0 = _rotation(res.target_quaternion[0])
+    R0 = quat_to_rot(res.target_quaternion[0])
     out = np.empty((res.n_samples, f0.size))
     for k in range(res.n_samples):
-        Q = _rotation(res.target_quaternion[k]) @ R0.T
+        Q = quat_to_rot(res.target_quaternion[k]) @ R0.T
         out[k] = (Q @ f0.reshape(-1, 3).T).T.ravel()  # each arm's force, then its moment
     return out
 

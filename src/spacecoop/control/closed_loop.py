@@ -79,9 +79,8 @@ class LoopState(NamedTuple):
     wi_prev: np.ndarray  # (6m,) last measured internal force
     hits: np.ndarray  # (1,) samples with a clipped torque
     fd: np.ndarray  # (6m,) internal-force reference of this period (Loop.target_frame)
-    R0: np.ndarray  # (3, 3) target attitude at run sample 0 (controller model)
-    Rt: np.ndarray  # (3, 3) scratch: target attitude now
-    Q: np.ndarray  # (3, 3) scratch: R_t R_t(0)^T
+    fb: np.ndarray  # (6m,) the reference in target axes, R_t(0)^T f_d(0) per 3-vector
+    Rt: np.ndarray  # (3, 3) scratch: target attitude now (controller model)
 
 
 class Ctl(NamedTuple):
@@ -252,35 +251,32 @@ def force_reference(c, kg):
     of the controller model's forward kinematics at the measured state (arm 1's last frame
     times its grasp offset, :func:`~spacecoop.dynamics.closed_chain_kernels.
     target_rotation`), read from ``c.vw``: call after :func:`law_step`, which leaves the
-    kinematics of ``x`` there. The grasp points are fixed on the target, so the lever arms
-    ``p_a - p_t`` turn by the same ``Q``: a reference internal at t = 0 (Eq. 17-19, checked by
-    the case) stays internal at every sample. No allocation.
+    kinematics of ``x`` there. At sample 0 the reference is taken into target axes once
+    (``c.lstate.fb = blockdiag(R_t(0)^T) f_d(0)``); afterwards ``f_d = blockdiag(R_t) fb``.
+    The grasp points are fixed on the target, so the lever arms ``p_a - p_t`` turn by the
+    same ``Q``: a reference internal at t = 0 (Eq. 17-19, checked by the case) stays internal
+    at every sample. No allocation.
     """
     loop = c.loop
     ls = c.lstate
     mf, mi, _ = c.model
-    f0, fd, R0, Rt, Q = loop.f_d, ls.fd, ls.R0, ls.Rt, ls.Q
+    f0, fd, fb, Rt = loop.f_d, ls.fd, ls.fb, ls.Rt
     target_rotation(mf, mi, c.vw.Rw, Rt)
-    if kg == 0:
-        for i in range(3):
-            for j in range(3):
-                R0[i, j] = Rt[i, j]
-        for i in range(fd.shape[0]):
-            fd[i] = f0[i]
-        return
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += Rt[i, k] * R0[j, k]
-            Q[i, j] = acc
+    first = kg == 0
     for b in range(fd.shape[0] // 3):  # the force, then the moment, of each arm
         o = 3 * b
         for i in range(3):
-            acc = 0.0
-            for j in range(3):
-                acc += Q[i, j] * f0[o + j]
-            fd[o + i] = acc
+            if first:
+                fd[o + i] = f0[o + i]
+                acc = 0.0
+                for j in range(3):
+                    acc += Rt[j, i] * f0[o + j]
+                fb[o + i] = acc
+            else:
+                acc = 0.0
+                for j in range(3):
+                    acc += Rt[i, j] * fb[o + j]
+                fd[o + i] = acc
 
 
 @kernel

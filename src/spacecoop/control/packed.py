@@ -58,8 +58,8 @@ def reference_rows(ref: JointReference, t: np.ndarray, model: CompiledModel, war
 def controller_bundle(params: Any, state: Any, loop: Loop, model: CompiledModel, dt: float) -> Ctl:
     """A :class:`.closed_loop.Ctl` with fresh loop state and scratch on ``model``."""
     n, m = model.n_joints, model.n_arms
-    ls = LoopState(np.zeros(6 * m), np.zeros(6 * m), np.zeros(1), np.zeros(6 * m),
-                   np.eye(3), np.zeros((3, 3)), np.zeros((3, 3)))  # fmt: skip
+    z = [np.zeros(6 * m) for _ in range(4)]
+    ls = LoopState(z[0], z[1], np.zeros(1), z[2], z[3], np.zeros((3, 3)))
     return Ctl(
         params, state, loop, ls, model.arrays, views(n, m, model.new_workspace()),
         np.zeros((6 * m, n)), np.zeros((6, 6)), np.zeros((6, n)), np.zeros((6, n)), float(dt),
