@@ -371,9 +371,11 @@ def _pi_params(mode: int, kp, ki, dt=DT):
     kp = np.broadcast_to(np.asarray(kp, dtype=float), 12).copy()
     ki = np.broadcast_to(np.asarray(ki, dtype=float), 12).copy()
     loop = Loop(
-        mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False
-    )
-    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1))
+        mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False,
+        False, -1,
+    )  # fmt: skip
+    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.zeros(12),
+                   np.zeros((3, 3)))  # fmt: skip
     return loop, ls
 
 
@@ -390,7 +392,7 @@ def test_pi_algebraic_closed_form():
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        pi_update(loop, ls, g, DT, u, ef)
+        pi_update(loop, ls, loop.f_d, g, DT, u, ef)
         e = F_ID - (g + u)
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-12)
@@ -410,7 +412,7 @@ def test_pi_causal_form():
         g = F_ID + rng.normal(0.0, 5.0, 12)
         u = np.zeros(12)
         ef = np.zeros(12)
-        pi_update(loop, ls, g, DT, u, ef)
+        pi_update(loop, ls, loop.f_d, g, DT, u, ef)
         e = F_ID - g
         z = z + DT * e
         np.testing.assert_allclose(ef, e, atol=1e-13)
@@ -940,17 +942,21 @@ def test_torque_limit(system, plant, ref, x0):
 # ----------------------------------------------------------------------------- 10. paths
 
 
-def _causal(system, ref, cls=TDEAFISMC):
-    return cls(model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=50))
+def _causal(system, ref, cls=TDEAFISMC, frame="inertial"):
+    pi = InternalForcePI(mode="causal", kp=0.5, ki=50, frame=frame)
+    return cls(model=system, reference=ref, internal=pi)
 
 
 FIELDS = ("q", "qd", "tau", "internal_force", "target_position", "base_twist")
 
 
-def test_compiled_matches_python_path(system, plant, ref, x0):
-    """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI)."""
-    r1 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0)
-    r2 = simulate(plant, _causal(system, ref), duration=0.3, x0=x0, compiled=False)
+@pytest.mark.parametrize("frame", ["inertial", "target"])
+def test_compiled_matches_python_path(system, plant, ref, x0, frame):
+    """simulate(..., compiled=False) gives the compiled result to 1e-9 (causal PI), with the
+    internal-force reference fixed or turned with the target."""
+    r1 = simulate(plant, _causal(system, ref, frame=frame), duration=0.3, x0=x0)
+    r2 = simulate(plant, _causal(system, ref, frame=frame), duration=0.3, x0=x0, compiled=False)
+    assert ("f_Id" in r1.controller) == (frame == "target")
     for f in FIELDS:
         np.testing.assert_allclose(getattr(r2, f), getattr(r1, f), atol=1e-9, err_msg=f)
 

@@ -51,9 +51,11 @@ from .runfolder import Transaction, config_sha256, move_aside, read_record
 Built = tuple[Any, Any, Any, Any, dict[str, Any]]
 
 __all__ = [
+    "F_ID_LOG",
     "REFERENCE_UNITS",
     "RunOutcome",
     "check_budget",
+    "force_reference",
     "move_aside",
     "read_outcome",
     "run_case",
@@ -128,15 +130,23 @@ class RunOutcome:
 _REFERENCE_PATHS = {f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}
 
 
-def _signals(reference: JointReference, f: np.ndarray, K: int) -> dict[str, Any]:
-    """The first ``K`` rows of the stored reference signals, views of ``reference``."""
-    return {
+#: The controller log that holds the internal-force reference used at each sample when it
+#: turns with the target (``controller.internal_force.frame = "target"``).
+F_ID_LOG = "f_Id"
+
+
+def _signals(reference: JointReference, f: np.ndarray | None, K: int) -> dict[str, Any]:
+    """The first ``K`` rows of the stored reference signals, views of ``reference``
+    (``internal_force`` only with ``f``)."""
+    rows = {
         "target_position": reference.target_position[:K],
         "target_quaternion": reference.target_quaternion[:K],
         "q": reference.q[:K],
         "qd": reference.qd[:K],
-        "internal_force": np.broadcast_to(f, (K, f.size)),
     }
+    if f is not None:
+        rows["internal_force"] = np.broadcast_to(f, (K, f.size))
+    return rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,28 +157,50 @@ class PlanSignals:
     :class:`~spacecoop.sim.recorder.ReferenceRows`)."""
 
     plan: ReferencePlan
-    f_Id: np.ndarray
+    f_Id: np.ndarray | None
 
     @property
     def shapes(self) -> dict[str, tuple[int, ...]]:
         n = self.plan.rows(0, 1).q.shape[1]
-        return {"target_position": (3,), "target_quaternion": (4,), "q": (n,), "qd": (n,),
-                "internal_force": (self.f_Id.size,)}  # fmt: skip
+        shapes: dict[str, tuple[int, ...]] = {
+            "target_position": (3,),
+            "target_quaternion": (4,),
+            "q": (n,),
+            "qd": (n,),
+        }
+        if self.f_Id is not None:
+            shapes["internal_force"] = (self.f_Id.size,)
+        return shapes
 
     def rows(self, k0: int, k: int) -> dict[str, Any]:
         return _signals(self.plan.rows(k0, k), self.f_Id, k)
 
 
 def reference_signals(
-    reference: JointReference | ReferencePlan, f_Id: np.ndarray, K: int
+    reference: JointReference | ReferencePlan, f_Id: np.ndarray | None, K: int
 ) -> dict[str, Any] | PlanSignals:
     """The reference signals stored with a run of ``K`` samples (:data:`REFERENCE_UNITS`):
     views of ``reference``, or for a plan the :class:`PlanSignals` that make them block by
-    block; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples."""
-    f = np.asarray(f_Id, dtype=np.float64)
+    block; ``internal_force`` is ``f_Id`` (6m,) broadcast over the samples (left out with
+    ``f_Id = None``: a target-frame run stores the reference its controller logged)."""
+    f = None if f_Id is None else np.asarray(f_Id, dtype=np.float64)
     if isinstance(reference, ReferencePlan):
         return PlanSignals(reference, f)
     return _signals(reference, f, K)
+
+
+def force_reference(case: Case, result: SimulationResult) -> np.ndarray:
+    """The internal-force reference of ``result``'s samples for ``case``: ``case.f_Id``
+    (6m,) in the inertial frame, or the reference the controller used at each sample (K, 6m)
+    (its log :data:`F_ID_LOG`) when it turns with the target."""
+    if case.f_Id_frame != "target":
+        return case.f_Id
+    if F_ID_LOG not in result.controller:
+        raise ValueError(
+            f"{case.source}: controller.internal_force.frame = 'target' but the run did not "
+            f"log the reference it used (controller/{F_ID_LOG}); run it compiled"
+        )
+    return result.controller[F_ID_LOG]
 
 
 def with_reference(
@@ -176,15 +208,17 @@ def with_reference(
 ) -> SimulationResult:
     """``result`` with the reference signals of its samples (see :data:`REFERENCE_UNITS`).
 
-    ``internal_force`` is ``f_Id`` (6m,) tiled over the samples.
+    ``internal_force`` is ``f_Id``: (6m,) tiled over the samples, or (K, 6m) per sample
+    (:func:`force_reference`).
     """
     K = result.n_samples
+    f = np.asarray(f_Id, dtype=float)
     ref = {
         "target_position": reference.target_position[:K],
         "target_quaternion": reference.target_quaternion[:K],
         "q": reference.q[:K],
         "qd": reference.qd[:K],
-        "internal_force": np.tile(np.asarray(f_Id, dtype=float), (K, 1)),
+        "internal_force": np.tile(f, (K, 1)) if f.ndim == 1 else f[:K],
     }
     ref = {k: np.array(v, dtype=np.float64) for k, v in ref.items()}
     units = {**result.units, **{f"reference/{k}": u for k, u in REFERENCE_UNITS.items()}}
@@ -210,7 +244,7 @@ def simulate_case(
         result = exc.result
     if isinstance(reference, ReferencePlan):
         reference = reference.whole()
-    return with_reference(result, reference, case.f_Id)
+    return with_reference(result, reference, force_reference(case, result))
 
 
 def warm_up(plant: Plant, dt: float) -> float:
@@ -223,8 +257,9 @@ def warm_up(plant: Plant, dt: float) -> float:
 
 
 #: Doubles per sample (per joint, per arm, fixed) of a run's ``result.h5``: the fixed
-#: datasets, controller logs of up to 10 values per joint and the reference signals.
-_FILE_DOUBLES = (3 + 10 + 2, 12 + 6, 1 + 13 + 13 + 6 + 1 + 7)
+#: datasets, controller logs of up to 10 values per joint and 12 per arm (e_f and, in a
+#: target-frame run, the internal-force reference it used) and the reference signals.
+_FILE_DOUBLES = (3 + 10 + 2, 12 + 6 + 12, 1 + 13 + 13 + 6 + 1 + 7)
 #: ... and of its memory: the samples stream to the file (one block in memory), the
 #: reference is planned window by window, metrics are read back in chunks and figures from
 #: at most ``figures.FIGURE_SAMPLES`` samples; only the run's time vector (one double per
@@ -365,9 +400,13 @@ def run_case(
         (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
         n, m = plant.model.n_joints, plant.model.n_arms
         K = int(round(kwargs["duration"] / kwargs["dt_control"]))
-        signals = reference_signals(reference, case.f_Id, K)
+        logged: dict[str, str] = {}
+        f_Id: np.ndarray | None = case.f_Id
+        if case.f_Id_frame == "target":  # the reference the controller turned, per sample
+            logged, f_Id = {"internal_force": F_ID_LOG}, None
+        signals = reference_signals(reference, f_Id, K)
         with ResultWriter(tx.path / RESULT_FILE, n, m, reference=signals,
-                          units=_REFERENCE_PATHS) as writer:  # fmt: skip
+                          units=_REFERENCE_PATHS, logged_reference=logged) as writer:  # fmt: skip
             try:
                 end = simulate(plant, controller, progress=progress, sink=writer, **kwargs)
             except SimulationDiverged as exc:
