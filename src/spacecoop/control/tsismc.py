@@ -541,18 +541,20 @@ def _with_task_rows(joint: Any, ref: Any, model: CompiledModel, count: int | Non
     K_ = ref.t.size if count is None else count
     X = np.concatenate([ref.base[:K_], ref.q[:K_], ref.base_twist[:K_], ref.qd[:K_]], axis=1)
     _, _, V = target_motion(model, X)
-    R = np.array([_rot(qq) for qq in ref.target_quaternion[:K_]]).reshape(K_, 9)
+    R = _rotations(np.asarray(ref.target_quaternion[:K_], dtype=float))
     return joint._replace(
         x_p=np.ascontiguousarray(ref.target_position[:K_], dtype=float),
         x_r=np.ascontiguousarray(R), x_v=V,
     )  # fmt: skip
 
 
-def _rot(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+def _rotations(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices, row by row (K, 9), of unit quaternions (K, 4) (w, x, y, z):
+    vectorised over the samples (a per-sample Python loop made the task rows cost ~20 % of
+    a 10-s run), elementwise the same operations as the scalar formula."""
+    w, x, y, z = quat.T
+    return np.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    ], axis=1)  # fmt: skip
