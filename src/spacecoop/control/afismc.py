@@ -9,17 +9,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._jit import exact
+from . import tde  # kernels by module name: ismc.py does not repeat this module's import list
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
-from .tde import (
-    TDEController,
-    TDEParams,
-    TDEState,
-    tde_joint,
-    tde_sample,
-    tde_store,
-    tde_store_applied,
-)
+from .tde import TDEController, TDEParams, TDEState
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
 LAMBDA1_PAPER = (360.0, 400.0, 360.0, 360.0, 360.0, 360.0) * 2
@@ -126,18 +119,18 @@ def afismc_law(c, k, kg, x, ref, tau, log):
     + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` (Eq. 34) and ``r_i' = s_i P_i(s_i)``."""
     p = c.params
     st = c.state
-    tde_sample(st.tde, kg, x)
+    tde.tde_sample(st.tde, kg, x)
     for j in range(tau.shape[0]):
-        s, nhat, u = tde_joint(p.tde, st.tde, k, kg, c.dt, x, ref, j)
+        s, nhat, u = tde.tde_joint(p.tde, st.tde, k, kg, c.dt, x, ref, j)
         u += fuzzy_term(p, st, j, s, c.dt, log)
-        tde_store(st.tde, kg, j, s, nhat, u, tau, log)
+        tde.tde_store(st.tde, kg, j, s, nhat, u, tau, log)
     return 0
 
 
 @exact
 def afismc_applied(c, kg, tau):
     """Applied-torque hook (:func:`.closed_loop.register_law`) on the TDE part of the state."""
-    tde_store_applied(c.state.tde, kg, tau)
+    tde.tde_store_applied(c.state.tde, kg, tau)
 
 
 register_law(AFISMCParams, afismc_law, afismc_applied)
