@@ -32,9 +32,9 @@ __all__ = [
 
 DPI = 110
 _METHODS = {"ismc_sign": "TDE+ISMC (sign)", "ismc_sat": "TDE+ISMC (sat)", "afismc": "TDE+AFISMC",
-            "pismc": "TDE+PISMC (projected)"}  # fmt: skip
+            "pismc": "TDE+PISMC (projected)", "tsismc": "TDE+TSISMC (task space)"}  # fmt: skip
 _COLORS = {"ismc_sign": "tab:blue", "ismc_sat": "tab:orange", "afismc": "tab:green",
-           "pismc": "tab:purple"}  # fmt: skip
+           "pismc": "tab:purple", "tsismc": "tab:brown"}  # fmt: skip
 _AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 _XYZ_COLORS = ("tab:red", "tab:green", "tab:blue")
 _Builder = Callable[[], Figure]
