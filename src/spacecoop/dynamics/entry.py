@@ -1,17 +1,18 @@
 """Compiled entry points: one call from Python per quantity, everything else inside numba.
 
 Each entry takes the packed model ``(mf, mi)``, the state, preallocated outputs and the
-scratch array ``ws``; it returns nothing or a success flag. The typed wrappers live in
-:mod:`.tree` and :mod:`.kinematics`.
+scratch array ``ws``; it returns nothing or a success flag. Mass matrix, bias, inverse and
+forward dynamics and the GJM are called through the per-call API (:mod:`.percall`, which the
+typed wrappers of :mod:`.tree` and :mod:`.kinematics` run too); what stays here is the
+kinematics and momentum entries, the shared pieces (``prepare_views``, ``tree_terms``,
+``gjm_into``) and the CRBA + L^T L forward dynamics, kept as the cross-check of the ABA.
 """
 
 from __future__ import annotations
 
 from .._jit import borrowing, kernel
-from .aba import aba
 from .factor import chol6_solve, ltl, ltl_solve
 from .kernels import (
-    accelerations,
     axes_and_inertias,
     base_columns,
     body_forces,
@@ -24,7 +25,7 @@ from .kernels import (
     velocities,
     views,
 )
-from .layout import MI_NA, MI_NB, arm_end, arm_first, ws_size
+from .layout import MI_NA, MI_NB, arm_end, arm_first
 
 
 @borrowing
@@ -41,36 +42,6 @@ def prepare(mf, mi, q, ws):
     vw = views(mi[MI_NB], mi[MI_NA], ws)
     prepare_views(mf, mi, q, vw)
     return vw
-
-
-@kernel
-def mass_matrix_entry(mf, mi, q, out, ws):
-    """Mass matrix of the open tree into ``out`` (nv x nv)."""
-    vw = prepare(mf, mi, q, ws)
-    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw.S, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb, vw.sc
-    composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
-    crba(mi, q, S, Cm, Ch, Cb, out, sc)
-
-
-@kernel
-def inverse_dynamics_entry(mf, mi, q, v, a, out, ws):
-    """Generalized forces ``M a + C`` into ``out`` (RNEA)."""
-    vw = prepare(mf, mi, q, ws)
-    S, V, A, F, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.A, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
-    velocities(mi, q, v, S, V, Ab)
-    accelerations(mi, q, a, S, Ab, A)
-    body_forces(mi, V, A, Im, Ih, Ib, F, sc)
-    project_forces(mi, q, S, F, out)
-
-
-@kernel
-def bias_entry(mf, mi, q, v, out, ws):
-    """Coriolis and centrifugal forces ``C(q, v)`` (RNEA with zero acceleration)."""
-    vw = prepare(mf, mi, q, ws)
-    S, V, F, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
-    velocities(mi, q, v, S, V, Ab)
-    body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
-    project_forces(mi, q, S, F, out)
 
 
 @borrowing
@@ -102,23 +73,6 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
         out[i] = tau[i] - t1[i]
     ltl_solve(mi, M, out)
     return True
-
-
-@kernel
-def aba_entry(mf, mi, q, v, tau, out, ws):
-    """Accelerations of the open tree under ``tau`` by the articulated-body algorithm
-    (:mod:`.aba`); ``ws`` holds the views of :func:`.kernels.views` followed by the ABA's
-    own scratch (:func:`.layout.aba_size`). Returns False for a malformed model."""
-    nb = mi[MI_NB]
-    vw = prepare(mf, mi, q, ws)
-    o = ws_size(nb, mi[MI_NA])
-    n1 = nb + 1
-    IA = ws[o : o + 36 * n1].reshape((n1, 6, 6))
-    o += 36 * n1
-    U = ws[o : o + 6 * n1].reshape((n1, 6))
-    o += 6 * n1
-    Du = ws[o : o + 2 * n1].reshape((2, n1))
-    return aba(mi, q, v, tau, vw, IA, U, Du, out)
 
 
 @kernel
@@ -223,13 +177,6 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
             Jg[r0 + 4, k] = wy
             Jg[r0 + 5, k] = wz
     return True
-
-
-@kernel
-def gjm_entry(mf, mi, q, H1, H2, Jbm, Jg, ws):
-    """GJM from Python: see :func:`gjm_into`."""
-    vw = prepare(mf, mi, q, ws)
-    return gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg)
 
 
 @kernel
