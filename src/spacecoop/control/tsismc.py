@@ -75,16 +75,12 @@ from .._jit import exact, kernel
 from ..dynamics.closed_chain_kernels import target_rotation
 from ..dynamics.compiled import CompiledModel
 from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.kernels import views
+from ..dynamics.kernels import ee_origin, target_origin, views
 from ..dynamics.layout import (
-    A_PEE,
     MI_NA,
     MI_NB,
-    T_PG,
     arm_end,
     arm_first,
-    arm_offset,
-    target_offset,
 )
 from ..planning.joint_reference import ReferencePlan
 from ..sim.kernels import OK
@@ -225,20 +221,9 @@ def target_motion_into(mf, mi, x, vw, pt, Rt, Vt, pe):
     nq = 7 + nb
     Rw, pw, S = vw.Rw, vw.pw, vw.S
     for a in range(na):
-        la = arm_end(mi, a)
-        o = arm_offset(nb, a)
-        for i in range(3):
-            acc = pw[la, i]
-            for j in range(3):
-                acc += Rw[la, i, j] * mf[o + A_PEE + j]
-            pe[a, i] = acc
+        ee_origin(mf, mi, Rw, pw, a, pe[a])  # inlined: this kernel's floating-point options
     l0 = arm_end(mi, 0)
-    ot = target_offset(nb, na)
-    for i in range(3):
-        acc = pw[l0, i]
-        for j in range(3):
-            acc += Rw[l0, i, j] * mf[ot + T_PG + j]
-        pt[i] = acc
+    target_origin(mf, mi, Rw, pw, pt)
     target_rotation(mf, mi, Rw, Rt)
     wx, wy, wz = x[nq + 3], x[nq + 4], x[nq + 5]
     rx, ry, rz = pt[0] - x[0], pt[1] - x[1], pt[2] - x[2]

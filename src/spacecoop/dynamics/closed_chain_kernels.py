@@ -24,7 +24,7 @@ import math
 from .._jit import borrowing
 from .entry import tree_terms
 from .factor import ltl_solve
-from .kernels import accelerations, ee_origin, inertia_times
+from .kernels import accelerations, ee_origin, inertia_times, target_origin
 from .layout import (
     B_COM,
     B_ICOM,
@@ -35,7 +35,6 @@ from .layout import (
     MI_NA,
     MI_NB,
     MI_TARGET,
-    T_PG,
     T_RG,
     V_BASE,
     arm_end,
@@ -336,11 +335,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
     mt = mf[ot + B_MASS]
     for i in range(6):
         W[0, i] = 0.0
-    for i in range(3):
-        acc = pw[l0, i]
-        for j in range(3):
-            acc += Rw[l0, i, j] * mf[ot + T_PG + j]
-        pt[i] = acc
+    target_origin(mf, mi, Rw, pw, pt)
     for i in range(3):
         Vt[i] = V[l0, i]
         Vt[3 + i] = V[l0, 3 + i]

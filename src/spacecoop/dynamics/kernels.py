@@ -50,8 +50,10 @@ from .layout import (
     B_MASS,
     L_PTREE,
     L_RTREE,
+    MI_NA,
     MI_NB,
     Q_BASE,
+    T_PG,
     V_BASE,
     Data,
     arm_end,
@@ -61,6 +63,7 @@ from .layout import (
     link_offset,
     nv_of,
     parent,
+    target_offset,
 )
 from .rotations import quat_to_rot
 
@@ -183,6 +186,19 @@ def ee_origin(mf, mi, Rw, pw, a, p):
         acc = pw[last, i]
         for j in range(3):
             acc += Rw[last, i, j] * mf[o + j]
+        p[i] = acc
+
+
+@_inlined
+def target_origin(mf, mi, Rw, pw, p):
+    """Origin of the target frame (inertial) into ``p`` (3): arm 1's last kernel frame and
+    its grasp offset, as :func:`ee_origin` does for an end effector."""
+    l0 = arm_end(mi, 0)
+    o = target_offset(mi[MI_NB], mi[MI_NA]) + T_PG
+    for i in range(3):
+        acc = pw[l0, i]
+        for j in range(3):
+            acc += Rw[l0, i, j] * mf[o + j]
         p[i] = acc
 
 
