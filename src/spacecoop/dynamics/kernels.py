@@ -177,29 +177,29 @@ def fk(mf, mi, q, Rw, pw):
 
 
 @_inlined
+def _point_of(Rw, pw, body, mf, o, p):
+    """``p = pw[body] + Rw[body] mf[o:o+3]``: a point fixed on kernel body ``body`` at the
+    body-frame offset stored at ``mf[o]``, inertial."""
+    for i in range(3):
+        acc = pw[body, i]
+        for j in range(3):
+            acc += Rw[body, i, j] * mf[o + j]
+        p[i] = acc
+
+
+@_inlined
 def ee_origin(mf, mi, Rw, pw, a, p):
     """Origin of arm ``a``'s end-effector frame (inertial) into ``p`` (3), from the kernel
     frames of :func:`fk`. Compiled into each caller, with its floating-point options."""
-    last = arm_end(mi, a)  # the arm's last link's body index
-    o = arm_offset(mi[MI_NB], a) + A_PEE
-    for i in range(3):
-        acc = pw[last, i]
-        for j in range(3):
-            acc += Rw[last, i, j] * mf[o + j]
-        p[i] = acc
+    # the arm's last link's body index and its end-effector offset
+    _point_of(Rw, pw, arm_end(mi, a), mf, arm_offset(mi[MI_NB], a) + A_PEE, p)
 
 
 @_inlined
 def target_origin(mf, mi, Rw, pw, p):
     """Origin of the target frame (inertial) into ``p`` (3): arm 1's last kernel frame and
     its grasp offset, as :func:`ee_origin` does for an end effector."""
-    l0 = arm_end(mi, 0)
-    o = target_offset(mi[MI_NB], mi[MI_NA]) + T_PG
-    for i in range(3):
-        acc = pw[l0, i]
-        for j in range(3):
-            acc += Rw[l0, i, j] * mf[o + j]
-        p[i] = acc
+    _point_of(Rw, pw, arm_end(mi, 0), mf, target_offset(mi[MI_NB], mi[MI_NA]) + T_PG, p)
 
 
 @_inlined
