@@ -71,6 +71,13 @@ borrowing = njit(cache=True, nogil=True, fastmath={"contract"}, **_NO_REFCOUNT)
 exact = njit(cache=True, nogil=True, fastmath=False, **_NO_REFCOUNT)
 
 
+#: ``@inlined`` functions are compiled into each caller (numba IR inlining) with the
+#: caller's options (reference counting, fastmath), so one helper serves an ``@exact`` law
+#: and a ``@borrowing`` kernel with each one's arithmetic; literal flag arguments are folded
+#: away by LLVM.
+inlined = njit(inline="always")
+
+
 #: Measured on the 2-core reference machine (README "Validation and speed"): compiling every
 #: kernel of a run into an empty cache, planning included.
 COMPILE_SECONDS = 60

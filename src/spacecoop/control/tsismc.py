@@ -74,6 +74,7 @@ import numpy as np
 from .._jit import exact, kernel
 from ..dynamics.closed_chain_kernels import target_rotation
 from ..dynamics.compiled import CompiledModel
+from ..dynamics.dense import lu_factor, lu_solve
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.kernels import ee_origin, target_origin, views
 from ..dynamics.layout import (
@@ -135,77 +136,6 @@ class TSISMCState(NamedTuple):
     x: np.ndarray  # (n,) scratch: joint vector
     lu: np.ndarray  # (n, n) scratch: LU factors of J_g
     piv: np.ndarray  # (n,) int scratch: row swaps of the LU
-
-
-@exact
-def lu_factor(A, piv):
-    """``A`` (square) overwritten by its LU factors with partial pivoting (LAPACK's getrf
-    convention: row ``k`` swapped with ``piv[k]``, unit lower L). False if singular."""
-    n = A.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        if big == 0.0:
-            return False
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                t = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = t
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, n):
-            li = A[i, k] * inv
-            A[i, k] = li
-            for j in range(k + 1, n):
-                A[i, j] -= li * A[k, j]
-    return True
-
-
-@exact
-def lu_solve(A, piv, b, transpose):
-    """Solve ``M x = b`` (``transpose``: ``M^T x = b``) in place in ``b``, with ``A, piv``
-    the factors of ``M`` from :func:`lu_factor`."""
-    n = A.shape[0]
-    if not transpose:
-        for k in range(n):
-            p = piv[k]
-            if p != k:
-                t = b[k]
-                b[k] = b[p]
-                b[p] = t
-        for i in range(n):
-            acc = b[i]
-            for j in range(i):
-                acc -= A[i, j] * b[j]
-            b[i] = acc
-        for i in range(n - 1, -1, -1):
-            acc = b[i]
-            for j in range(i + 1, n):
-                acc -= A[i, j] * b[j]
-            b[i] = acc / A[i, i]
-        return
-    # M = P^T L U, so M^T x = b is U^T z = b, L^T y = z, x = P^T y
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= A[j, i] * b[j]
-        b[i] = acc / A[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= A[j, i] * b[j]
-        b[i] = acc
-    for k in range(n - 1, -1, -1):
-        p = piv[k]
-        if p != k:
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
 
 
 @exact

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 from .._jit import borrowing
+from .dense import cholesky_solve
 from .entry import tree_terms
 from .factor import ltl_solve
 from .kernels import accelerations, ee_origin, inertia_times, target_origin
@@ -81,36 +82,6 @@ def loop_error(mi, Rw, pw, clf, a, e):
     e[4] = phy
     e[5] = phz
     return math.sqrt(ex * ex + ey * ey + ez * ez)
-
-
-@borrowing
-def _dense_chol_solve(A, b):
-    """Solve ``A x = b`` in place (``A`` SPD, destroyed). Returns False if not SPD."""
-    n = A.shape[0]
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if not d > 1e-300:
-            return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= A[i, k] * b[k]
-        b[i] = s / A[i, i]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, n):
-            s -= A[k, i] * b[k]
-        b[i] = s / A[i, i]
-    return True
 
 
 @borrowing
@@ -278,7 +249,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
     for r in range(nc):
         for c in range(r):
             Sc[c, r] = Sc[r, c]
-    if not _dense_chol_solve(Sc, l1):
+    if not cholesky_solve(Sc, l1):
         return 2
     for r in range(nc):
         lam[r] = l1[r]

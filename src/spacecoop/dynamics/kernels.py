@@ -29,9 +29,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
-from .._jit import borrowing, kernel
+from .._jit import borrowing, inlined, kernel
 
 # the L^T L factorisation lives in .factor; re-exported so ``kernels.ltl`` etc. keep working
 from .factor import (  # noqa: F401
@@ -67,9 +65,9 @@ from .layout import (
 )
 from .rotations import quat_to_rot
 
-#: Compiled into each caller (numba IR inlining) with the caller's options: reference
-#: counted in :func:`views`, not in :func:`views_borrowed`.
-_inlined = njit(inline="always")
+#: Compiled into each caller (:data:`.._jit.inlined`): reference counted in :func:`views`,
+#: not in :func:`views_borrowed`.
+_inlined = inlined
 
 
 @_inlined

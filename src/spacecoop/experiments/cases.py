@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from .. import __version__
+from .. import __version__, planning
 from ..control.base import Controller
 from ..control.registry import build_controller
 from ..dynamics import end_effector_poses
@@ -49,13 +49,6 @@ from ..dynamics.closed_chain_kernels import internal_force as _internal_force
 from ..model.io import dumps_system
 from ..model.presets import preset_names
 from ..model.system import System
-from ..planning import (
-    JointReference,
-    ReferencePlan,
-    SingularReference,
-    initial_state,
-    plan_joint_reference,
-)
 from ..planning.trajectories import Trajectory, describe, local_pose
 from ..sim.forces import Friction, SinusoidalDisturbance
 from ..sim.plant import Plant
@@ -354,9 +347,15 @@ class Case:
         duration: float | None = None,
         *,
         plant: Plant | None = None,
-        reference: JointReference | None = None,
+        reference: planning.JointReference | None = None,
         stream: bool = False,
-    ) -> tuple[Plant, Controller, JointReference | ReferencePlan, np.ndarray, dict[str, Any]]:
+    ) -> tuple[
+        Plant,
+        Controller,
+        planning.JointReference | planning.ReferencePlan,
+        np.ndarray,
+        dict[str, Any],
+    ]:
         """Everything :func:`~spacecoop.sim.simulate` needs for this run.
 
         Parameters
@@ -403,7 +402,7 @@ class Case:
         ):  # fmt: skip
             raise ValueError(f"{self.source}: the plant given has {plant.system.n_joints} joints "
                              f"on {plant.system.n_arms} arms, unlike plant.system")  # fmt: skip
-        ref: JointReference | ReferencePlan
+        ref: planning.JointReference | planning.ReferencePlan
         if reference is not None:
             if reference.q.shape[0] != n_samples:
                 raise ValueError(
@@ -415,24 +414,24 @@ class Case:
             on = self.planning_system(plant.system)
             trajectory = self.trajectory
 
-            def explain(exc: SingularReference) -> str:
+            def explain(exc: planning.SingularReference) -> str:
                 return f"{self.source}: {_where(trajectory, exc)}"
 
             try:
                 if stream:
-                    ref = ReferencePlan(on, n_samples, dt, trajectory, explain=explain)
+                    ref = planning.ReferencePlan(on, n_samples, dt, trajectory, explain=explain)
                     first = ref.rows(0, 1)  # a singular start is refused now, as unstreamed
                 else:
                     ref = first = planned_reference(on, n_samples, dt, trajectory)
-            except SingularReference as exc:
+            except planning.SingularReference as exc:
                 if stream:
                     raise
-                raise SingularReference(explain(exc)) from None
+                raise planning.SingularReference(explain(exc)) from None
         # the frozen table goes to the builder as it is (tuples for lists): no thaw round trip
         spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
             controller = build_controller(spec, self.controller_system, ref)
-            if isinstance(ref, ReferencePlan) and not hasattr(controller, "compiled"):
+            if isinstance(ref, planning.ReferencePlan) and not hasattr(controller, "compiled"):
                 ref = ref.whole()  # a Python-path controller indexes the whole reference
                 controller = build_controller(spec, self.controller_system, ref)
             # the constructor validated the gains; what depends on the plant and the period
@@ -443,7 +442,7 @@ class Case:
         except ValueError as exc:
             raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
         self._check_f_Id(plant)
-        x0 = initial_state(plant.model, first)
+        x0 = planning.initial_state(plant.model, first)
         config = self.to_dict()
         config["run"] = run
         config.update(source=str(self.source.resolve()), code=self.code)
@@ -573,14 +572,16 @@ def internal_part(W: np.ndarray, pe: np.ndarray, pt: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=4)
-def _planned(system: System, trajectory: Trajectory, n_samples: int, dt: float) -> JointReference:
+def _planned(
+    system: System, trajectory: Trajectory, n_samples: int, dt: float
+) -> planning.JointReference:
     t = np.arange(n_samples) * dt
-    return plan_joint_reference(system, t, trajectory)
+    return planning.plan_joint_reference(system, t, trajectory)
 
 
 def planned_reference(
     system: System, n_samples: int, dt: float, trajectory: Trajectory | str = "paper_helix"
-) -> JointReference:
+) -> planning.JointReference:
     """The joint reference of ``trajectory`` on ``system`` at ``arange(n_samples) * dt``.
 
     ``trajectory`` is a trajectory object or the name of a kind with its default parameters.
@@ -597,7 +598,7 @@ def planned_reference(
     return dataclasses.replace(ref, **arrays)
 
 
-def _where(trajectory: Trajectory, exc: SingularReference) -> str:
+def _where(trajectory: Trajectory, exc: planning.SingularReference) -> str:
     """The planner's message, plus where the desired target is at the time it names."""
     found = re.search(r"at t = ([-+0-9.eE]+) s", str(exc))
     if found is None:

@@ -290,7 +290,7 @@ def case_figures(
     Returns
     -------
     list of Path
-        The files written.
+        The files written; a figure skipped for want of a reference is not among them.
     """
     runs = {k: r for k, r in results.items() if r.n_samples > 0}
     posed = {k: r for k, r in runs.items() if _has_pose_reference(r)}

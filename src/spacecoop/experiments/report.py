@@ -193,14 +193,19 @@ def _comparison(case: str, paper_case: str, stat: str, runs: Sequence[RunRecord]
     return lines
 
 
+def _section(title: str, text: str) -> list[str]:
+    """The lines that open a report section: its heading, a blank line and the text."""
+    return [f"## {title}", "", text]
+
+
 def _paper_tables(runs: Sequence[RunRecord]) -> list[str]:
-    out = ["## Paper Tables 4-11", ""]
-    out.append(
+    out = _section(
+        "Paper Tables 4-11",
         "Per axis: our value (for mean tables |mean|, its sign in the next row: the extracted "
         "paper text lost the minus signs, so the paper's values are magnitudes), the paper's "
         f"value and the ratio ours/paper (> 1: our error is larger). Rows marked {OWN} are "
         'spacecoop\'s own controllers (case group "beyond", on the same plant, trajectory and '
-        "sampling): the paper has no value for them, so they have no ratio."
+        "sampling): the paper has no value for them, so they have no ratio.",
     )
     modified = sorted({r.modified for r in runs if r.modified})
     if modified:
@@ -220,8 +225,8 @@ def _n_cases(runs: Sequence[RunRecord]) -> list[str]:
     present = [c for c in _N_CASES if any(r.case == c for r in runs)]
     if not present:
         return []
-    out = ["## Cases planned on the nominal model (BN, C3N, C5N)", ""]
-    out.append(
+    out = _section(
+        "Cases planned on the nominal model (BN, C3N, C5N)",
         "The N cases repeat B, C3 and C5 with the joint references planned (Eq. 8-9) on the "
         "controller's nominal model instead of the uncertain plant. This is what a real robot "
         "can do: it does not know its true inertias, so it can only plan on its model. The "
@@ -230,7 +235,7 @@ def _n_cases(runs: Sequence[RunRecord]) -> list[str]:
         "perfectly; a joint-space controller cannot see that error. Only feedback of the "
         "measured target pose (re-planning or a task-space loop) removes it. Each N case is "
         "compared with the paper table of its twin, then with our own twin run (ratio N / "
-        "non-N, > 1: planning on the nominal model costs accuracy)."
+        "non-N, > 1: planning on the nominal model costs accuracy).",
     )
     all_ratios: list[float] = []
     for case in present:
@@ -277,12 +282,12 @@ def _count_wins(afismc: NDArray[np.float64], others: list[NDArray[np.float64]]) 
 
 
 def _verdicts(runs: Sequence[RunRecord]) -> list[str]:
-    out = ["## Did AFISMC beat sign and sat on RMS?", ""]
-    out.append(
+    out = _section(
+        "Did AFISMC beat sign and sat on RMS?",
         'The paper claims AFISMC has the smaller tracking error "in almost all directions". '
         f'Per case: the axes where AFISMC\'s RMS is below both others ("yes" from '
         f"{_MIN_AXES_FOR_YES} of 6 on, the paper's own count for Table 5), at the friction "
-        "model the sign and sat runs use."
+        "model the sign and sat runs use.",
     )
     out.append("")
     for case in [c for c in _CASE_ORDER if any(r.case == c for r in runs)]:
@@ -359,11 +364,11 @@ def _figures(runs: Sequence[RunRecord], case_figures: Mapping[str, Sequence[Any]
 
 
 def _configs(runs: Sequence[RunRecord]) -> list[str]:
-    out = ["## Run configurations", ""]
-    out.append(
+    out = _section(
+        "Run configurations",
         "Each run's configuration is its `case.toml` (system paths absolute): "
         "`spacecoop run <run folder>/case.toml` repeats the run. The fully resolved "
-        "configuration is also stored in the run's `result.h5` (attribute `config`)."
+        "configuration is also stored in the run's `result.h5` (attribute `config`).",
     )
     out.append("")
     for r in runs:
