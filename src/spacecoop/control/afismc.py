@@ -12,7 +12,7 @@ from .._jit import exact
 from . import tde  # kernels by module name: ismc.py does not repeat this module's import list
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
-from .tde import TDEController, TDEParams, TDEState
+from .tde import TDEController, TDEParams, TDEState, tde_log_layout
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
 LAMBDA1_PAPER = (360.0, 400.0, 360.0, 360.0, 360.0, 360.0) * 2
@@ -159,7 +159,8 @@ class TDEAFISMC(TDEController):
 
     @staticmethod
     def _log_r(n: int, m: int) -> int:
-        return 4 * n + 6 * m  # after the columns of tde_log_layout
+        col, shape, _ = tde_log_layout(n, m)["e_f"]  # after the TDE law's last columns
+        return col + int(np.prod(shape))
 
     def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
         return {

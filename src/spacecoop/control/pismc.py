@@ -59,6 +59,7 @@ import numpy as np
 from .._jit import exact
 from ..dynamics.closure import closure_basis_into, project_out
 from ..dynamics.entry import gjm_into, prepare_views
+from ..dynamics.layout import joint_angle, joint_rate, nq_of
 from .afismc import TDEAFISMC, AFISMCParams, AFISMCState, fuzzy_term
 from .closed_loop import SINGULAR_GJM, register_law
 from .tde import tde_joint, tde_sample, tde_store, tde_store_applied
@@ -97,7 +98,7 @@ def pismc_law(c, k, kg, x, ref, tau, log):
     ab = st.base
     tp = p.tde
     n = tau.shape[0]
-    nq = 7 + n
+    nq = nq_of(n)
     dt = c.dt
     B, y, e, ed, s, w, nhat, z = st.B, st.y, st.e, st.ed, st.s, st.w, st.nhat, st.z
     mf, mi, _ = c.model
@@ -109,8 +110,8 @@ def pismc_law(c, k, kg, x, ref, tau, log):
         return SINGULAR_GJM
     tde_sample(ab.tde, kg, x)
     for j in range(n):
-        e[j] = ref.q[k, j] - x[7 + j]
-        ed[j] = ref.qd[k, j] - x[nq + 6 + j]
+        e[j] = ref.q[k, j] - joint_angle(x, j)
+        ed[j] = ref.qd[k, j] - joint_rate(x, n, j)
     project_out(B, e, y)
     project_out(B, ed, y)
     if kg == 0:

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact
+from .._jit import exact, inlined
 from ..dynamics.layout import joint_angle, joint_rate
 from .gains import per_joint
 from .packed import PackedController
@@ -130,7 +130,7 @@ def tde_store(st, kg, j, s, nhat, u, tau, log):
     n = tau.shape[0]
     tau[j] = u
     st.htau[kg % st.htau.shape[0], j] = u
-    o_s, o_nhat, o_taup = 0, n, 2 * n  # tde_log_layout
+    o_s, o_nhat, o_taup, _, _ = _log_columns(n)
     log[o_s + j] = s
     log[o_nhat + j] = nhat
     log[o_taup + j] = u
@@ -145,15 +145,26 @@ def tde_store_applied(st, kg, tau):
         st.htau[slot, j] = tau[j]
 
 
+def _columns(n: int) -> tuple[int, ...]:
+    """First columns of ``s``, ``N_hat``, ``tau_p``, ``tau_I`` and ``e_f`` in a TDE law's log
+    row: the one place both :func:`tde_store` (compiled, :func:`_log_columns`) and
+    :func:`tde_log_layout` read."""
+    return 0, n, 2 * n, 3 * n, 4 * n
+
+
+_log_columns = inlined(_columns)
+
+
 def tde_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
     """Logged internals of the TDE laws: name -> (column, shape, unit); tau_I and e_f are
     written by the closed loop (:class:`.closed_loop.Loop`'s log columns)."""
+    o_s, o_nhat, o_taup, o_ti, o_ef = _columns(n)
     return {
-        "s": (0, (n,), "rad/s"),
-        "N_hat": (n, (n,), "N m"),
-        "tau_p": (2 * n, (n,), "N m"),
-        "tau_I": (3 * n, (n,), "N m"),
-        "e_f": (4 * n, (6 * m,), "N, N m"),
+        "s": (o_s, (n,), "rad/s"),
+        "N_hat": (o_nhat, (n,), "N m"),
+        "tau_p": (o_taup, (n,), "N m"),
+        "tau_I": (o_ti, (n,), "N m"),
+        "e_f": (o_ef, (6 * m,), "N, N m"),
     }
 
 

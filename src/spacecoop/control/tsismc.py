@@ -71,7 +71,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import exact, kernel
+from .._jit import exact, inlined, kernel
 from ..dynamics.closed_chain_kernels import target_rotation
 from ..dynamics.compiled import CompiledModel
 from ..dynamics.dense import lu_factor, lu_solve
@@ -82,6 +82,10 @@ from ..dynamics.layout import (
     MI_NB,
     arm_end,
     arm_first,
+    base_angular_velocity,
+    base_velocity,
+    joint_rate,
+    nq_of,
 )
 from ..planning.joint_reference import ReferencePlan
 from ..sim.kernels import OK
@@ -148,21 +152,22 @@ def target_motion_into(mf, mi, x, vw, pt, Rt, Vt, pe):
     """
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    nq = 7 + nb
     Rw, pw, S = vw.Rw, vw.pw, vw.S
     for a in range(na):
         ee_origin(mf, mi, Rw, pw, a, pe[a])  # inlined: this kernel's floating-point options
     l0 = arm_end(mi, 0)
     target_origin(mf, mi, Rw, pw, pt)
     target_rotation(mf, mi, Rw, Rt)
-    wx, wy, wz = x[nq + 3], x[nq + 4], x[nq + 5]
+    wx = base_angular_velocity(x, nb, 0)
+    wy = base_angular_velocity(x, nb, 1)
+    wz = base_angular_velocity(x, nb, 2)
     rx, ry, rz = pt[0] - x[0], pt[1] - x[1], pt[2] - x[2]
-    vx = x[nq] + wy * rz - wz * ry
-    vy = x[nq + 1] + wz * rx - wx * rz
-    vz = x[nq + 2] + wx * ry - wy * rx
+    vx = base_velocity(x, nb, 0) + wy * rz - wz * ry
+    vy = base_velocity(x, nb, 1) + wz * rx - wx * rz
+    vz = base_velocity(x, nb, 2) + wx * ry - wy * rx
     for k in range(arm_first(mi, 0), l0):
         s = S[k + 1]
-        qd = x[nq + 6 + k]
+        qd = joint_rate(x, nb, k)
         # joint twist at O moved to the target origin: [s_v + s_w x p_t; s_w]
         vx += (s[0] + s[4] * pt[2] - s[5] * pt[1]) * qd
         vy += (s[1] + s[5] * pt[0] - s[3] * pt[2]) * qd
@@ -176,16 +181,16 @@ def target_motion_into(mf, mi, x, vw, pt, Rt, Vt, pe):
 @exact
 def attitude_error_into(Rd, Rt, e):
     """``e[3:6] = log(R_d R_t^T)``, the rotation vector of the attitude error (inertial axes,
-    angle in [0, pi]); ``Rd`` row-major (9,), ``Rt`` (3, 3)."""
-    r00 = Rd[0] * Rt[0, 0] + Rd[1] * Rt[0, 1] + Rd[2] * Rt[0, 2]
-    r01 = Rd[0] * Rt[1, 0] + Rd[1] * Rt[1, 1] + Rd[2] * Rt[1, 2]
-    r02 = Rd[0] * Rt[2, 0] + Rd[1] * Rt[2, 1] + Rd[2] * Rt[2, 2]
-    r10 = Rd[3] * Rt[0, 0] + Rd[4] * Rt[0, 1] + Rd[5] * Rt[0, 2]
-    r11 = Rd[3] * Rt[1, 0] + Rd[4] * Rt[1, 1] + Rd[5] * Rt[1, 2]
-    r12 = Rd[3] * Rt[2, 0] + Rd[4] * Rt[2, 1] + Rd[5] * Rt[2, 2]
-    r20 = Rd[6] * Rt[0, 0] + Rd[7] * Rt[0, 1] + Rd[8] * Rt[0, 2]
-    r21 = Rd[6] * Rt[1, 0] + Rd[7] * Rt[1, 1] + Rd[8] * Rt[1, 2]
-    r22 = Rd[6] * Rt[2, 0] + Rd[7] * Rt[2, 1] + Rd[8] * Rt[2, 2]
+    angle in [0, pi]); ``Rd`` and ``Rt`` (3, 3)."""
+    r00 = Rd[0, 0] * Rt[0, 0] + Rd[0, 1] * Rt[0, 1] + Rd[0, 2] * Rt[0, 2]
+    r01 = Rd[0, 0] * Rt[1, 0] + Rd[0, 1] * Rt[1, 1] + Rd[0, 2] * Rt[1, 2]
+    r02 = Rd[0, 0] * Rt[2, 0] + Rd[0, 1] * Rt[2, 1] + Rd[0, 2] * Rt[2, 2]
+    r10 = Rd[1, 0] * Rt[0, 0] + Rd[1, 1] * Rt[0, 1] + Rd[1, 2] * Rt[0, 2]
+    r11 = Rd[1, 0] * Rt[1, 0] + Rd[1, 1] * Rt[1, 1] + Rd[1, 2] * Rt[1, 2]
+    r12 = Rd[1, 0] * Rt[2, 0] + Rd[1, 1] * Rt[2, 1] + Rd[1, 2] * Rt[2, 2]
+    r20 = Rd[2, 0] * Rt[0, 0] + Rd[2, 1] * Rt[0, 1] + Rd[2, 2] * Rt[0, 2]
+    r21 = Rd[2, 0] * Rt[1, 0] + Rd[2, 1] * Rt[1, 1] + Rd[2, 2] * Rt[1, 2]
+    r22 = Rd[2, 0] * Rt[2, 0] + Rd[2, 1] * Rt[2, 1] + Rd[2, 2] * Rt[2, 2]
     # vee of the skew part: sin(angle) * axis
     ax = 0.5 * (r21 - r12)
     ay = 0.5 * (r02 - r20)
@@ -210,7 +215,7 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
     mf, mi, _ = c.model
     n = tau.shape[0]
     na = st.pe.shape[0]
-    nq = 7 + n
+    nq = nq_of(n)
     h = c.dt
     q = x[:nq]
     prepare_views(mf, mi, q, c.vw)
@@ -227,11 +232,11 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
     D = st.hqd.shape[0]
     slot = kg % D
     for j in range(n):
-        st.hqd[slot, j] = x[nq + 6 + j]
+        st.hqd[slot, j] = joint_rate(x, n, j)
     # Eq. 51's e: position, then the rotation vector of R_d R_t^T
     for i in range(3):
         e[i] = ref.x_p[k, i] - pt[i]
-    attitude_error_into(ref.x_r[k], st.rt, e)
+    attitude_error_into(ref.x_r[k].reshape((3, 3)), st.rt, e)
     for i in range(6):
         ed[i] = ref.x_v[k, i] - st.vt[i]
     if kg == 0:
@@ -242,7 +247,7 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
     else:
         for i in range(6):
             st.int_e[i] += 0.5 * h * (e[i] + st.e_prev[i])  # trapezoidal integral of e
-    o_s, o_e, o_f, o_n, o_t = 0, 6, 12, 18, 18 + n  # tsismc_log_layout
+    o_s, o_e, o_f, o_n, o_t, _, _ = _log_columns(n)
     for i in range(6):
         st.e_prev[i] = e[i]
         k1 = p.k1[i]
@@ -292,8 +297,9 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         mx += xv[r0 + 3] + ry * uz - rz * uy
         my += xv[r0 + 4] + rz * ux - rx * uz
         mz += xv[r0 + 5] + rx * uy - ry * ux
-    log[o_f], log[o_f + 1], log[o_f + 2] = fx, fy, fz
-    log[o_f + 3], log[o_f + 4], log[o_f + 5] = mx, my, mz
+    wrench = (fx, fy, fz, mx, my, mz)
+    for i in range(6):
+        log[o_f + i] = wrench[i]
     # J_te^{T+} of that wrench: each arm 1/m of the force and of the moment about p_t
     inv = 1.0 / na
     for b in range(na):
@@ -319,17 +325,34 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
 register_law(TSISMCParams, tsismc_law, fills_gjm=True)
 
 
+def _columns(n: int) -> tuple[int, ...]:
+    """First columns of ``s``, ``e``, ``F``, ``N_hat``, ``tau_p``, ``tau_I`` and ``e_f`` in a
+    tsismc log row: the one place both :func:`tsismc_law` (compiled, :func:`_log_columns`)
+    and :func:`tsismc_log_layout` read."""
+    o_s = 0
+    o_e = o_s + 6
+    o_f = o_e + 6
+    o_n = o_f + 6
+    o_t = o_n + n
+    o_ti = o_t + n
+    return o_s, o_e, o_f, o_n, o_t, o_ti, o_ti + n
+
+
+_log_columns = inlined(_columns)
+
+
 def tsismc_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
     """Logged internals of tsismc: name -> (column, shape, unit); tau_I and e_f are written
     by the closed loop."""
+    o_s, o_e, o_f, o_n, o_t, o_ti, o_ef = _columns(n)
     return {
-        "s": (0, (6,), "m/s, rad/s"),
-        "e": (6, (6,), "m, rad"),
-        "F": (12, (6,), "N, N m"),
-        "N_hat": (18, (n,), "N m"),
-        "tau_p": (18 + n, (n,), "N m"),
-        "tau_I": (18 + 2 * n, (n,), "N m"),
-        "e_f": (18 + 3 * n, (6 * m,), "N, N m"),
+        "s": (o_s, (6,), "m/s, rad/s"),
+        "e": (o_e, (6,), "m, rad"),
+        "F": (o_f, (6,), "N, N m"),
+        "N_hat": (o_n, (n,), "N m"),
+        "tau_p": (o_t, (n,), "N m"),
+        "tau_I": (o_ti, (n,), "N m"),
+        "e_f": (o_ef, (6 * m,), "N, N m"),
     }
 
 
@@ -339,7 +362,7 @@ def _task_reference(mf, mi, X, vw, P, R, V, pe):
     n = mi[MI_NB]
     for k in range(X.shape[0]):
         x = X[k]
-        prepare_views(mf, mi, x[: 7 + n], vw)
+        prepare_views(mf, mi, x[: nq_of(n)], vw)
         target_motion_into(mf, mi, x, vw, P[k], R[k], V[k], pe)
 
 

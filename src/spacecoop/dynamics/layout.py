@@ -167,6 +167,8 @@ Q_BASE = 7
 V_BASE = 6
 #: First entry of the base quaternion in ``q``.
 Q_QUAT = 3
+#: First entry of the base angular velocity ``w`` in ``nu`` (``v_b`` starts at 0).
+V_ANG = 3
 
 
 @borrowing
@@ -191,6 +193,18 @@ def joint_angle(x, j):
 def joint_rate(x, nb, j):
     """``theta_dot_j`` of the state ``x = [q; nu]`` of a system with ``nb`` joints."""
     return x[Q_BASE + nb + V_BASE + j]
+
+
+@borrowing
+def base_velocity(x, nb, i):
+    """Component ``i`` of the base origin's velocity ``v_b`` in the state ``x = [q; nu]``."""
+    return x[Q_BASE + nb + i]
+
+
+@borrowing
+def base_angular_velocity(x, nb, i):
+    """Component ``i`` of the base angular velocity ``w`` (inertial axes) in the state ``x``."""
+    return x[Q_BASE + nb + V_ANG + i]
 
 
 class PerCall(NamedTuple):
