@@ -207,6 +207,12 @@ def base_angular_velocity(x, nb, i):
     return x[Q_BASE + nb + V_ANG + i]
 
 
+@borrowing
+def base_quaternion(x):
+    """The base attitude quaternion ``(w, x, y, z)`` of a configuration or state ``x``."""
+    return x[Q_QUAT], x[Q_QUAT + 1], x[Q_QUAT + 2], x[Q_QUAT + 3]
+
+
 class PerCall(NamedTuple):
     """Offsets of the blocks of a per-call buffer (:mod:`.percall`), in order; ``end`` its
     length. The buffer carries a copy of the model, so that an entry point takes only the

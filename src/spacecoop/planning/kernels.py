@@ -19,7 +19,7 @@ from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, ee_origin, ee_rotation, views
 from ..dynamics.layout import MI_NA, MI_NB, Data, Model, nq_of
 from ..dynamics.rotations import rotation_error
-from .trajectories import FRAME_BASE, base_held_jacobian, desired_pose
+from .trajectories import FRAME_BASE, TP_FRAME, base_held_jacobian, desired_pose
 
 OK, SINGULAR, NOT_FINITE = 0, 1, 2
 
@@ -91,7 +91,7 @@ def rates(pm, d, q, t, qd, vb):
     for a in range(na):
         ee_rotation(mf, mi, Rw, a, Re)
         ee_origin(mf, mi, Rw, pw, a, pe)
-        if int(hp[1]) == FRAME_BASE:
+        if int(hp[TP_FRAME]) == FRAME_BASE:
             base_held_jacobian(Jg, Jbm, 6 * a, pe, q)
         # desired EE pose: T_t,d G^-1
         for i in range(3):

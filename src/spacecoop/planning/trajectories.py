@@ -26,7 +26,9 @@ however the base turns). In the base frame the planner solves ``J_m theta_dot = 
 equation: the joint motion depends on the relative pose only.
 
 The packed array (length :data:`PACKED`): ``[kind, frame, p_0..p_7, p_rel0 (3), R_rel0 (9)]``,
-``p_rel0, R_rel0`` the target's start pose in the base frame (used by the base frame).
+``p_rel0, R_rel0`` the target's start pose in the base frame (used by the base frame); the
+offsets are the ``TP_*`` constants, the parameters of a kind ``p_0, p_1, ...`` in the order
+listed above (point to point: ``d_1`` (3), ``r`` (3), ``T``: offsets ``P2P_*``).
 """
 
 from __future__ import annotations
@@ -39,12 +41,16 @@ import numpy as np
 
 from .._jit import kernel
 from ..dynamics.kernels import quat_to_rot
+from ..dynamics.layout import base_quaternion
 
 KIND_HELIX, KIND_FIGURE_EIGHT, KIND_POINT_TO_POINT, KIND_HOLD = 0, 1, 2, 3
 FRAME_INERTIAL, FRAME_BASE = 0, 1
 FRAMES = {"inertial": FRAME_INERTIAL, "base": FRAME_BASE}
-#: Length of a packed trajectory: kind, frame, 8 parameters, relative start pose (3 + 9).
-PACKED = 22
+#: Offsets in a packed trajectory: kind, frame, the kind's (up to 8) parameters, the relative
+#: start position (3) and attitude (9, row-major); its length.
+TP_KIND, TP_FRAME, TP_PARAMS, TP_P_REL, TP_R_REL, PACKED = 0, 1, 2, 10, 13, 22
+#: Offsets of point to point's parameters after TP_PARAMS: displacement, rotation, duration.
+P2P_DISPLACEMENT, P2P_ROTATION, P2P_DURATION = 0, 3, 6
 
 
 def _finite(owner: str, name: str, value: float) -> float:
@@ -80,11 +86,11 @@ class Trajectory(Protocol):
 
 def _pack(kind: int, frame: str, params: list[float], p_rel0: np.ndarray, R_rel0: np.ndarray):
     out = np.zeros(PACKED)
-    out[0] = kind
-    out[1] = FRAMES[frame]
-    out[2 : 2 + len(params)] = params
-    out[10:13] = np.asarray(p_rel0, dtype=float).reshape(3)
-    out[13:22] = np.asarray(R_rel0, dtype=float).reshape(9)
+    out[TP_KIND] = kind
+    out[TP_FRAME] = FRAMES[frame]
+    out[TP_PARAMS : TP_PARAMS + len(params)] = params
+    out[TP_P_REL:TP_R_REL] = np.asarray(p_rel0, dtype=float).reshape(3)
+    out[TP_R_REL:PACKED] = np.asarray(R_rel0, dtype=float).reshape(9)
     return out
 
 
@@ -216,11 +222,12 @@ def local_motion(hp, t, d, dd, ddd, phi, w):
     """Displacement ``d``, its rate ``dd`` and acceleration ``ddd``, the rotation vector
     ``phi`` of the attitude change and the angular velocity ``w`` at time ``t``, in the
     trajectory's own frame (see the module docstring)."""
-    kind = int(hp[0])
+    kind = int(hp[TP_KIND])
+    par = hp[TP_PARAMS:TP_P_REL]
     for i in range(3):
         d[i] = dd[i] = ddd[i] = phi[i] = w[i] = 0.0
     if kind == KIND_HELIX:
-        A, om, c = hp[2], hp[3], hp[4]
+        A, om, c = par[0], par[1], par[2]
         # same operations, in the same order, as the planner's original helix (bit for bit)
         d[0] = A * math.sin(om * t)
         d[1] = c * t
@@ -231,7 +238,7 @@ def local_motion(hp, t, d, dd, ddd, phi, w):
         ddd[0] = -A * om * om * math.sin(om * t)
         ddd[2] = -A * om * om * math.cos(om * t)
     elif kind == KIND_FIGURE_EIGHT:
-        A, om = hp[2], hp[3]
+        A, om = par[0], par[1]
         d[0] = A * math.sin(om * t)
         d[1] = 0.5 * A * math.sin(2.0 * om * t)
         dd[0] = A * om * math.cos(om * t)
@@ -239,7 +246,7 @@ def local_motion(hp, t, d, dd, ddd, phi, w):
         ddd[0] = -A * om * om * math.sin(om * t)
         ddd[1] = -2.0 * A * om * om * math.sin(2.0 * om * t)
     elif kind == KIND_POINT_TO_POINT:
-        T = hp[8]
+        T = par[P2P_DURATION]
         u = min(max(t / T, 0.0), 1.0)
         sg = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
         sd = 0.0
@@ -248,11 +255,11 @@ def local_motion(hp, t, d, dd, ddd, phi, w):
             sd = 30.0 * u * u * (1.0 - u) * (1.0 - u) / T
             sdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
         for i in range(3):
-            d[i] = sg * hp[2 + i]
-            dd[i] = sd * hp[2 + i]
-            ddd[i] = sdd * hp[2 + i]
-            phi[i] = sg * hp[5 + i]
-            w[i] = sd * hp[5 + i]
+            d[i] = sg * par[P2P_DISPLACEMENT + i]
+            dd[i] = sd * par[P2P_DISPLACEMENT + i]
+            ddd[i] = sdd * par[P2P_DISPLACEMENT + i]
+            phi[i] = sg * par[P2P_ROTATION + i]
+            w[i] = sd * par[P2P_ROTATION + i]
 
 
 @kernel
@@ -267,7 +274,7 @@ def desired_pose(hp, t, q, p0, R0, pd, Rd, vd, wd):
     phi = np.empty(3)
     w = np.empty(3)
     local_motion(hp, t, d, dd, ddd, phi, w)
-    if int(hp[1]) == FRAME_INERTIAL:
+    if int(hp[TP_FRAME]) == FRAME_INERTIAL:
         for i in range(3):
             pd[i] = p0[i] + d[i]
             vd[i] = dd[i]
@@ -275,15 +282,15 @@ def desired_pose(hp, t, q, p0, R0, pd, Rd, vd, wd):
         _exp_times(phi[0], phi[1], phi[2], R0, Rd)
         return
     Rb = np.empty((1, 3, 3))
-    quat_to_rot(q[3], q[4], q[5], q[6], Rb[0])
+    quat_to_rot(*base_quaternion(q), Rb[0])
     Rr = np.empty((3, 3))
-    _exp_times(phi[0], phi[1], phi[2], hp[13:22].reshape((3, 3)), Rr)
+    _exp_times(phi[0], phi[1], phi[2], hp[TP_R_REL:PACKED].reshape((3, 3)), Rr)
     for i in range(3):
         acc = q[i]
         av = 0.0
         aw = 0.0
         for k in range(3):
-            acc += Rb[0, i, k] * (hp[10 + k] + d[k])
+            acc += Rb[0, i, k] * (hp[TP_P_REL + k] + d[k])
             av += Rb[0, i, k] * dd[k]
             aw += Rb[0, i, k] * w[k]
         pd[i] = acc
@@ -326,11 +333,11 @@ def sample(hp, t, Q, p0, R0, P, R, V, W, A):
     for k in range(t.shape[0]):
         desired_pose(hp, t[k], Q[k], p0, R0, P[k], R[k], V[k], W[k])
         local_motion(hp, t[k], d, dd, ddd, phi, w)
-        if int(hp[1]) == FRAME_INERTIAL:
+        if int(hp[TP_FRAME]) == FRAME_INERTIAL:
             for i in range(3):
                 A[k, i] = ddd[i]
         else:
-            quat_to_rot(Q[k, 3], Q[k, 4], Q[k, 5], Q[k, 6], Rb[0])
+            quat_to_rot(*base_quaternion(Q[k]), Rb[0])
             for i in range(3):
                 acc = 0.0
                 for j in range(3):
