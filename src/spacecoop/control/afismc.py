@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import exact
+from .._jit import exact, inlined
 from . import tde  # kernels by module name: ismc.py does not repeat this module's import list
 from .closed_loop import register_law
 from .gains import per_joint, positive_scalar
@@ -69,7 +69,7 @@ class AFISMCState(NamedTuple):
     P: np.ndarray  # (p,) scratch: the basis at the current s
 
 
-@exact
+@inlined
 def fuzzy_basis(s, centres, sigma, out):
     """Normalised Gaussian basis of Eq. 35 (memberships) and Eq. 36 (normalisation) for one
     joint's sliding variable ``s``.
@@ -94,7 +94,7 @@ def fuzzy_basis(s, centres, sigma, out):
         out[l] /= tot
 
 
-@exact
+@inlined
 def fuzzy_term(p, st, j, s, dt, log):
     """Joint ``j``'s switching part of Eq. 38, ``Lambda1 f_hat(s | r) + Lambda2 s`` with
     ``f_hat = r_j^T P(s)`` (Eq. 34); then the adaptive law ``r_j' = s P(s)`` (Eq. 37 / 38b),

@@ -58,7 +58,7 @@ def tde_state(n: int, delay: int) -> TDEState:
     )  # fmt: skip
 
 
-@exact
+@inlined
 def tde_sample(st, kg, x):
     """Store the measured ``theta``, ``theta_dot`` of run sample ``kg`` in the histories."""
     n = st.hq.shape[1]
