@@ -97,7 +97,7 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
     hbar = p.hbar[j]
     k1 = p.k1[j]
     k2 = p.k2[j]
-    # Eq. 29 (Eq. 28a-c integrated: s = s_o + z, z(0) = -Lambda e(0) - e_dot(0)), grouped so
+    # Eq. 29 (Eq. 28 integrated: s = s_o + z, z(0) = -Lambda e(0) - e_dot(0)), grouped so
     # that s(0) = 0 exactly, not to round-off
     s = (ed - st.ed0[j]) + k1 * (e - st.e0[j]) + k2 * st.int_e[j]
     if have:
@@ -112,7 +112,8 @@ def tde_joint(p, st, k, kg, dt, x, ref, j):
             acc = (th2 - 2.0 * th1 + th0) / (dt * dt)
             told = 0.5 * (st.htau[s0, j] + st.htau[s1, j])
         # Eq. 25: N_hat = tau_p(t - delta) - Hbar theta_ddot(t - delta), the delayed N_bar of
-        # Eq. 23-24 (Hbar theta_ddot + N_bar = tau_p); bounded error for Hbar per Eq. 26
+        # Eq. 23 (Hbar theta_ddot + N_bar = tau_p, N_bar of Eq. 24); error bounded for Hbar per
+        # Eq. 26
         nhat = told - hbar * acc
     else:
         # warm start from the nominal model until delta of history exists
