@@ -27,90 +27,160 @@ from __future__ import annotations
 
 from .._jit import borrowing
 from .factor import chol6_solve
-from .kernels import body_forces, velocities
-from .layout import MI_NB, V_BASE, parent
+from .kernels import (
+    base_bias,
+    base_motion,
+    cross_force_add,
+    fk,
+    joint_axis,
+    velocity_step,
+    world_inertia,
+)
+from .layout import (
+    AB_A,
+    AB_AB,
+    AB_BASE,
+    AB_DINV,
+    AB_IA,
+    AB_PA,
+    AB_S,
+    AB_SIZE,
+    AB_U,
+    AB_UU,
+    AB_V,
+    MI_NB,
+    TRI6,
+    V_BASE,
+    parent,
+    tri,
+)
 
 
 @borrowing
-def _spatial_inertia(m, h, Ib, IA):
-    """The 6x6 (linear first) of the spatial inertia ``(m, h, Ib)``:
-    ``[[m E, -[h]x], [[h]x, Ib]]``."""
-    hx, hy, hz = h[0], h[1], h[2]
-    for i in range(3):
-        for j in range(3):
-            IA[i, j] = 0.0
-            IA[i + 3, j + 3] = Ib[i, j]
-        IA[i, i] = m
-    IA[0, 3] = 0.0
-    IA[0, 4] = hz
-    IA[0, 5] = -hy
-    IA[1, 3] = -hz
-    IA[1, 4] = 0.0
-    IA[1, 5] = hx
-    IA[2, 3] = hy
-    IA[2, 4] = -hx
-    IA[2, 5] = 0.0
-    for i in range(3):
-        for j in range(3):
-            IA[i + 3, j] = IA[j, i + 3]
+def _sym_times(P, x, out):
+    """``out = A x`` for the symmetric 6x6 ``A`` stored as its packed lower triangle ``P``
+    (:func:`.layout.tri`)."""
+    for i in range(6):
+        acc = 0.0
+        for j in range(i + 1):
+            acc += P[tri(i, j)] * x[j]
+        for j in range(i + 1, 6):
+            acc += P[tri(j, i)] * x[j]
+        out[i] = acc
 
 
 @borrowing
-def aba(mi, q, v, tau, vw, IA, U, Du, out):
+def _first_pass(mf, mi, q, v, Rw, pw, W):
+    """Outward: each body's joint axis, velocity, velocity-product acceleration ``Ab``, its
+    spatial inertia as the initial articulated inertia ``IA`` (packed lower triangle) and
+    the bias ``pA = I Ab + V x* (I V)``, in one pass over the bodies (the per-call FD needs
+    none of the other views of :func:`.kernels.views`)."""
+    for b in range(mi[MI_NB] + 1):
+        R, p, w = Rw[b], pw[b], W[b]
+        m, hx, hy, hz, i00, i11, i22, i01, i02, i12 = world_inertia(mf, b, R, p)
+        V = w[AB_V : AB_V + 6]
+        Ab = w[AB_AB : AB_AB + 6]
+        if b == 0:
+            base_motion(q, v, V)
+            base_bias(v, Ab)
+        else:
+            s = w[AB_S : AB_S + 6]
+            joint_axis(R, p, s)
+            wp = W[parent(mi, b - 1)]
+            velocity_step(wp[AB_V : AB_V + 6], wp[AB_AB : AB_AB + 6], s, v[V_BASE + b - 1], V, Ab)
+        # I = [[m E, -[h]x], [[h]x, Ib]] (linear first), lower triangle
+        P = w[AB_IA : AB_IA + TRI6]
+        P[tri(0, 0)] = m
+        P[tri(1, 0)] = 0.0
+        P[tri(1, 1)] = m
+        P[tri(2, 0)] = 0.0
+        P[tri(2, 1)] = 0.0
+        P[tri(2, 2)] = m
+        P[tri(3, 0)] = 0.0
+        P[tri(3, 1)] = -hz
+        P[tri(3, 2)] = hy
+        P[tri(3, 3)] = i00
+        P[tri(4, 0)] = hz
+        P[tri(4, 1)] = 0.0
+        P[tri(4, 2)] = -hx
+        P[tri(4, 3)] = i01
+        P[tri(4, 4)] = i11
+        P[tri(5, 0)] = -hy
+        P[tri(5, 1)] = hx
+        P[tri(5, 2)] = 0.0
+        P[tri(5, 3)] = i02
+        P[tri(5, 4)] = i12
+        P[tri(5, 5)] = i22
+        pA = w[AB_PA : AB_PA + 6]
+        IV = w[AB_A : AB_A + 6]  # the acceleration slot is free until the outward pass
+        _sym_times(P, Ab, pA)
+        _sym_times(P, V, IV)
+        cross_force_add(V, IV, pA)
+
+
+@borrowing
+def aba(mf, mi, q, v, tau, wa, out):
     """``nu_dot`` of the open tree under generalized forces ``tau`` into ``out`` (nv).
 
-    ``vw`` the views of :func:`.kernels.views`, filled by ``prepare`` for this ``q``; ``IA``
-    (nb+1, 6, 6), ``U`` (nb+1, 6) and ``Du`` (2, nb+1) are scratch (articulated inertias,
-    ``U`` and ``1/D``, ``u`` per joint). Returns False if the base's articulated inertia is
-    not positive definite (a malformed model).
+    ``wa`` is scratch of :func:`.layout.aba_size`: the kernel frames of :func:`.kernels.fk`,
+    one record per body (:data:`.layout.AB_SIZE`: axis, velocity, ``Ab``, ``pA``,
+    acceleration, ``IA`` as a packed lower triangle, ``U``, ``1/D``, ``u``) and the base's
+    6x6 solve. Articulated inertias are symmetric: only their lower triangles (21 of 36
+    entries) are updated. Returns False if the base's articulated inertia is not positive
+    definite (a malformed model).
     """
-    nb = mi[MI_NB]
-    S, V, F, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
-    velocities(mi, q, v, S, V, Ab)
-    body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)  # pA_k = I_k Ab_k + V_k x* I_k V_k
-    for b in range(nb + 1):
-        _spatial_inertia(Im[b], Ih[b], Ib[b], IA[b])
-    Dinv, uu = Du[0], Du[1]
-    for k in range(nb - 1, -1, -1):
-        b = k + 1
-        par = parent(mi, k)
-        s = S[b]
-        Ik = IA[b]
-        Ub = U[b]
+    n1 = mi[MI_NB] + 1
+    o = 12 * n1
+    Rw = wa[: 9 * n1].reshape((n1, 3, 3))
+    pw = wa[9 * n1 : o].reshape((n1, 3))
+    W = wa[o : o + AB_SIZE * n1].reshape((n1, AB_SIZE))
+    X = wa[o + AB_SIZE * n1 : o + AB_SIZE * n1 + AB_BASE].reshape((6, 7))
+    fk(mf, mi, q, Rw, pw)
+    _first_pass(mf, mi, q, v, Rw, pw, W)
+    for k in range(n1 - 2, -1, -1):
+        w = W[k + 1]
+        s = w[AB_S : AB_S + 6]
+        P = w[AB_IA : AB_IA + TRI6]
+        Ub = w[AB_U : AB_U + 6]
+        pA = w[AB_PA : AB_PA + 6]
+        _sym_times(P, s, Ub)
         d = 0.0
         u = tau[V_BASE + k]
         for i in range(6):
-            acc = 0.0
-            for j in range(6):
-                acc += Ik[i, j] * s[j]
-            Ub[i] = acc
-            d += s[i] * acc
-            u -= s[i] * F[b, i]
+            d += s[i] * Ub[i]
+            u -= s[i] * pA[i]
         di = 1.0 / d
-        Dinv[b] = di
-        uu[b] = u
+        w[AB_DINV] = di
+        w[AB_UU] = u
         ud = u * di
-        Ip = IA[par]
+        wp = W[parent(mi, k)]
+        Pp = wp[AB_IA : AB_IA + TRI6]
+        pAp = wp[AB_PA : AB_PA + 6]
         for i in range(6):
             ui = Ub[i] * di
-            for j in range(6):
-                Ip[i, j] += Ik[i, j] - ui * Ub[j]
-            F[par, i] += F[b, i] + Ub[i] * ud
+            for j in range(i + 1):
+                Pp[tri(i, j)] += P[tri(i, j)] - ui * Ub[j]
+            pAp[i] += pA[i] + Ub[i] * ud
     # base: IA_0 a_0 = S0^-T tau_b - pA_0, S0^-T [f; n_b] = [f; n_b + p_b x f]
+    w0 = W[0]
+    A0 = X[:, 0:6]
+    a0 = X[:, 6:7]
+    for i in range(6):
+        for j in range(i + 1):
+            A0[i, j] = w0[AB_IA + tri(i, j)]  # chol6_solve reads the lower triangle only
+    F0 = w0[AB_PA : AB_PA + 6]
     px, py, pz = q[0], q[1], q[2]
     fx, fy, fz = tau[0], tau[1], tau[2]
-    a0 = sc[0:6].reshape((6, 1))
-    a0[0, 0] = fx - F[0, 0]
-    a0[1, 0] = fy - F[0, 1]
-    a0[2, 0] = fz - F[0, 2]
-    a0[3, 0] = tau[3] + py * fz - pz * fy - F[0, 3]
-    a0[4, 0] = tau[4] + pz * fx - px * fz - F[0, 4]
-    a0[5, 0] = tau[5] + px * fy - py * fx - F[0, 5]
-    if not chol6_solve(IA[0], a0, 1):
+    a0[0, 0] = fx - F0[0]
+    a0[1, 0] = fy - F0[1]
+    a0[2, 0] = fz - F0[2]
+    a0[3, 0] = tau[3] + py * fz - pz * fy - F0[3]
+    a0[4, 0] = tau[4] + pz * fx - px * fz - F0[4]
+    a0[5, 0] = tau[5] + px * fy - py * fx - F0[5]
+    if not chol6_solve(A0, a0, 1):
         return False
-    A = vw.A
     for i in range(6):
-        A[0, i] = a0[i, 0]
+        w0[AB_A + i] = a0[i, 0]
     # nu_b_dot = S0^-1 a_0 = [a_lin - p_b x a_ang; a_ang]
     wx, wy, wz = a0[3, 0], a0[4, 0], a0[5, 0]
     out[0] = a0[0, 0] - (py * wz - pz * wy)
@@ -119,15 +189,15 @@ def aba(mi, q, v, tau, vw, IA, U, Du, out):
     out[3] = wx
     out[4] = wy
     out[5] = wz
-    for k in range(nb):
-        b = k + 1
-        par = parent(mi, k)
-        Ub = U[b]
-        acc = uu[b]
+    for k in range(n1 - 1):
+        w = W[k + 1]
+        Ap = W[parent(mi, k)][AB_A : AB_A + 6]
+        Ub = w[AB_U : AB_U + 6]
+        acc = w[AB_UU]
         for i in range(6):
-            acc -= Ub[i] * A[par, i]
-        qdd = acc * Dinv[b]
+            acc -= Ub[i] * Ap[i]
+        qdd = acc * w[AB_DINV]
         out[V_BASE + k] = qdd
         for i in range(6):
-            A[b, i] = A[par, i] + S[b, i] * qdd
+            w[AB_A + i] = Ap[i] + w[AB_S + i] * qdd
     return True

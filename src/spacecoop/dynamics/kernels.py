@@ -61,9 +61,11 @@ from .layout import (
     body_inertia_offset,
     joint_angle,
     link_offset,
+    m3,
     nv_of,
     parent,
     target_offset,
+    v3,
 )
 from .rotations import quat_to_rot
 
@@ -167,13 +169,14 @@ def fk(mf, mi, q, Rw, pw):
             r0 = Rw[par, i, 0]
             r1 = Rw[par, i, 1]
             r2 = Rw[par, i, 2]
-            j0 = r0 * mf[o] + r1 * mf[o + 3] + r2 * mf[o + 6]
-            j1 = r0 * mf[o + 1] + r1 * mf[o + 4] + r2 * mf[o + 7]
-            j2 = r0 * mf[o + 2] + r1 * mf[o + 5] + r2 * mf[o + 8]
+            # row i of R_parent R_tree
+            j0 = r0 * mf[m3(o, 0, 0)] + r1 * mf[m3(o, 1, 0)] + r2 * mf[m3(o, 2, 0)]
+            j1 = r0 * mf[m3(o, 0, 1)] + r1 * mf[m3(o, 1, 1)] + r2 * mf[m3(o, 2, 1)]
+            j2 = r0 * mf[m3(o, 0, 2)] + r1 * mf[m3(o, 1, 2)] + r2 * mf[m3(o, 2, 2)]
             Rw[k + 1, i, 0] = c * j0 + s * j1
             Rw[k + 1, i, 1] = c * j1 - s * j0
             Rw[k + 1, i, 2] = j2
-            pw[k + 1, i] = pw[par, i] + r0 * mf[op] + r1 * mf[op + 1] + r2 * mf[op + 2]
+            pw[k + 1, i] = pw[par, i] + r0 * mf[v3(op, 0)] + r1 * mf[v3(op, 1)] + r2 * mf[v3(op, 2)]
 
 
 @_inlined
@@ -183,7 +186,7 @@ def _point_of(Rw, pw, body, mf, o, p):
     for i in range(3):
         acc = pw[body, i]
         for j in range(3):
-            acc += Rw[body, i, j] * mf[o + j]
+            acc += Rw[body, i, j] * mf[v3(o, j)]
         p[i] = acc
 
 
@@ -211,8 +214,58 @@ def ee_rotation(mf, mi, Rw, a, R):
         for j in range(3):
             acc = 0.0
             for k in range(3):
-                acc += Rw[last, i, k] * mf[o + 3 * k + j]
+                acc += Rw[last, i, k] * mf[m3(o, k, j)]
             R[i, j] = acc
+
+
+@_inlined
+def world_inertia(mf, b, R, p):
+    """World spatial inertia of body ``b`` from its kernel frame ``(R, p)``, as the tuple
+    ``(m, h_x, h_y, h_z, Ib_00, Ib_11, Ib_22, Ib_01, Ib_02, Ib_12)`` (``h = m c``, ``Ib``
+    about O, symmetric). Compiled into each caller, with its floating-point options."""
+    o = body_inertia_offset(b)
+    m = mf[o + B_MASS]
+    oc = o + B_COM
+    oi = o + B_ICOM
+    cx = p[0] + R[0, 0] * mf[v3(oc, 0)] + R[0, 1] * mf[v3(oc, 1)] + R[0, 2] * mf[v3(oc, 2)]
+    cy = p[1] + R[1, 0] * mf[v3(oc, 0)] + R[1, 1] * mf[v3(oc, 1)] + R[1, 2] * mf[v3(oc, 2)]
+    cz = p[2] + R[2, 0] * mf[v3(oc, 0)] + R[2, 1] * mf[v3(oc, 1)] + R[2, 2] * mf[v3(oc, 2)]
+    cc = cx * cx + cy * cy + cz * cz
+    # Ib = R Icom R^T + m (|c|^2 E - c c^T); T = R Icom first (27 products), then T R^T
+    t00 = R[0, 0] * mf[m3(oi, 0, 0)] + R[0, 1] * mf[m3(oi, 1, 0)] + R[0, 2] * mf[m3(oi, 2, 0)]
+    t01 = R[0, 0] * mf[m3(oi, 0, 1)] + R[0, 1] * mf[m3(oi, 1, 1)] + R[0, 2] * mf[m3(oi, 2, 1)]
+    t02 = R[0, 0] * mf[m3(oi, 0, 2)] + R[0, 1] * mf[m3(oi, 1, 2)] + R[0, 2] * mf[m3(oi, 2, 2)]
+    t10 = R[1, 0] * mf[m3(oi, 0, 0)] + R[1, 1] * mf[m3(oi, 1, 0)] + R[1, 2] * mf[m3(oi, 2, 0)]
+    t11 = R[1, 0] * mf[m3(oi, 0, 1)] + R[1, 1] * mf[m3(oi, 1, 1)] + R[1, 2] * mf[m3(oi, 2, 1)]
+    t12 = R[1, 0] * mf[m3(oi, 0, 2)] + R[1, 1] * mf[m3(oi, 1, 2)] + R[1, 2] * mf[m3(oi, 2, 2)]
+    t20 = R[2, 0] * mf[m3(oi, 0, 0)] + R[2, 1] * mf[m3(oi, 1, 0)] + R[2, 2] * mf[m3(oi, 2, 0)]
+    t21 = R[2, 0] * mf[m3(oi, 0, 1)] + R[2, 1] * mf[m3(oi, 1, 1)] + R[2, 2] * mf[m3(oi, 2, 1)]
+    t22 = R[2, 0] * mf[m3(oi, 0, 2)] + R[2, 1] * mf[m3(oi, 1, 2)] + R[2, 2] * mf[m3(oi, 2, 2)]
+    i00 = t00 * R[0, 0] + t01 * R[0, 1] + t02 * R[0, 2] + m * (cc - cx * cx)
+    i11 = t10 * R[1, 0] + t11 * R[1, 1] + t12 * R[1, 2] + m * (cc - cy * cy)
+    i22 = t20 * R[2, 0] + t21 * R[2, 1] + t22 * R[2, 2] + m * (cc - cz * cz)
+    i01 = t00 * R[1, 0] + t01 * R[1, 1] + t02 * R[1, 2] - m * cx * cy
+    i02 = t00 * R[2, 0] + t01 * R[2, 1] + t02 * R[2, 2] - m * cx * cz
+    i12 = t10 * R[2, 0] + t11 * R[2, 1] + t12 * R[2, 2] - m * cy * cz
+    return m, m * cx, m * cy, m * cz, i00, i11, i22, i01, i02, i12
+
+
+@_inlined
+def joint_axis(R, p, s):
+    """Motion subspace ``s = [p x z; z]`` of the revolute joint about the local z axis of the
+    kernel frame ``(R, p)`` into ``s`` (6)."""
+    zx = R[0, 2]
+    zy = R[1, 2]
+    zz = R[2, 2]
+    px = p[0]
+    py = p[1]
+    pz = p[2]
+    s[0] = py * zz - pz * zy
+    s[1] = pz * zx - px * zz
+    s[2] = px * zy - py * zx
+    s[3] = zx
+    s[4] = zy
+    s[5] = zz
 
 
 @borrowing
@@ -220,35 +273,11 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
     """Joint motion subspaces ``S[k]`` (row 0 unused) and world spatial inertias."""
     nb = mi[MI_NB]
     for b in range(nb + 1):
-        o = body_inertia_offset(b)
-        m = mf[o + B_MASS]
-        oc = o + B_COM
-        oi = o + B_ICOM
-        R = Rw[b]  # noqa: N806
-        cx = pw[b, 0] + R[0, 0] * mf[oc] + R[0, 1] * mf[oc + 1] + R[0, 2] * mf[oc + 2]
-        cy = pw[b, 1] + R[1, 0] * mf[oc] + R[1, 1] * mf[oc + 1] + R[1, 2] * mf[oc + 2]
-        cz = pw[b, 2] + R[2, 0] * mf[oc] + R[2, 1] * mf[oc + 1] + R[2, 2] * mf[oc + 2]
+        m, hx, hy, hz, i00, i11, i22, i01, i02, i12 = world_inertia(mf, b, Rw[b], pw[b])
         Im[b] = m
-        Ih[b, 0] = m * cx
-        Ih[b, 1] = m * cy
-        Ih[b, 2] = m * cz
-        cc = cx * cx + cy * cy + cz * cz
-        # Ib = R Icom R^T + m (|c|^2 E - c c^T); T = R Icom first (27 products), then T R^T
-        t00 = R[0, 0] * mf[oi] + R[0, 1] * mf[oi + 3] + R[0, 2] * mf[oi + 6]
-        t01 = R[0, 0] * mf[oi + 1] + R[0, 1] * mf[oi + 4] + R[0, 2] * mf[oi + 7]
-        t02 = R[0, 0] * mf[oi + 2] + R[0, 1] * mf[oi + 5] + R[0, 2] * mf[oi + 8]
-        t10 = R[1, 0] * mf[oi] + R[1, 1] * mf[oi + 3] + R[1, 2] * mf[oi + 6]
-        t11 = R[1, 0] * mf[oi + 1] + R[1, 1] * mf[oi + 4] + R[1, 2] * mf[oi + 7]
-        t12 = R[1, 0] * mf[oi + 2] + R[1, 1] * mf[oi + 5] + R[1, 2] * mf[oi + 8]
-        t20 = R[2, 0] * mf[oi] + R[2, 1] * mf[oi + 3] + R[2, 2] * mf[oi + 6]
-        t21 = R[2, 0] * mf[oi + 1] + R[2, 1] * mf[oi + 4] + R[2, 2] * mf[oi + 7]
-        t22 = R[2, 0] * mf[oi + 2] + R[2, 1] * mf[oi + 5] + R[2, 2] * mf[oi + 8]
-        i00 = t00 * R[0, 0] + t01 * R[0, 1] + t02 * R[0, 2] + m * (cc - cx * cx)
-        i11 = t10 * R[1, 0] + t11 * R[1, 1] + t12 * R[1, 2] + m * (cc - cy * cy)
-        i22 = t20 * R[2, 0] + t21 * R[2, 1] + t22 * R[2, 2] + m * (cc - cz * cz)
-        i01 = t00 * R[1, 0] + t01 * R[1, 1] + t02 * R[1, 2] - m * cx * cy
-        i02 = t00 * R[2, 0] + t01 * R[2, 1] + t02 * R[2, 2] - m * cx * cz
-        i12 = t10 * R[2, 0] + t11 * R[2, 1] + t12 * R[2, 2] - m * cy * cz
+        Ih[b, 0] = hx
+        Ih[b, 1] = hy
+        Ih[b, 2] = hz
         Ib[b, 0, 0] = i00
         Ib[b, 1, 1] = i11
         Ib[b, 2, 2] = i22
@@ -259,18 +288,7 @@ def axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib):
         Ib[b, 1, 2] = i12
         Ib[b, 2, 1] = i12
         if b > 0:
-            zx = R[0, 2]
-            zy = R[1, 2]
-            zz = R[2, 2]
-            px = pw[b, 0]
-            py = pw[b, 1]
-            pz = pw[b, 2]
-            S[b, 0] = py * zz - pz * zy
-            S[b, 1] = pz * zx - px * zz
-            S[b, 2] = px * zy - py * zx
-            S[b, 3] = zx
-            S[b, 4] = zy
-            S[b, 5] = zz
+            joint_axis(Rw[b], pw[b], S[b])
 
 
 @borrowing
@@ -299,6 +317,41 @@ def base_motion(q, v, V0):
     V0[5] = wz
 
 
+@_inlined
+def base_bias(v, Ab0):
+    """Velocity-product acceleration of the base, ``Ab_0 = [v_b x w; 0]`` (the derivative of
+    the base map), into ``Ab0`` (6)."""
+    vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
+    Ab0[0] = vy * wz - vz * wy
+    Ab0[1] = vz * wx - vx * wz
+    Ab0[2] = vx * wy - vy * wx
+    Ab0[3] = 0.0
+    Ab0[4] = 0.0
+    Ab0[5] = 0.0
+
+
+@_inlined
+def velocity_step(Vp, Abp, s, qd, Vb, Abb):
+    """One body outward: ``V_b = V_parent + s qd`` and ``Ab_b = Ab_parent + (V_parent x s)
+    qd`` into ``Vb``, ``Abb`` (6 each)."""
+    for i in range(6):
+        Vb[i] = Vp[i] + s[i] * qd
+    # crm(Vp) s: [w x s_v + v x s_w; w x s_w]
+    pvx, pvy, pvz, pwx, pwy, pwz = Vp[0], Vp[1], Vp[2], Vp[3], Vp[4], Vp[5]
+    a0 = pwy * s[2] - pwz * s[1] + pvy * s[5] - pvz * s[4]
+    a1 = pwz * s[0] - pwx * s[2] + pvz * s[3] - pvx * s[5]
+    a2 = pwx * s[1] - pwy * s[0] + pvx * s[4] - pvy * s[3]
+    a3 = pwy * s[5] - pwz * s[4]
+    a4 = pwz * s[3] - pwx * s[5]
+    a5 = pwx * s[4] - pwy * s[3]
+    Abb[0] = Abp[0] + a0 * qd
+    Abb[1] = Abp[1] + a1 * qd
+    Abb[2] = Abp[2] + a2 * qd
+    Abb[3] = Abp[3] + a3 * qd
+    Abb[4] = Abp[4] + a4 * qd
+    Abb[5] = Abp[5] + a5 * qd
+
+
 @borrowing
 def velocities(mi, q, v, S, V, Ab):
     """Body spatial velocities ``V`` and velocity-product accelerations ``Ab``.
@@ -309,35 +362,11 @@ def velocities(mi, q, v, S, V, Ab):
     """
     nb = mi[MI_NB]
     base_motion(q, v, V[0])
-    vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
-    Ab[0, 0] = vy * wz - vz * wy
-    Ab[0, 1] = vz * wx - vx * wz
-    Ab[0, 2] = vx * wy - vy * wx
-    Ab[0, 3] = 0.0
-    Ab[0, 4] = 0.0
-    Ab[0, 5] = 0.0
+    base_bias(v, Ab[0])
     for k in range(nb):
         par = parent(mi, k)
         b = k + 1
-        qd = v[V_BASE + k]
-        Vp = V[par]
-        s = S[b]
-        for i in range(6):
-            V[b, i] = Vp[i] + s[i] * qd
-        # crm(Vp) s: [w x s_v + v x s_w; w x s_w]
-        pvx, pvy, pvz, pwx, pwy, pwz = Vp[0], Vp[1], Vp[2], Vp[3], Vp[4], Vp[5]
-        a0 = pwy * s[2] - pwz * s[1] + pvy * s[5] - pvz * s[4]
-        a1 = pwz * s[0] - pwx * s[2] + pvz * s[3] - pvx * s[5]
-        a2 = pwx * s[1] - pwy * s[0] + pvx * s[4] - pvy * s[3]
-        a3 = pwy * s[5] - pwz * s[4]
-        a4 = pwz * s[3] - pwx * s[5]
-        a5 = pwx * s[4] - pwy * s[3]
-        Ab[b, 0] = Ab[par, 0] + a0 * qd
-        Ab[b, 1] = Ab[par, 1] + a1 * qd
-        Ab[b, 2] = Ab[par, 2] + a2 * qd
-        Ab[b, 3] = Ab[par, 3] + a3 * qd
-        Ab[b, 4] = Ab[par, 4] + a4 * qd
-        Ab[b, 5] = Ab[par, 5] + a5 * qd
+        velocity_step(V[par], Ab[par], S[b], v[V_BASE + k], V[b], Ab[b])
 
 
 @borrowing
@@ -362,15 +391,21 @@ def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
     for b in range(nb + 1):
         inertia_times(Im[b], Ih[b], Ib[b], V[b], tmp)
         inertia_times(Im[b], Ih[b], Ib[b], A[b], F[b])
-        vx, vy, vz, wx, wy, wz = V[b, 0], V[b, 1], V[b, 2], V[b, 3], V[b, 4], V[b, 5]
-        fx, fy, fz, nx, ny, nz = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
-        # crf(V) h: [w x f; w x n + v x f]
-        F[b, 0] += wy * fz - wz * fy
-        F[b, 1] += wz * fx - wx * fz
-        F[b, 2] += wx * fy - wy * fx
-        F[b, 3] += wy * nz - wz * ny + vy * fz - vz * fy
-        F[b, 4] += wz * nx - wx * nz + vz * fx - vx * fz
-        F[b, 5] += wx * ny - wy * nx + vx * fy - vy * fx
+        cross_force_add(V[b], tmp, F[b])
+
+
+@_inlined
+def cross_force_add(V, h, F):
+    """``F += V x* h`` for a motion vector ``V`` and a force ``h`` (6 each):
+    ``crf(V) h = [w x f; w x n + v x f]``."""
+    vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
+    fx, fy, fz, nx, ny, nz = h[0], h[1], h[2], h[3], h[4], h[5]
+    F[0] += wy * fz - wz * fy
+    F[1] += wz * fx - wx * fz
+    F[2] += wx * fy - wy * fx
+    F[3] += wy * nz - wz * ny + vy * fz - vz * fy
+    F[4] += wz * nx - wx * nz + vz * fx - vx * fz
+    F[5] += wx * ny - wy * nx + vx * fy - vy * fx
 
 
 @borrowing

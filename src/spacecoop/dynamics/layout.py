@@ -91,6 +91,18 @@ L_PLINK = 34
 
 
 @borrowing
+def m3(o, i, j):
+    """Index of entry ``(i, j)`` of the row-major 3x3 matrix stored at ``o``."""
+    return o + 3 * i + j
+
+
+@borrowing
+def v3(o, i):
+    """Index of entry ``i`` of the 3-vector stored at ``o``."""
+    return o + i
+
+
+@borrowing
 def link_offset(k):
     """Offset of link ``k`` (0-based) in ``mf``."""
     return BASE_SIZE + LINK_SIZE * k
@@ -153,11 +165,36 @@ def ws_size(nb, na):
     return (nb + 1) * per_body + nv * nv + 4 * nv + nc * nv * 2 + nc * nc + 3 * nc + 64
 
 
+# Per-body record of the articulated-body algorithm's scratch (:mod:`.aba`): one row of an
+# (nb+1, AB_SIZE) array, so that one reshape carves them all. Spatial vectors (6) first.
+AB_S = 0  # joint motion subspace s (row 0 unused)
+AB_V = 6  # velocity
+AB_AB = 12  # velocity-product acceleration
+AB_PA = 18  # articulated bias force
+AB_A = 24  # acceleration
+AB_IA = 30  # articulated inertia, lower triangle row by row (21 entries, see :func:`tri`)
+AB_U = 51  # U = IA s
+AB_DINV = 57  # 1 / D
+AB_UU = 58  # u = tau_k - s^T pA
+AB_SIZE = 59
+#: Entries of a packed symmetric 6x6 (its lower triangle).
+TRI6 = 21
+#: The base's 6x6 solve (:func:`.factor.chol6_solve`): the matrix, then one right-hand side
+#: column, as one (6, 7) block.
+AB_BASE = 42
+
+
+@borrowing
+def tri(i, j):
+    """Index of entry ``(i, j)``, ``j <= i``, of a packed lower triangle stored row by row."""
+    return i * (i + 1) // 2 + j
+
+
 @borrowing
 def aba_size(nb):
     """Length of the articulated-body algorithm's scratch, after :func:`ws_size`'s: per
-    body an articulated inertia (36), ``U`` (6), ``1/D`` and ``u`` (2)."""
-    return (nb + 1) * 44
+    body the kernel frame (9 + 3) and the record of ``AB_SIZE``, then the base's solve."""
+    return (nb + 1) * (9 + 3 + AB_SIZE) + AB_BASE
 
 
 # State ``x = [q; nu]`` of the plant, ``q = [p_b (3), quaternion (4), theta (n)]``,

@@ -172,16 +172,16 @@ def _prepared(buf, q, v, tau):
 
 @borrowing
 def _fd(q, v, tau, buf):
-    s, model, lay, vw, wa = _prepared(buf, q, v, tau)
+    """Forward dynamics: the ABA carves its own few buffers out of the scratch and fills
+    the kernel frames itself, so none of :func:`_prepared`'s views are made."""
+    s = _check(buf, q, v, tau)
     if s != OK:
         return s
-    mi = model.mi
-    n1 = mi[L.MI_NB] + 1
-    IA = wa[: 36 * n1].reshape((n1, 6, 6))
-    U = wa[36 * n1 : 42 * n1].reshape((n1, 6))
-    Du = wa[42 * n1 : 44 * n1].reshape((2, n1))
-    out = buf[lay.ddq : lay.tau]
-    return OK if aba(mi, q, v, tau, vw, IA, U, Du, out) else SINGULAR
+    lay = L.percall_layout(int(buf[0]), int(buf[1]))
+    mf = buf[lay.mf : lay.mi]
+    mi = buf[lay.mi : lay.clf].view(np.int64)
+    wa = buf[lay.ws + L.ws_size(mi[L.MI_NB], mi[L.MI_NA]) : lay.ddq]
+    return OK if aba(mf, mi, q, v, tau, wa, buf[lay.ddq : lay.tau]) else SINGULAR
 
 
 @borrowing
