@@ -59,14 +59,25 @@ from .layout import (
 @borrowing
 def _sym_times(P, x, out):
     """``out = A x`` for the symmetric 6x6 ``A`` stored as its packed lower triangle ``P``
-    (:func:`.layout.tri`)."""
-    for i in range(6):
-        acc = 0.0
-        for j in range(i + 1):
-            acc += P[tri(i, j)] * x[j]
-        for j in range(i + 1, 6):
-            acc += P[tri(j, i)] * x[j]
-        out[i] = acc
+    (:func:`.layout.tri`). Written out: as two loops over the triangle, numba's code took
+    2.5x as long."""
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    a00 = P[tri(0, 0)]
+    a10, a11 = P[tri(1, 0)], P[tri(1, 1)]
+    a20, a21, a22 = P[tri(2, 0)], P[tri(2, 1)], P[tri(2, 2)]
+    a30, a31, a32, a33 = P[tri(3, 0)], P[tri(3, 1)], P[tri(3, 2)], P[tri(3, 3)]
+    a40, a41, a42, a43, a44 = (
+        P[tri(4, 0)], P[tri(4, 1)], P[tri(4, 2)], P[tri(4, 3)], P[tri(4, 4)]
+    )  # fmt: skip
+    a50, a51, a52, a53, a54, a55 = (
+        P[tri(5, 0)], P[tri(5, 1)], P[tri(5, 2)], P[tri(5, 3)], P[tri(5, 4)], P[tri(5, 5)]
+    )  # fmt: skip
+    out[0] = a00 * x0 + a10 * x1 + a20 * x2 + a30 * x3 + a40 * x4 + a50 * x5
+    out[1] = a10 * x0 + a11 * x1 + a21 * x2 + a31 * x3 + a41 * x4 + a51 * x5
+    out[2] = a20 * x0 + a21 * x1 + a22 * x2 + a32 * x3 + a42 * x4 + a52 * x5
+    out[3] = a30 * x0 + a31 * x1 + a32 * x2 + a33 * x3 + a43 * x4 + a53 * x5
+    out[4] = a40 * x0 + a41 * x1 + a42 * x2 + a43 * x3 + a44 * x4 + a54 * x5
+    out[5] = a50 * x0 + a51 * x1 + a52 * x2 + a53 * x3 + a54 * x4 + a55 * x5
 
 
 @borrowing
@@ -156,10 +167,12 @@ def aba(mf, mi, q, v, tau, wa, out):
         wp = W[parent(mi, k)]
         Pp = wp[AB_IA : AB_IA + TRI6]
         pAp = wp[AB_PA : AB_PA + 6]
+        e = 0  # = tri(i, j): the triangle is stored row by row
         for i in range(6):
             ui = Ub[i] * di
             for j in range(i + 1):
-                Pp[tri(i, j)] += P[tri(i, j)] - ui * Ub[j]
+                Pp[e] += P[e] - ui * Ub[j]
+                e += 1
             pAp[i] += pA[i] + Ub[i] * ud
     # base: IA_0 a_0 = S0^-T tau_b - pA_0, S0^-T [f; n_b] = [f; n_b + p_b x f]
     w0 = W[0]

@@ -187,7 +187,7 @@ AB_BASE = 42
 @borrowing
 def tri(i, j):
     """Index of entry ``(i, j)``, ``j <= i``, of a packed lower triangle stored row by row."""
-    return i * (i + 1) // 2 + j
+    return ((i * (i + 1)) >> 1) + j  # a shift: no floor-division checks in numba
 
 
 @borrowing
