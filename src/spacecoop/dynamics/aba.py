@@ -21,6 +21,16 @@ bias ``p_k = I_k Ab_k + V_k x* I_k V_k`` (:func:`.kernels.body_forces` at ``A = 
 The mass matrix of Eq. 14 never appears; the result equals ``M^-1 (tau - C)`` of
 :func:`.entry.forward_dynamics_entry` to round-off. The closed chain (Eq. 14-16) still
 needs ``M``'s factor for its constraint solve (:mod:`.closed_chain_kernels`).
+
+This is the per-call forward dynamics only (:func:`.percall.forward_dynamics`), so it is
+written for that call's cost rather than built from the plant's kernels: it carves its own
+scratch (the kernel frames and one record per body, :data:`.layout.AB_SIZE`, three
+reshapes instead of the 25 views of :func:`.kernels.views`), computes joint axes,
+velocities, world inertias and the bias forces in one outward pass straight into the
+articulated inertias, and keeps those as packed lower triangles (21 of 36 entries updated
+per body). It shares the plant's arithmetic through the inlined pieces of
+:mod:`.kernels` (:func:`.kernels.fk`, ``world_inertia``, ``joint_axis``,
+``velocity_step``, ``cross_force_add``), which the plant's kernels call unchanged.
 """
 
 from __future__ import annotations

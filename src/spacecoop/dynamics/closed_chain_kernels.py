@@ -39,8 +39,10 @@ from .layout import (
     V_BASE,
     arm_end,
     arm_first,
+    m3,
     nv_of,
     target_offset,
+    v3,
 )
 from .rotations import rotation_error
 
@@ -61,14 +63,14 @@ def loop_error(mi, Rw, pw, clf, a, e):
     ey = pw[la, 1] - pw[l0, 1]
     ez = pw[la, 2] - pw[l0, 2]
     for j in range(3):
-        ex -= Rw[l0, 0, j] * clf[o + C_P + j]
-        ey -= Rw[l0, 1, j] * clf[o + C_P + j]
-        ez -= Rw[l0, 2, j] * clf[o + C_P + j]
+        ex -= Rw[l0, 0, j] * clf[v3(o + C_P, j)]
+        ey -= Rw[l0, 1, j] * clf[v3(o + C_P, j)]
+        ez -= Rw[l0, 2, j] * clf[v3(o + C_P, j)]
     Rd = e[6:15].reshape((3, 3))
     for j in range(3):
         for c in range(3):
-            rd = Rw[l0, j, 0] * clf[o + C_R + c] + Rw[l0, j, 1] * clf[o + C_R + 3 + c]
-            rd += Rw[l0, j, 2] * clf[o + C_R + 6 + c]
+            rd = Rw[l0, j, 0] * clf[m3(o + C_R, 0, c)] + Rw[l0, j, 1] * clf[m3(o + C_R, 1, c)]
+            rd += Rw[l0, j, 2] * clf[m3(o + C_R, 2, c)]
             Rd[j, c] = rd
     # rotation error R_a R_d^T, small-angle vee of its skew part
     phx, phy, phz = rotation_error(Rw[la], Rd)
@@ -304,7 +306,7 @@ def target_rotation(mf, mi, Rw, Rt):
         for j in range(3):
             acc = 0.0
             for k in range(3):
-                acc += Rw[l0, i, k] * mf[ot + T_RG + 3 * k + j]
+                acc += Rw[l0, i, k] * mf[m3(ot + T_RG, k, j)]
             Rt[i, j] = acc
 
 
@@ -350,9 +352,9 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
         # CoM c = p_t + R_t com
         target_rotation(mf, mi, Rw, Rt)
         oc = ot + B_COM
-        cx = pt[0] + Rt[0, 0] * mf[oc] + Rt[0, 1] * mf[oc + 1] + Rt[0, 2] * mf[oc + 2]
-        cy = pt[1] + Rt[1, 0] * mf[oc] + Rt[1, 1] * mf[oc + 1] + Rt[1, 2] * mf[oc + 2]
-        cz = pt[2] + Rt[2, 0] * mf[oc] + Rt[2, 1] * mf[oc + 1] + Rt[2, 2] * mf[oc + 2]
+        cx = pt[0] + Rt[0, 0] * mf[v3(oc, 0)] + Rt[0, 1] * mf[v3(oc, 1)] + Rt[0, 2] * mf[v3(oc, 2)]
+        cy = pt[1] + Rt[1, 0] * mf[v3(oc, 0)] + Rt[1, 1] * mf[v3(oc, 1)] + Rt[1, 2] * mf[v3(oc, 2)]
+        cz = pt[2] + Rt[2, 0] * mf[v3(oc, 0)] + Rt[2, 1] * mf[v3(oc, 1)] + Rt[2, 2] * mf[v3(oc, 2)]
         c = (cx, cy, cz)
         cc = cx * cx + cy * cy + cz * cz
         h[0] = mt * cx
@@ -363,7 +365,7 @@ def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
                 acc = 0.0
                 for k in range(3):
                     for m in range(3):
-                        acc += Rt[i, k] * mf[ot + B_ICOM + 3 * k + m] * Rt[j, m]
+                        acc += Rt[i, k] * mf[m3(ot + B_ICOM, k, m)] * Rt[j, m]
                 acc -= mt * c[i] * c[j]
                 if i == j:
                     acc += mt * cc

@@ -217,8 +217,8 @@ def compile_system(
     mi[L.MI_NB], mi[L.MI_NA] = nb, na
     base = system.base
     mf[L.B_MASS] = base.mass
-    mf[L.B_COM : L.B_COM + 3] = base.com
-    mf[L.B_ICOM : L.B_ICOM + 9] = np.asarray(base.inertia).ravel()
+    mf[L.B_COM : L.B_COM + L.VEC3] = base.com
+    mf[L.B_ICOM : L.B_ICOM + L.MAT3] = np.asarray(base.inertia).ravel()
     starts = [0]
     for arm in system.arms:
         starts.append(starts[-1] + len(arm.links))
@@ -226,7 +226,7 @@ def compile_system(
         for k in range(starts[a], starts[a + 1]):
             # parent body (1-based link k-1 -> k)
             mi[L.MI_HEADER + k] = 0 if k == starts[a] else k
-    mi[L.MI_HEADER + nb : L.MI_HEADER + nb + na + 1] = starts
+    mi[L.MI_HEADER + nb : L.mi_size(nb, na)] = starts  # arm_first, arm_end
 
     poses = _kernel_poses(links, system, np.asarray(system.q0, dtype=float))
     ee_poses = [poses[starts[a + 1] - 1] @ ees[a] for a in range(na)]
@@ -250,32 +250,32 @@ def compile_system(
         links[last][4:7] = [m, c, Ic]
         o = L.target_offset(nb, na)
         mf[o + L.B_MASS] = tgt.mass
-        mf[o + L.B_COM : o + L.B_COM + 3] = tgt.com
-        mf[o + L.B_ICOM : o + L.B_ICOM + 9] = np.asarray(tgt.inertia).ravel()
-        mf[o + L.T_RG : o + L.T_RG + 9] = R_g.ravel()
-        mf[o + L.T_PG : o + L.T_PG + 3] = p_g
+        mf[o + L.B_COM : o + L.B_COM + L.VEC3] = tgt.com
+        mf[o + L.B_ICOM : o + L.B_ICOM + L.MAT3] = np.asarray(tgt.inertia).ravel()
+        mf[o + L.T_RG : o + L.T_RG + L.MAT3] = R_g.ravel()
+        mf[o + L.T_PG : o + L.T_PG + L.VEC3] = p_g
         mi[L.MI_TARGET] = 1
 
     for k, (R_t, p_t, R_b, p_b, m, c, Ic) in enumerate(links):
         o = L.link_offset(k)
-        mf[o + L.L_RTREE : o + L.L_RTREE + 9] = R_t.ravel()
-        mf[o + L.L_PTREE : o + L.L_PTREE + 3] = p_t
+        mf[o + L.L_RTREE : o + L.L_RTREE + L.MAT3] = R_t.ravel()
+        mf[o + L.L_PTREE : o + L.L_PTREE + L.VEC3] = p_t
         mf[o + L.L_MASS] = m
-        mf[o + L.L_COM : o + L.L_COM + 3] = c
-        mf[o + L.L_ICOM : o + L.L_ICOM + 9] = Ic.ravel()
-        mf[o + L.L_RLINK : o + L.L_RLINK + 9] = R_b.ravel()
-        mf[o + L.L_PLINK : o + L.L_PLINK + 3] = p_b
+        mf[o + L.L_COM : o + L.L_COM + L.VEC3] = c
+        mf[o + L.L_ICOM : o + L.L_ICOM + L.MAT3] = Ic.ravel()
+        mf[o + L.L_RLINK : o + L.L_RLINK + L.MAT3] = R_b.ravel()
+        mf[o + L.L_PLINK : o + L.L_PLINK + L.VEC3] = p_b
     for a, T in enumerate(ees):
         o = L.arm_offset(nb, a)
-        mf[o + L.A_REE : o + L.A_REE + 9] = T[:3, :3].ravel()
-        mf[o + L.A_PEE : o + L.A_PEE + 3] = T[:3, 3]
+        mf[o + L.A_REE : o + L.A_REE + L.MAT3] = T[:3, :3].ravel()
+        mf[o + L.A_PEE : o + L.A_PEE + L.VEC3] = T[:3, 3]
     clf = np.zeros(L.CLF_SIZE * na)
     T0inv = np.linalg.inv(poses[starts[1] - 1])
     for a in range(na):
         C = T0inv @ poses[starts[a + 1] - 1]
         o = L.CLF_SIZE * a
-        clf[o + L.C_R : o + L.C_R + 9] = C[:3, :3].ravel()
-        clf[o + L.C_P : o + L.C_P + 3] = C[:3, 3]
+        clf[o + L.C_R : o + L.C_R + L.MAT3] = C[:3, :3].ravel()
+        clf[o + L.C_P : o + L.C_P + L.VEC3] = C[:3, 3]
     clf.setflags(write=False)
     mf.setflags(write=False)
     mi.setflags(write=False)

@@ -40,7 +40,7 @@ def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 def _block(mf: np.ndarray, o_rot: int, o_pos: int) -> np.ndarray:
     """The transform stored as a row-major rotation at ``o_rot`` and a translation at
     ``o_pos`` of ``mf`` (offsets from :mod:`.layout`)."""
-    return _hom(mf[o_rot : o_rot + 9].reshape(3, 3), mf[o_pos : o_pos + 3])
+    return _hom(mf[o_rot : o_rot + L.MAT3].reshape(3, 3), mf[o_pos : o_pos + L.VEC3])
 
 
 def base_pose(q: np.ndarray) -> np.ndarray:

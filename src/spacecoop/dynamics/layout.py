@@ -45,6 +45,10 @@ import numpy as np
 
 from .._jit import borrowing
 
+#: Stored lengths of a row-major 3x3 matrix and of a 3-vector in ``mf``.
+MAT3 = 9
+VEC3 = 3
+
 BASE_SIZE = 13
 LINK_SIZE = 37
 ARM_SIZE = 12

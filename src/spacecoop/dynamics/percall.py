@@ -19,8 +19,9 @@ dtype are not refused on the hot path: numba compiles a version for them on firs
 compiled entry takes only the state and one buffer: numba's dispatch cost grows with every
 array argument (~0.1 us each), and carving the kernels' scratch views without reference
 counting (:func:`.kernels.views_borrowed`) saves as much again. Forward dynamics is the
-articulated-body algorithm (:mod:`.aba`); the rest are the kernels of the typed wrappers
-(:mod:`.tree`, :mod:`.kinematics`, :mod:`.closed_chain`), with the same results.
+articulated-body algorithm (:mod:`.aba`), which carves only its own few buffers; the rest
+are the kernels of the typed wrappers (:mod:`.tree`, :mod:`.kinematics`,
+:mod:`.closed_chain`), with the same results.
 """
 
 from __future__ import annotations

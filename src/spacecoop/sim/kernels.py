@@ -145,7 +145,7 @@ def derivative(pm, pd, x, t, tau, dx):
     friction_torque(pm.friction, pm.fp, v[V_BASE:], tf)
     disturbance_torque(t, pm.amp, pm.dw, pm.dph, td)
     g = gen[:nv]
-    for i in range(6):
+    for i in range(V_BASE):
         g[i] = 0.0
     # Eq. 20: the plant sees tau - tau_f - tau_d
     for j in range(nb):
