@@ -26,3 +26,52 @@ def test_the_rule_sees_a_long_signature() -> None:
     node = ast.parse("def f(a, b, c, d, e, f, g, h, i, j, k, *, l=0): pass").body[0]
     assert isinstance(node, ast.FunctionDef)
     assert len(node.args.posonlyargs) + len(node.args.args) == MAX_POSITIONAL + 1
+
+
+#: The packed model arrays (``dynamics/layout.py``): read through its named offsets only.
+PACKED = {"mf", "mi", "clf"}
+
+
+def _literal_offsets(index: ast.expr) -> list[int]:
+    """Integer literals in the arithmetic of an index or slice (arguments of a call, e.g.
+    ``m3(o, 1, 0)``, are named accessors and do not count)."""
+    if isinstance(index, ast.Slice):
+        parts = [p for p in (index.lower, index.upper) if p is not None]
+        return [c for p in parts for c in _literal_offsets(p)]
+    if isinstance(index, ast.BinOp):
+        return _literal_offsets(index.left) + _literal_offsets(index.right)
+    if isinstance(index, ast.Constant) and type(index.value) is int:
+        return [index.value]
+    return []
+
+
+def _bare_offsets(source: str) -> list[str]:
+    """Subscripts of a packed array (a name or attribute in :data:`PACKED`) whose index
+    arithmetic holds a number, as ``line: text``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Subscript):
+            v = node.value
+            name = (
+                v.id if isinstance(v, ast.Name) else v.attr if isinstance(v, ast.Attribute) else ""
+            )
+            if name in PACKED and _literal_offsets(node.slice):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_no_bare_offsets_into_the_packed_model_outside_the_layout_module() -> None:
+    offenders = [
+        f"{path.relative_to(SRC)}:{hit}"
+        for path in sorted(SRC.rglob("*.py"))
+        if path.name != "layout.py"
+        for hit in _bare_offsets(path.read_text(encoding="utf-8"))
+    ]
+    assert not offenders, offenders
+
+
+def test_the_offset_rule_sees_a_bare_offset() -> None:
+    # main before issue 9d read fk's rotations as mf[o + 3] and loop_error's as
+    # clf[o + C_R + 3 + c]; named accessors and named offsets pass
+    src = "a = mf[o + 3]\nb = clf[o + C_R + 3 + c]\nc = mf[m3(o, 1, 0)] + mf[o + B_MASS]\nd = mi[0]"
+    assert _bare_offsets(src) == ["1: mf[o + 3]", "2: clf[o + C_R + 3 + c]", "4: mi[0]"]
