@@ -222,7 +222,11 @@ def ee_rotation(mf, mi, Rw, a, R):
 def world_inertia(mf, b, R, p):
     """World spatial inertia of body ``b`` from its kernel frame ``(R, p)``, as the tuple
     ``(m, h_x, h_y, h_z, Ib_00, Ib_11, Ib_22, Ib_01, Ib_02, Ib_12)`` (``h = m c``, ``Ib``
-    about O, symmetric). Compiled into each caller, with its floating-point options."""
+    about O, symmetric). Compiled into each caller (numba IR inlining), with its
+    floating-point options: as a function of its own LLVM does not inline it (one call per
+    body). The small helpers below (``joint_axis``, ``velocity_step``, ...) are plain
+    kernels, which LLVM does inline; IR-inlining them too cost ~2 s more of the 21 s compile
+    of the dynamics (``benchmarks/bench_dynamics.py``'s ``compile_s``)."""
     o = body_inertia_offset(b)
     m = mf[o + B_MASS]
     oc = o + B_COM
@@ -250,7 +254,7 @@ def world_inertia(mf, b, R, p):
     return m, m * cx, m * cy, m * cz, i00, i11, i22, i01, i02, i12
 
 
-@_inlined
+@borrowing
 def joint_axis(R, p, s):
     """Motion subspace ``s = [p x z; z]`` of the revolute joint about the local z axis of the
     kernel frame ``(R, p)`` into ``s`` (6)."""
@@ -317,7 +321,7 @@ def base_motion(q, v, V0):
     V0[5] = wz
 
 
-@_inlined
+@borrowing
 def base_bias(v, Ab0):
     """Velocity-product acceleration of the base, ``Ab_0 = [v_b x w; 0]`` (the derivative of
     the base map), into ``Ab0`` (6)."""
@@ -330,7 +334,7 @@ def base_bias(v, Ab0):
     Ab0[5] = 0.0
 
 
-@_inlined
+@borrowing
 def velocity_step(Vp, Abp, s, qd, Vb, Abb):
     """One body outward: ``V_b = V_parent + s qd`` and ``Ab_b = Ab_parent + (V_parent x s)
     qd`` into ``Vb``, ``Abb`` (6 each)."""
@@ -394,7 +398,7 @@ def body_forces(mi, V, A, Im, Ih, Ib, F, sc):
         cross_force_add(V[b], tmp, F[b])
 
 
-@_inlined
+@borrowing
 def cross_force_add(V, h, F):
     """``F += V x* h`` for a motion vector ``V`` and a force ``h`` (6 each):
     ``crf(V) h = [w x f; w x n + v x f]``."""
