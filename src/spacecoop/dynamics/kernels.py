@@ -255,21 +255,22 @@ def world_inertia(mf, b, R, p):
 
 
 @borrowing
-def joint_axis(R, p, s):
-    """Motion subspace ``s = [p x z; z]`` of the revolute joint about the local z axis of the
-    kernel frame ``(R, p)`` into ``s`` (6)."""
-    zx = R[0, 2]
-    zy = R[1, 2]
-    zz = R[2, 2]
-    px = p[0]
-    py = p[1]
-    pz = p[2]
+def line_motion(px, py, pz, zx, zy, zz, s):
+    """``s = [p x z; z]`` into ``s`` (6): the motion of a unit rotation about the line along
+    ``z`` through ``p`` (a revolute joint's subspace, a base column of ``S0``)."""
     s[0] = py * zz - pz * zy
     s[1] = pz * zx - px * zz
     s[2] = px * zy - py * zx
     s[3] = zx
     s[4] = zy
     s[5] = zz
+
+
+@borrowing
+def joint_axis(R, p, s):
+    """Motion subspace ``s = [p x z; z]`` of the revolute joint about the local z axis of the
+    kernel frame ``(R, p)`` into ``s`` (6)."""
+    line_motion(p[0], p[1], p[2], R[0, 2], R[1, 2], R[2, 2], s)
 
 
 @borrowing
@@ -474,12 +475,7 @@ def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
             ex = 1.0 if j == 3 else 0.0
             ey = 1.0 if j == 4 else 0.0
             ez = 1.0 if j == 5 else 0.0
-            col[0] = py * ez - pz * ey
-            col[1] = pz * ex - px * ez
-            col[2] = px * ey - py * ex
-            col[3] = ex
-            col[4] = ey
-            col[5] = ez
+            line_motion(px, py, pz, ex, ey, ez, col)
         inertia_times(Cm0, Ch0, Cb0, col, out)
         for i in range(6):
             H1[i, j] = out[i]
