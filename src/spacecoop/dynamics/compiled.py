@@ -131,7 +131,7 @@ class CompiledModel:
     def initial_configuration(self) -> np.ndarray:
         """Base at the inertial origin, identity attitude, joints at ``system.q0``."""
         q = np.zeros(self.nq)
-        q[3] = 1.0
+        q[L.Q_QUAT] = 1.0
         q[L.Q_BASE :] = self.system.q0
         return q
 

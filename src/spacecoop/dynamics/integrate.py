@@ -11,11 +11,12 @@ passed in as a value would make every caller uncacheable by numba.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from numba import njit
 from numba.extending import overload
+
+from .rotations import normalise_base_quaternion
 
 #: Compiled with its caller's floating-point options (no fastmath of its own): the plant
 #: calls it from its ``fastmath={"contract"}`` kernels, the planner from plain ones, and
@@ -74,7 +75,5 @@ def rk4(m, d, x, t, h, K, xt):
         return s
     for i in range(nx):
         x[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
-    nrm = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-    for i in range(3, 7):
-        x[i] /= nrm
+    normalise_base_quaternion(x)
     return 0

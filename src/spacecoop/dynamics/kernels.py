@@ -51,11 +51,14 @@ from .layout import (
     MI_NA,
     MI_NB,
     Q_BASE,
+    Q_QUAT,
     T_PG,
+    V_ANG,
     V_BASE,
     Data,
     arm_end,
     arm_offset,
+    base_quaternion,
     body_inertia_offset,
     joint_angle,
     link_offset,
@@ -139,12 +142,12 @@ def configuration_rate(q, vb, qd, out):
     out[0] = vb[0]
     out[1] = vb[1]
     out[2] = vb[2]
-    qw, qx, qy, qz = q[3], q[4], q[5], q[6]
-    wx, wy, wz = vb[3], vb[4], vb[5]
-    out[3] = 0.5 * (-wx * qx - wy * qy - wz * qz)
-    out[4] = 0.5 * (qw * wx + wy * qz - wz * qy)
-    out[5] = 0.5 * (qw * wy + wz * qx - wx * qz)
-    out[6] = 0.5 * (qw * wz + wx * qy - wy * qx)
+    qw, qx, qy, qz = base_quaternion(q)
+    wx, wy, wz = vb[V_ANG], vb[V_ANG + 1], vb[V_ANG + 2]
+    out[Q_QUAT] = 0.5 * (-wx * qx - wy * qy - wz * qz)
+    out[Q_QUAT + 1] = 0.5 * (qw * wx + wy * qz - wz * qy)
+    out[Q_QUAT + 2] = 0.5 * (qw * wy + wz * qx - wx * qz)
+    out[Q_QUAT + 3] = 0.5 * (qw * wz + wx * qy - wy * qx)
     for j in range(qd.shape[0]):
         out[Q_BASE + j] = qd[j]
 
@@ -153,7 +156,7 @@ def configuration_rate(q, vb, qd, out):
 def fk(mf, mi, q, Rw, pw):
     """Kernel-frame poses of the base (row 0) and every link, inertial frame."""
     nb = mi[MI_NB]
-    quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
+    quat_to_rot(*base_quaternion(q), Rw[0])
     pw[0, 0] = q[0]
     pw[0, 1] = q[1]
     pw[0, 2] = q[2]

@@ -46,7 +46,7 @@ def _block(mf: np.ndarray, o_rot: int, o_pos: int) -> np.ndarray:
 def base_pose(q: np.ndarray) -> np.ndarray:
     """Base frame in the inertial frame (4x4)."""
     Rw = np.empty((1, 3, 3))
-    quat_to_rot(q[3], q[4], q[5], q[6], Rw[0])
+    quat_to_rot(*q[L.Q_QUAT : L.Q_QUAT + 4], Rw[0])
     return _hom(Rw[0], np.asarray(q[:3]))
 
 

@@ -11,12 +11,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
-from .._jit import borrowing
-
-#: Compiled into each caller with the caller's options (see the module docstring).
-inlined = njit(inline="always")
+from .._jit import borrowing, inlined
+from .layout import Q_QUAT, base_quaternion
 
 
 @borrowing
@@ -102,3 +98,13 @@ def rotation_error(A, B):
             else:
                 r21 = acc
     return 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
+
+
+@inlined
+def normalise_base_quaternion(x):
+    """Divide the base quaternion of the configuration or state ``x`` by its norm, in place
+    (after an integration step, which does not preserve it); the caller's arithmetic."""
+    qw, qx, qy, qz = base_quaternion(x)
+    nrm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    for i in range(Q_QUAT, Q_QUAT + 4):
+        x[i] /= nrm

@@ -35,7 +35,7 @@ from ..dynamics.entry import prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, inertia_times, views
 from ..dynamics.layout import MI_NA, MI_NB, V_BASE, Data, Model, nq_of, nv_of
-from ..dynamics.rotations import rot_to_quat
+from ..dynamics.rotations import normalise_base_quaternion, rot_to_quat
 
 OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
 INTEGRATORS = {"rk4": 0, "heun": 1}
@@ -251,9 +251,7 @@ def step(pm, pd, x, t, h, tau):
         return s
     for i in range(nx):
         x[i] += 0.5 * h * (K[0, i] + K[1, i])
-    nrm = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-    for i in range(3, 7):
-        x[i] /= nrm
+    normalise_base_quaternion(x)
     return OK
 
 
