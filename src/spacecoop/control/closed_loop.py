@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from .._jit import exact, kernel
+from .._jit import exact, inlined, kernel
 from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force, target_rotation
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.layout import Data, Model, nq_of
@@ -112,6 +112,7 @@ class Ctl(NamedTuple):
 
 
 _LAWS: dict[type, Any] = {}
+_INLINED: dict[type, Any] = {}
 _APPLIED: dict[type, Any] = {}
 _FILLS_GJM: set[type] = set()
 
@@ -133,6 +134,9 @@ def register_law(
     torque the plant received; see ``docs/long_horizon.md``, part 1, stage 2).
     """
     _LAWS[params_type] = law
+    # compiled into the loop itself (numba IR inlining, the loop's options): a call would
+    # pass the whole Ctl bundle, flattened into some 500 machine words, every period
+    _INLINED[params_type] = inlined(law.py_func)
     if applied is not None:
         _APPLIED[params_type] = applied
     if fills_gjm:
@@ -158,7 +162,7 @@ def _apply_law(c, k, kg, x, ref, tau, log):
     cls = getattr(params, "instance_class", None)
     if cls not in _LAWS:
         raise TypeError(f"no control law registered for parameters {params}")
-    law = _LAWS[cls]
+    law = _INLINED[cls]
 
     def impl(c, k, kg, x, ref, tau, log):
         return law(c, k, kg, x, ref, tau, log)
@@ -320,29 +324,50 @@ def law_step(c, k, kg, x, ref, tau, log):
     return OK
 
 
+class Scratch(NamedTuple):
+    """Work arrays of :func:`periods` (allocated by :func:`run`, once per segment)."""
+
+    tau: np.ndarray  # (n,) torque of the period
+    u: np.ndarray  # (6m,) PI output
+    ef: np.ndarray  # (6m,) internal-force error
+    g: np.ndarray  # (6m,) measured internal force fed to the PI
+    Wg: np.ndarray  # (m, 6) grasp wrenches under tau_p
+    WIg: np.ndarray  # (m, 6) their internal part
+    pe: np.ndarray  # (m, 3) end-effector origins
+    pt: np.ndarray  # (3,) target origin
+    Vt: np.ndarray  # (6,) target twist
+
+
 @kernel
 def run(c, pm, pd, x, k0, ref, out):
     """Run ``out.t.shape[0]`` control periods from ``x`` (advanced in place), starting at
     run sample ``k0``; ``ref`` holds the segment's reference rows. Returns
-    ``(periods done, status)``; every sample before the one that failed is filled."""
+    ``(periods done, status)``; every sample before the one that failed is filled.
+
+    Allocates the segment's :class:`Scratch` and hands over to :func:`periods`, which has
+    no reference counting, so that the law is compiled into it without an incref/decref
+    pair on every array it reads."""
+    nb = out.tau.shape[1]
+    na = out.W.shape[1]
+    nm = 6 * na
+    sc = Scratch(
+        np.zeros(nb), np.zeros(nm), np.zeros(nm), np.zeros(nm), np.zeros((na, 6)),
+        np.zeros((na, 6)), np.zeros((na, 3)), np.zeros(3), np.zeros(6),
+    )  # fmt: skip
+    return periods(c, pm, pd, x, k0, ref, out, sc)
+
+
+@exact
+def periods(c, pm, pd, x, k0, ref, out, sc):
+    """The control periods of :func:`run`, with its work arrays ``sc``."""
     mf, mi, clf = pm.model
     nb = out.tau.shape[1]
     na = out.W.shape[1]
     nm = 6 * na
     loop = c.loop
     ls = c.lstate
-    tau = np.zeros(nb)
-    u = np.zeros(nm)
-    ef = np.zeros(nm)
-    g = np.zeros(nm)
-    Wg = np.zeros((na, 6))
-    WIg = np.zeros((na, 6))
-    pe = np.zeros((na, 3))
-    pt = np.zeros(3)
-    Vt = np.zeros(6)
+    tau, u, ef, g, Wg, WIg, pe, pt, Vt = sc
     n_steps = out.t.shape[0]
-    # arrays taken out of the bundles once: in a reference-counted kernel every attribute
-    # read inside the loop would cost an incref/decref pair
     LOG, W, WI, wi_prev, Jg, K0 = out.log, out.W, out.WI, ls.wi_prev, c.Jg, pd.K[0]
     pi_mode, o_ti, o_ef, dt, tol = loop.pi_mode, loop.log_tau_i, loop.log_e_f, pm.dt, pm.loop_tol
     o_fd, target_frame = loop.log_f_d, loop.target_frame
@@ -352,8 +377,7 @@ def run(c, pm, pd, x, k0, ref, out):
         kg = k0 + k
         t = kg * dt
         log = LOG[k]
-        # law_step written out: apply_law is compiled into this loop (inline), the law and
-        # controller_gjm take the bundle without reference counting
+        # law_step written out: the law is compiled into this loop (apply_law, inline)
         s = apply_law(c, k, kg, x, ref, tau, log)
         if s != OK:
             return k, s
