@@ -21,8 +21,11 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# two pytest-xdist workers (the CI machine has 2 cores); tests/conftest.py says how the
+# modules are grouped and ordered and fills the numba cache first
+TEST_WORKERS ?= 2
 test: lint typecheck
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 reproduce: $(STAMP)
 	$(BIN)/spacecoop reproduce --out results/paper --force

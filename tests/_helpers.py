@@ -4,6 +4,7 @@ Jacobian from the typed kinematics, and one registered run for worker processes.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -69,13 +70,23 @@ def loop_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
     return np.vstack([at_origin(a) - at_origin(0) for a in range(1, model.n_arms)])
 
 
-def case_rms(name: str, duration: float) -> tuple[str, str, np.ndarray]:
-    """Run the registered case ``name`` for ``duration`` s through the public API (no files)
-    and return its status, message and Eq. 51b RMS pose errors (x, y, z, rx, ry, rz). A
-    module-level function so that a spawned worker process can import it."""
-    from spacecoop.experiments.cases import load_case
-    from spacecoop.experiments.metrics import pose_errors, summary
+def paper_run(case: Any) -> tuple[str, str, list[dict[str, Any]], np.ndarray]:
+    """Run ``case`` for its own duration through the public API (no files) and return its
+    status, message, its two Eq. 51 rows (named, as the runner computes them) and its Eq. 51b
+    RMS pose errors (x, y, z, rx, ry, rz). A module-level function so that a spawned worker
+    process can import it."""
+    from spacecoop.experiments.metrics import metrics_rows, pose_errors, summary
     from spacecoop.experiments.runner import simulate_case
 
-    result = simulate_case(load_case(name), duration)
-    return result.status, result.message, summary(pose_errors(result))["rms"]
+    result = simulate_case(case)
+    rows = metrics_rows(result, case=case.code, method=case.method, friction=case.friction)
+    named = [{"name": case.name, **row} for row in rows]
+    return result.status, result.message, named, summary(pose_errors(result))["rms"]
+
+
+def registered_cases() -> list[Any]:
+    """The 27 registered paper runs and the 4-run Phi sweep, in the order of ``reproduce``."""
+    from spacecoop.experiments.cases import case_names, load_case
+    from spacecoop.experiments.reproduce import PHI_BASE, phi_variants
+
+    return [load_case(name) for name in case_names()] + phi_variants(load_case(PHI_BASE))

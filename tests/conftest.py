@@ -1,8 +1,27 @@
-"""Fixtures shared by the test modules."""
+"""Fixtures shared by the test modules, and how ``make test`` spreads them over two
+processes (pytest-xdist, ``-n 2 --dist loadgroup --no-loadscope-reorder``):
+
+* each test module is one xdist group, so a module's fixtures are built once, on one worker;
+  ``test_registered_metrics`` and ``test_reproduction`` form one group ("paper_runs"), as
+  they share the session's 31 full-length paper runs;
+* the heaviest groups are scheduled first (:data:`HEAVY_FIRST`), so that no long module
+  starts last while the other worker idles;
+* before the workers start, two processes compile the control laws' run loops into the
+  numba disk cache (:data:`WARM_UP`), half each, so that the workers and the worker
+  processes the tests start load them instead of each compiling the same kernels.
+"""
 
 from __future__ import annotations
 
+import multiprocessing
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
 import pytest
+from _helpers import paper_run, registered_cases
 from hypothesis import settings
 
 from spacecoop.model.presets import load_preset
@@ -13,6 +32,59 @@ from spacecoop.sim import Plant
 # derived from the test itself, no example database), so a failure in CI reproduces locally.
 settings.register_profile("spacecoop", derandomize=True, database=None)
 settings.load_profile("spacecoop")
+
+#: xdist groups of modules that share a session fixture (others: their module's name).
+SHARED_GROUPS = {"test_registered_metrics": "paper_runs", "test_reproduction": "paper_runs"}
+#: The groups in decreasing run time (``--durations``, warm cache, 2-core machine: test_cli
+#: ~170 s, test_runs ~140 s, the paper runs, test_study, test_browser ~20-30 s each, ...);
+#: the other modules follow in collection order. Only the schedule depends on it.
+HEAVY_FIRST = (
+    "test_cli", "test_runs", "paper_runs", "test_study", "test_browser",
+    "test_report", "test_tsismc", "test_pismc", "test_report_long", "test_viz",
+)  # fmt: skip
+#: Registered cases run for 0.01 s by each warm-up process: between them every compiled law
+#: of the registered cases (AFISMC, ISMC, PISMC, TSISMC) and, through ``warm_up``, the
+#: joint PD; each process also compiles the shared plant and planning kernels.
+WARM_UP = (("A-afismc-none", "A-ismc_sign-none"), ("A-pismc-none", "A-tsismc-none"))
+_WARM_CODE = """
+import sys
+from spacecoop.experiments.cases import load_case
+from spacecoop.experiments.runner import simulate_case, warm_up
+for name in sys.argv[1:]:
+    case = load_case(name)
+    built = case.build(0.01)
+    warm_up(built[0], built[4]["dt_control"])
+    simulate_case(case, 0.01, built=built)
+"""
+
+
+def _group(item: pytest.Item) -> str:
+    module = item.path.stem
+    return SHARED_GROUPS.get(module, module)
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own, which starts the workers
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """On the xdist controller (``-n N``), fill the numba disk cache before the workers
+    start. Without xdist, tests compile what they use as they go."""
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", _WARM_CODE, *names]) for names in WARM_UP]
+    codes = [proc.wait() for proc in procs]
+    # a failing warm-up is not an error here: the tests that use those laws fail themselves
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_line(f"numba cache warm-up: {time.perf_counter() - t0:.0f} s, "
+                            f"exit codes {codes}")  # fmt: skip
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {group: k for k, group in enumerate(HEAVY_FIRST)}
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
+    items.sort(key=lambda item: rank.get(_group(item), len(rank)))  # stable
 
 
 @pytest.fixture(scope="module")
@@ -25,3 +97,20 @@ def system() -> System:
 def plant(system: System) -> Plant:
     """The paper system as a frictionless, undisturbed plant."""
     return Plant(system)
+
+
+@pytest.fixture(scope="session")
+def paper_runs() -> dict[str, tuple[str, str, list[dict[str, Any]], Any]]:
+    """Every registered paper run and the Phi sweep, each simulated once for its full 10 s:
+    name -> (status, message, Eq. 51 rows, RMS pose errors), see :func:`_helpers.paper_run`.
+
+    ``test_registered_metrics`` and ``test_reproduction`` assert on the same 31 runs (the
+    runs are deterministic), which each simulated on its own before. Two spawned worker
+    processes (the CI machine has 2 cores); each worker compiles the laws or loads them from
+    the disk cache, a compile state the registered-metrics tolerance covers.
+    """
+    cases = registered_cases()
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(2, mp_context=ctx) as pool:
+        runs = list(pool.map(paper_run, cases))
+    return {case.name: run for case, run in zip(cases, runs, strict=True)}

@@ -27,11 +27,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from _helpers import paper_run, registered_cases
 
-from spacecoop.experiments.cases import case_names, load_case
-from spacecoop.experiments.metrics import AXES, metrics_rows
-from spacecoop.experiments.reproduce import PHI_BASE, phi_variants
-from spacecoop.experiments.runner import simulate_case
+from spacecoop.experiments.metrics import AXES
 
 DATA = Path(__file__).parent / "data" / "metrics_main.csv"
 WARM = Path(__file__).parent / "data" / "metrics_main_warm.csv"
@@ -45,15 +43,12 @@ MAIN_SPREAD = {"A-ismc_sat-none-phi0.005": 1e-6, "A-ismc_sat-none-phi0.01": 1e-2
 
 
 def _cases():
-    cases = [load_case(name) for name in case_names()]
-    return cases + phi_variants(load_case(PHI_BASE))
+    return registered_cases()
 
 
 def run_metrics(case) -> list[dict[str, object]]:
     """The two Eq. 51 rows of one case, as the runner computes them (no files written)."""
-    result = simulate_case(case)
-    rows = metrics_rows(result, case=case.code, method=case.method, friction=case.friction)
-    return [{"name": case.name, **row} for row in rows]
+    return paper_run(case)[2]
 
 
 def _stored(path: Path = DATA) -> dict[tuple[str, str], dict[str, str]]:
@@ -92,9 +87,10 @@ def test_tolerance_covers_mains_own_spread() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", _cases(), ids=lambda c: c.name)
-def test_registered_run_reproduces_main(case) -> None:
+def test_registered_run_reproduces_main(case, paper_runs) -> None:
+    # each run simulated once for the session (conftest.paper_runs), as run_metrics does
     stored = _stored()
-    rows = {(case.name, str(row["stat"])): row for row in run_metrics(case)}
+    rows = {(case.name, str(row["stat"])): row for row in paper_runs[case.name][2]}
     drift = _drift(rows, stored, case.name)
     exact = all(
         float(rows[k][axis]) == float(stored[k][axis])  # type: ignore[arg-type]

@@ -1,5 +1,6 @@
 """What the README says the reproduction shows ("What the reproduction shows"), held by
-running the 27 registered cases for their full 10 s in two worker processes.
+running the 27 registered cases for their full 10 s in two worker processes (the session's
+runs of ``conftest.paper_runs``, which ``test_registered_metrics`` checks too).
 
 * The RMS of every run in the README's table within a factor of 2 of the value given there
   (the table is read from README.md, so the two cannot drift apart).
@@ -13,14 +14,12 @@ A change that moves these numbers on purpose changes the README and this test to
 
 from __future__ import annotations
 
-import multiprocessing
 import re
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from _helpers import case_rms
 
 from spacecoop.experiments.cases import case_names
 
@@ -34,13 +33,10 @@ STRIBECK_RATIOS = (2.3, 3.1)
 
 
 @pytest.fixture(scope="module")
-def rms() -> dict[str, np.ndarray]:
-    names = case_names()
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(2, mp_context=ctx) as pool:
-        runs = list(pool.map(case_rms, names, [10.0] * len(names)))
+def rms(paper_runs: dict[str, Any]) -> dict[str, np.ndarray]:
     out = {}
-    for name, (status, message, r) in zip(names, runs, strict=True):
+    for name in case_names():
+        status, message, _, r = paper_runs[name]
         assert status == "ok", f"{name}: {message}"
         out[name] = r
     for name, r in out.items():

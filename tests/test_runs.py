@@ -315,16 +315,26 @@ def test_an_empty_cache_is_detected(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------ Ctrl-C and resume
 
 CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
+SELECTION = ["--cases", CASES, "--duration", "0.5", "--jobs", "1"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_metrics(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """``metrics.csv`` of the selection reproduced without interruption (local pool, the
+    default executor), once for both executors' interrupted runs: the runs are deterministic
+    and it was the same command for both."""
+    whole = tmp_path_factory.mktemp("whole") / "whole"
+    assert main(["reproduce", "--out", str(whole), *SELECTION]) == 0
+    return (whole / "metrics.csv").read_text()
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("executor", ["local", "dask"])
 def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(
-    tmp_path: Path, executor: str
+    tmp_path: Path, executor: str, uninterrupted_metrics: str
 ) -> None:
     out = tmp_path / "cut"
-    args = ["reproduce", "--out", str(out), "--cases", CASES, "--duration", "0.5", "--jobs", "1"]
-    args += ["--executor", executor]
+    args = ["reproduce", "--out", str(out), *SELECTION, "--executor", executor]
 
     # a shell starts background jobs with SIGINT ignored, which Python would keep: restore it
     def default_sigint() -> None:
@@ -349,9 +359,8 @@ def test_interrupted_reproduce_resumes_to_the_uninterrupted_metrics(
     assert 1 <= len(complete) < 4
     assert all(not p.name.startswith(".") for p in out.iterdir())  # no partial run left
     assert main(command[1:]) == 0
-    assert main(["reproduce", "--out", str(tmp_path / "whole"), *args[3:-2]]) == 0
     cut = (out / "metrics.csv").read_text()
-    assert cut == (tmp_path / "whole" / "metrics.csv").read_text()
+    assert cut == uninterrupted_metrics
     assert len(cut.splitlines()) == 1 + 4 * 2
 
 
