@@ -6,9 +6,11 @@ processes (pytest-xdist, ``-n 2 --dist loadgroup --no-loadscope-reorder``):
   they share the session's 31 full-length paper runs;
 * the heaviest groups are scheduled first (:data:`HEAVY_FIRST`), so that no long module
   starts last while the other worker idles;
-* before the workers start, two processes compile the control laws' run loops into the
-  numba disk cache (:data:`WARM_UP`), half each, so that the workers and the worker
-  processes the tests start load them instead of each compiling the same kernels.
+* before the workers start, pairs of processes compile the plant, the planner and the
+  registered control laws' run loops into the numba disk cache (:data:`WARM_UP`), so that
+  the workers and the processes the tests start load them instead of each compiling the
+  same kernels (an empty cache is the CI case: the cache folder is named after a hash of
+  the sources).
 """
 
 from __future__ import annotations
@@ -42,19 +44,30 @@ HEAVY_FIRST = (
     "test_cli", "test_runs", "paper_runs", "test_study", "test_browser",
     "test_report", "test_tsismc", "test_pismc", "test_report_long", "test_viz",
 )  # fmt: skip
-#: Registered cases run for 0.01 s by each warm-up process: between them every compiled law
-#: of the registered cases (AFISMC, ISMC, PISMC, TSISMC) and, through ``warm_up``, the
-#: joint PD; each process also compiles the shared plant and planning kernels.
-WARM_UP = (("A-afismc-none", "A-ismc_sign-none"), ("A-pismc-none", "A-tsismc-none"))
+#: What the warm-up compiles, in stages of two processes each (a stage starts when the one
+#: before it has finished, so that it loads what that one compiled instead of compiling it
+#: again): first the plant's kernels (a joint-PD run, ``runner.warm_up``) beside the
+#: planner's (``Case.build``), then 0.01 s of one registered case per compiled law, two laws
+#: per process. Two processes compiling the same shared kernels side by side took longer
+#: than one process compiling everything (225 s against 160 s on the shared machine).
+WARM_UP = (
+    (("plant",), ("build:A-afismc-none",)),
+    (("A-afismc-none", "A-ismc_sign-none"), ("A-pismc-none", "A-tsismc-none")),
+)
 _WARM_CODE = """
 import sys
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.runner import simulate_case, warm_up
-for name in sys.argv[1:]:
-    case = load_case(name)
-    built = case.build(0.01)
-    warm_up(built[0], built[4]["dt_control"])
-    simulate_case(case, 0.01, built=built)
+from spacecoop.model.presets import load_preset
+from spacecoop.sim import Plant
+for task in sys.argv[1:]:
+    if task == "plant":
+        warm_up(Plant(load_preset("paper")), 1e-3)
+    elif task.startswith("build:"):
+        load_case(task.removeprefix("build:")).build(0.01)
+    else:
+        case = load_case(task)
+        simulate_case(case, 0.01)
 """
 
 
@@ -70,10 +83,11 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     config = session.config
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
-    t0 = time.perf_counter()
-    procs = [subprocess.Popen([sys.executable, "-c", _WARM_CODE, *names]) for names in WARM_UP]
-    codes = [proc.wait() for proc in procs]
-    # a failing warm-up is not an error here: the tests that use those laws fail themselves
+    t0, codes = time.perf_counter(), []
+    for stage in WARM_UP:
+        procs = [subprocess.Popen([sys.executable, "-c", _WARM_CODE, *tasks]) for tasks in stage]
+        codes += [proc.wait() for proc in procs]
+    # a failing warm-up is not an error here: the tests that use those kernels fail themselves
     reporter = config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
         reporter.write_line(f"numba cache warm-up: {time.perf_counter() - t0:.0f} s, "
