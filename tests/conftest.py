@@ -48,8 +48,10 @@ HEAVY_FIRST = (
 #: before it has finished, so that it loads what that one compiled instead of compiling it
 #: again): first the plant's kernels (a joint-PD run, ``runner.warm_up``) beside the
 #: planner's (``Case.build``), then 0.01 s of one registered case per compiled law, two laws
-#: per process. Two processes compiling the same shared kernels side by side took longer
-#: than one process compiling everything (225 s against 160 s on the shared machine).
+#: per process. Measured into an empty cache on the shared 2-core machine: the two law
+#: pairs side by side, each compiling the shared kernels too, 225 s (load average ~3.7); one
+#: process doing everything 114 s and these stages 118 s (both at ~2.3). On two free cores
+#: the stages should gain; on the shared machine they only match one process.
 WARM_UP = (
     (("plant",), ("build:A-afismc-none",)),
     (("A-afismc-none", "A-ismc_sign-none"), ("A-pismc-none", "A-tsismc-none")),
