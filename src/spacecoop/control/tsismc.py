@@ -83,6 +83,7 @@ from ..dynamics.layout import (
     arm_end,
     arm_first,
     base_angular_velocity,
+    base_position,
     base_velocity,
     joint_rate,
     nq_of,
@@ -161,7 +162,8 @@ def target_motion_into(mf, mi, x, vw, pt, Rt, Vt, pe):
     wx = base_angular_velocity(x, nb, 0)
     wy = base_angular_velocity(x, nb, 1)
     wz = base_angular_velocity(x, nb, 2)
-    rx, ry, rz = pt[0] - x[0], pt[1] - x[1], pt[2] - x[2]
+    bx, by, bz = base_position(x)
+    rx, ry, rz = pt[0] - bx, pt[1] - by, pt[2] - bz
     vx = base_velocity(x, nb, 0) + wy * rz - wz * ry
     vy = base_velocity(x, nb, 1) + wz * rx - wx * rz
     vz = base_velocity(x, nb, 2) + wx * ry - wy * rx

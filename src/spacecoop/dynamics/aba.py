@@ -61,6 +61,7 @@ from .layout import (
     MI_NB,
     TRI6,
     V_BASE,
+    base_position,
     parent,
     tri,
 )
@@ -192,7 +193,7 @@ def aba(mf, mi, q, v, tau, wa, out):
         for j in range(i + 1):
             A0[i, j] = w0[AB_IA + tri(i, j)]  # chol6_solve reads the lower triangle only
     F0 = w0[AB_PA : AB_PA + 6]
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     fx, fy, fz = tau[0], tau[1], tau[2]
     a0[0, 0] = fx - F0[0]
     a0[1, 0] = fy - F0[1]

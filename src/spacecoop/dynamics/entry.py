@@ -25,7 +25,7 @@ from .kernels import (
     velocities,
     views,
 )
-from .layout import MI_NA, MI_NB, arm_end, arm_first
+from .layout import MI_NA, MI_NB, arm_end, arm_first, base_position
 
 
 @borrowing
@@ -141,7 +141,7 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
             A[i + 3, j + 3] = Ib0[i, j]
     if not chol6_solve(A, Jbm, nb):
         return False
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     for k in range(nb):
         wx, wy, wz = Jbm[3, k], Jbm[4, k], Jbm[5, k]
         Jbm[0, k] -= py * wz - pz * wy

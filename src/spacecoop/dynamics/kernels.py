@@ -58,6 +58,7 @@ from .layout import (
     Data,
     arm_end,
     arm_offset,
+    base_position,
     base_quaternion,
     body_inertia_offset,
     joint_angle,
@@ -313,7 +314,7 @@ def inertia_times(m, h, Ib, X, out):
 @borrowing
 def base_motion(q, v, V0):
     """Spatial velocity at O of the base from ``nu_b = [v_b; w]``: ``[v_b + p_b x w; w]``."""
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     wx, wy, wz = v[3], v[4], v[5]
     V0[0] = v[0] + py * wz - pz * wy
     V0[1] = v[1] + pz * wx - px * wz
@@ -430,7 +431,7 @@ def project_forces(mi, q, S, F, tau):
             acc += S[b, i] * F[b, i]
             F[par, i] += F[b, i]
         tau[V_BASE + k] = acc
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     fx, fy, fz = F[0, 0], F[0, 1], F[0, 2]
     tau[0] = fx
     tau[1] = fy
@@ -463,7 +464,7 @@ def composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb):
 @borrowing
 def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
     """``H1 = C_0 S0``: momentum about O per unit base velocity (6x6, column j = C_0 S0 e_j)."""
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     col = sc[0:6]
     out = sc[6:12]
     for j in range(6):
@@ -486,7 +487,7 @@ def base_columns(q, Cm0, Ch0, Cb0, H1, sc):
 def crba(mi, q, S, Cm, Ch, Cb, M, sc):
     """Joint-space mass matrix of the free-floating tree by CRBA (composites given)."""
     nb = mi[MI_NB]
-    px, py, pz = q[0], q[1], q[2]
+    px, py, pz = base_position(q)
     nv = M.shape[0]
     for i in range(nv):
         for j in range(nv):

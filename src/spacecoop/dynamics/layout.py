@@ -249,6 +249,12 @@ def base_angular_velocity(x, nb, i):
 
 
 @borrowing
+def base_position(x):
+    """The base origin ``p_b = (x, y, z)`` [m] of a configuration or state ``x``."""
+    return x[0], x[1], x[2]
+
+
+@borrowing
 def base_quaternion(x):
     """The base attitude quaternion ``(w, x, y, z)`` of a configuration or state ``x``."""
     return x[Q_QUAT], x[Q_QUAT + 1], x[Q_QUAT + 2], x[Q_QUAT + 3]
