@@ -113,6 +113,7 @@ class Ctl(NamedTuple):
 
 _LAWS: dict[type, Any] = {}
 _INLINED: dict[type, Any] = {}
+_COUNTED: set[type] = set()
 _APPLIED: dict[type, Any] = {}
 _FILLS_GJM: set[type] = set()
 
@@ -134,9 +135,14 @@ def register_law(
     torque the plant received; see ``docs/long_horizon.md``, part 1, stage 2).
     """
     _LAWS[params_type] = law
-    # compiled into the loop itself (numba IR inlining, the loop's options): a call would
-    # pass the whole Ctl bundle, flattened into some 500 machine words, every period
-    _INLINED[params_type] = inlined(law.py_func)
+    # a law without reference counting (``@exact``) is compiled into the loop itself (numba
+    # IR inlining, the loop's options): a call would pass the whole Ctl bundle, flattened
+    # into some 500 machine words, every period. A law that allocates (``@kernel``, e.g.
+    # computed torque) stays a call: the loop has no reference counting to lend it.
+    borrows = getattr(law, "targetoptions", {}).get("_nrt", True) is False
+    _INLINED[params_type] = inlined(law.py_func) if borrows else law
+    if not borrows:
+        _COUNTED.add(params_type)
     if applied is not None:
         _APPLIED[params_type] = applied
     if fills_gjm:
@@ -354,12 +360,29 @@ def run(c, pm, pd, x, k0, ref, out):
         np.zeros(nb), np.zeros(nm), np.zeros(nm), np.zeros(nm), np.zeros((na, 6)),
         np.zeros((na, 6)), np.zeros((na, 3)), np.zeros(3), np.zeros(6),
     )  # fmt: skip
-    return periods(c, pm, pd, x, k0, ref, out, sc)
+    return law_periods(c, pm, pd, x, k0, ref, out, sc)
 
 
-@exact
-def periods(c, pm, pd, x, k0, ref, out, sc):
-    """The control periods of :func:`run`, with its work arrays ``sc``."""
+def law_periods(c, pm, pd, x, k0, ref, out, sc):  # pragma: no cover - compiled code only
+    """:func:`periods` for ``c``'s law, or :func:`periods_counted` for a law that allocates."""
+    raise NotImplementedError("law_periods is only callable from compiled code")
+
+
+@overload(law_periods, jit_options=_JIT_OPTIONS, inline="always")
+def _law_periods(c, pm, pd, x, k0, ref, out, sc):
+    params = c.types[c.fields.index("params")]
+    counted = getattr(params, "instance_class", None) in _COUNTED
+    loop = periods_counted if counted else periods
+
+    def impl(c, pm, pd, x, k0, ref, out, sc):
+        return loop(c, pm, pd, x, k0, ref, out, sc)
+
+    return impl
+
+
+def _periods(c, pm, pd, x, k0, ref, out, sc):
+    """The control periods of :func:`run`, with its work arrays ``sc``; compiled twice below
+    from this one source."""
     mf, mi, clf = pm.model
     nb = out.tau.shape[1]
     na = out.W.shape[1]
@@ -454,3 +477,13 @@ def periods(c, pm, pd, x, k0, ref, out, sc):
         if s != OK:
             return k + 1, s
     return n_steps, OK
+
+
+#: The loop of the laws without reference counting (``@exact``): the law compiled in.
+periods = exact(_periods)
+#: The loop of a law that allocates (``@kernel``: computed torque and its least squares): a
+#: reference-counted copy, as a call from ``periods`` would compile the law without
+#: reference counting (numba's callees inherit it). A law's bundle type selects one of the
+#: two, so their cached signatures never overlap (they share the cache index of
+#: ``_periods``).
+periods_counted = kernel(_periods)
