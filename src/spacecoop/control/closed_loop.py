@@ -138,7 +138,8 @@ def register_law(
     # a law without reference counting (``@exact``) is compiled into the loop itself (numba
     # IR inlining, the loop's options): a call would pass the whole Ctl bundle, flattened
     # into some 500 machine words, every period. A law that allocates (``@kernel``, e.g.
-    # computed torque) stays a call: the loop has no reference counting to lend it.
+    # computed torque) stays a call, from the reference-counted copy of the loop
+    # (:data:`periods_counted`).
     borrows = getattr(law, "targetoptions", {}).get("_nrt", True) is False
     _INLINED[params_type] = inlined(law.py_func) if borrows else law
     if not borrows:
