@@ -21,7 +21,7 @@ from spacecoop.dynamics.compiled import compile_system
 from spacecoop.dynamics.kinematics import end_effector_poses, gjm, jacobians, target_pose
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.metrics import pose_errors, quaternion_error_rotvec
-from spacecoop.experiments.perturb import consistent_rate_error
+from spacecoop.experiments.perturb import perturbed_start
 from spacecoop.experiments.runner import simulate_case
 from spacecoop.experiments.windows import window_metrics
 from spacecoop.sim.kernels import rot_to_quat
@@ -57,12 +57,7 @@ def _run(name: str, duration: float, rate_error: np.ndarray | None = None):
     built = case.build(duration)
     if rate_error is not None:
         plant, _, _, x0, kw = built
-        nq = plant.model.nq
-        d = consistent_rate_error(plant.model, x0[:nq], rate_error)
-        x0 = x0.copy()
-        x0[nq : nq + 6] += gjm(plant.model, x0[:nq])["Jbm"] @ d  # zero momentum kept
-        x0[nq + 6 :] += d
-        kw["x0"] = x0
+        kw["x0"] = perturbed_start(plant.model, x0, rate_error)
     return case, built, simulate_case(case, built=built)
 
 

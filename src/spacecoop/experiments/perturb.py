@@ -23,7 +23,7 @@ from ..model.system import Arm, Link, System
 from ..sim.forces import Friction, LinearFriction, SinusoidalDisturbance, StribeckFriction
 from ._study_schema import MC_PARAMETERS, NORMAL_TRUNCATION, Perturbation
 
-__all__ = ["PlantSample", "consistent_rate_error", "sample_plant"]
+__all__ = ["PlantSample", "consistent_rate_error", "perturbed_start", "sample_plant"]
 
 _INERTIA_TRIES = 1000
 _STRIBECK = ("fv", "fc", "fcs")
@@ -234,3 +234,15 @@ def consistent_rate_error(model: CompiledModel, q: np.ndarray, error: np.ndarray
     C = np.vstack(rows)
     e = np.asarray(error, dtype=float)
     return e - np.linalg.lstsq(C, C @ e, rcond=None)[0]
+
+
+def perturbed_start(model: CompiledModel, x0: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """A copy of the start state ``x0`` with the joint-rate error ``error`` [rad/s] applied:
+    its :func:`consistent_rate_error` part added to the joint rates and the base twist given
+    the reaction ``J_bm d`` (Eq. 8) that keeps the momentum zero."""
+    nq = model.nq
+    d = consistent_rate_error(model, x0[:nq], error)
+    x = np.array(x0, dtype=float)
+    x[nq : nq + 6] += gjm(model, x0[:nq])["Jbm"] @ d
+    x[nq + 6 :] += d
+    return x

@@ -54,7 +54,6 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import gjm
 from ..planning import JointReference
 from ..sim.plant import Plant
 from ..sim.result import SimulationResult
@@ -62,7 +61,7 @@ from . import metrics
 from ._study_schema import GridAxis, Perturbation, parse_study
 from .cases import Case, load_case, planned_reference
 from .paper import AXES
-from .perturb import consistent_rate_error, sample_plant
+from .perturb import perturbed_start, sample_plant
 from .runner import simulate_case
 
 __all__ = [
@@ -427,12 +426,7 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
         built = case.build(spec.duration, plant=plant, reference=reference)
         plant, _, _, x0, kwargs = built
         if rate is not None and np.any(rate):
-            nq = plant.model.nq
-            d = consistent_rate_error(plant.model, x0[:nq], rate)
-            x0 = x0.copy()
-            x0[nq : nq + 6] += gjm(plant.model, x0[:nq])["Jbm"] @ d  # zero momentum kept
-            x0[nq + 6 :] += d
-            kwargs["x0"] = x0
+            kwargs["x0"] = perturbed_start(plant.model, x0, rate)
         result = simulate_case(case, built=built)
         status, message = result.status, result.message
         values = run_metrics(result, result.reference["internal_force"])
