@@ -113,9 +113,13 @@ class Ctl(NamedTuple):
 
 _LAWS: dict[type, Any] = {}
 _INLINED: dict[type, Any] = {}
-_COUNTED: set[type] = set()
 _APPLIED: dict[type, Any] = {}
 _FILLS_GJM: set[type] = set()
+
+
+def _borrows(law: Any) -> bool:
+    """Whether the compiled ``law`` runs without reference counting (``@exact``)."""
+    return getattr(law, "targetoptions", {}).get("_nrt", True) is False
 
 
 def register_law(
@@ -140,10 +144,7 @@ def register_law(
     # into some 500 machine words, every period. A law that allocates (``@kernel``, e.g.
     # computed torque) stays a call, from the reference-counted copy of the loop
     # (:data:`periods_counted`).
-    borrows = getattr(law, "targetoptions", {}).get("_nrt", True) is False
-    _INLINED[params_type] = inlined(law.py_func) if borrows else law
-    if not borrows:
-        _COUNTED.add(params_type)
+    _INLINED[params_type] = inlined(law.py_func) if _borrows(law) else law
     if applied is not None:
         _APPLIED[params_type] = applied
     if fills_gjm:
@@ -372,8 +373,8 @@ def law_periods(c, pm, pd, x, k0, ref, out, sc):  # pragma: no cover - compiled 
 @overload(law_periods, jit_options=_JIT_OPTIONS, inline="always")
 def _law_periods(c, pm, pd, x, k0, ref, out, sc):
     params = c.types[c.fields.index("params")]
-    counted = getattr(params, "instance_class", None) in _COUNTED
-    loop = periods_counted if counted else periods
+    law = _LAWS.get(getattr(params, "instance_class", type(None)))
+    loop = periods if law is not None and _borrows(law) else periods_counted
 
     def impl(c, pm, pd, x, k0, ref, out, sc):
         return loop(c, pm, pd, x, k0, ref, out, sc)
