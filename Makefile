@@ -27,8 +27,9 @@ TEST_WORKERS ?= 2
 test: lint typecheck
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
+# group "beyond" also runs the example law of examples/laws/ (a law file of the user's own)
 reproduce: $(STAMP)
-	$(BIN)/spacecoop reproduce --out results/paper --force
+	$(BIN)/spacecoop reproduce --out results/paper --force --beyond examples/laws/cases
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'

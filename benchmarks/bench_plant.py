@@ -41,17 +41,17 @@ then a control period (the compiled loop's own wall time from the result's meta,
 steps) against four derivatives plus ``record`` (sample outputs).
 
 (d) Closed loop: the same ``paper`` plant tracking the Eq. 50 reference with TDE + AFISMC
-    and the algebraic PI internal-force loop (``TDEAFISMC(model=system,
-    reference=plan_joint_reference(system, t))``, Table 3's gains), 1 kHz, RK4, from
+    and the algebraic PI internal-force loop (``AFISMC.controller(system,
+    plan_joint_reference(system, t))``, Table 3's gains), 1 kHz, RK4, from
     ``x0 = initial_state(plant.model, ref)``; next to it ``ZeroTorque`` from the same x0.
     Both are warmed by a short run first, then timed alternately (best of 5 each, the whole
     ``simulate`` call: the closed loop's set-up packs the law and its warm-start rows).
     ``ratio_afismc_zero`` is the closed-loop wall time over the zero-torque one (the cost of
     the control law, its GJM and the algebraic loop's extra plant derivative per period).
-    The projected law (``TDEPISMC``, same gains, the closure basis rebuilt every period) is
+    The projected law (``PISMC``, same gains, the closure basis rebuilt every period) is
     timed the same way in the same alternation: ``rtf_pismc`` and ``ratio_pismc_afismc``
     (its wall time over AFISMC's; target <= 1.2, issue 12).
-    TDE + task-space ISMC (``TDETSISMC``, its default gains) is timed in the same rotation:
+    TDE + task-space ISMC (``TSISMC``, its default gains) is timed in the same rotation:
     ``rtf_tsismc`` and ``ratio_tsismc_afismc``, its wall time over AFISMC's (issue 12:
     <= 1.2).
 
@@ -85,11 +85,11 @@ from spacecoop.control import (  # noqa: E402
     JointPD,
     ZeroTorque,
 )
-from spacecoop.control import closed_loop as closed_loop_kernels  # noqa: E402
-from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
+from spacecoop.control import loop as closed_loop_kernels  # noqa: E402
 from spacecoop.control.internal_force import paper_f_id  # noqa: E402
-from spacecoop.control.pismc import TDEPISMC  # noqa: E402
-from spacecoop.control.tsismc import TDETSISMC  # noqa: E402
+from spacecoop.control.laws.afismc import AFISMC  # noqa: E402
+from spacecoop.control.laws.pismc import PISMC  # noqa: E402
+from spacecoop.control.laws.tsismc import TSISMC  # noqa: E402
 from spacecoop.dynamics import entry  # noqa: E402
 from spacecoop.dynamics.closed_chain_kernels import constrained_dynamics  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
@@ -341,13 +341,13 @@ def closed_loop(plant: Plant, duration: float) -> dict[str, Any]:
     x0 = initial_state(plant.model, ref)
 
     def afismc() -> Any:
-        return TDEAFISMC(model=system, reference=ref)
+        return AFISMC.controller(system, ref)
 
     def pismc() -> Any:
-        return TDEPISMC(model=system, reference=ref)
+        return PISMC.controller(system, ref)
 
     def tsismc() -> Any:
-        return TDETSISMC(model=system, reference=ref)
+        return TSISMC.controller(system, ref)
 
     def timed(make: Callable[[], Any], d: float) -> tuple[float, Any]:
         ctrl = make()

@@ -274,10 +274,10 @@ def test_bad_controller_keys_name_the_file(tmp_path: Path) -> None:
     data = registered()
     data["controller"] = {"kind": "pd", "gainz": {"Kp": 1.0}}
     path = write(tmp_path, data)
-    case = load_case(path)  # the controller's own keys are its builder's business
-    with pytest.raises(ValueError, match="gainz") as info:
-        case.build(duration=0.01)
-    assert str(path) in str(info.value)
+    with pytest.raises(ValueError) as info:  # the law's declared keys, checked on loading
+        load_case(path)
+    assert str(info.value) == (f"{path}: controller.gainz: unknown key; allowed in "
+                               "[controller]: gains, kind, model")  # fmt: skip
 
 
 _CORRUPTIONS = st.one_of(

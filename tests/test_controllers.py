@@ -24,27 +24,27 @@ from _helpers import quat_to_rot, rotvec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from spacecoop.control import ZeroTorque
-from spacecoop.control.afismc import TDEAFISMC, FuzzySets, fuzzy_basis
-from spacecoop.control.baselines import ComputedTorque, TrackingPD
-from spacecoop.control.closed_loop import Loop, LoopState, law_step
+from spacecoop.control import LawController, ZeroTorque
 from spacecoop.control.internal_force import (
     PI_ALGEBRAIC,
     PI_CAUSAL,
-    InternalForcePI,
     paper_f_id,
     pi_update,
 )
-from spacecoop.control.ismc import TDEISMC
+from spacecoop.control.laws.afismc import AFISMC, fuzzy_basis, fuzzy_centres
+from spacecoop.control.laws.ctc import CTC
+from spacecoop.control.laws.ismc import ISMC_SAT, ISMC_SIGN
+from spacecoop.control.laws.pd import PD_TRACK
+from spacecoop.control.laws.tde import HBAR_PAPER, K1_PAPER, K2_PAPER
+from spacecoop.control.loop import ForcePI, ForcePIState, law_step
 from spacecoop.control.registry import build_controller
-from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
 from spacecoop.dynamics import gjm, jacobians
 from spacecoop.dynamics.closed_chain import closed_chain_dynamics, closed_chain_inverse_dynamics
 from spacecoop.dynamics.closed_chain_kernels import internal_force
 from spacecoop.model.presets import load_preset
 from spacecoop.planning import initial_state, plan_joint_reference
 from spacecoop.sim import Plant, SimulationDiverged, simulate
-from spacecoop.sim.loop import _REASONS
+from spacecoop.sim.loop import REASONS
 
 DT = 1e-3
 N_SAMPLES = 10_000  # 10 s at 1 kHz (Section 4)
@@ -68,7 +68,7 @@ def x0(plant, ref):
 @pytest.fixture(scope="module")
 def nominal_run(system, plant, ref, x0):
     """Case A: TDE + AFISMC with Table 3's gains and the algebraic PI loop, 10 s."""
-    return simulate(plant, TDEAFISMC(model=system, reference=ref), duration=10.0, x0=x0)
+    return simulate(plant, AFISMC.controller(system, ref), duration=10.0, x0=x0)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -92,7 +92,7 @@ def rms(a: np.ndarray, axis=None) -> np.ndarray:
 
 
 def call_law(law, kg: int, x: np.ndarray, dt: float = DT):
-    """One call of the compiled law (as ``packed.py``'s ``step`` makes it)."""
+    """One call of the compiled law (as ``LawController.step`` makes it)."""
     tau = np.zeros(law.model.n_joints)
     log = np.zeros(law.log_size)
     status = law_step(law.bundle, kg, kg, x, law.ref, tau, log)
@@ -226,21 +226,20 @@ def test_tde_family_matches_equations(system, plant, ref, switching, estimator, 
     index slip in the packing would show."""
     g = random_gains(7)
     g.update(delay=delay, estimator=estimator, switching=switching)
-    tde = TDE(hbar=tuple(g["hbar"]), delay_steps=delay, estimator=estimator)
-    surf = SlidingSurface(k1=tuple(g["k1"]), k2=tuple(g["k2"]))
+    gains = {"Hbar": list(g["hbar"]), "K1": list(g["k1"]), "K2": list(g["k2"])}
+    table = {"delay_steps": delay, "estimator": estimator}
     if switching == "fuzzy":
-        fz = FuzzySets(sets=5, spacing=0.004, width=0.003, r0=0.01)
-        g.update(centres=fz.centres(), sigma=fz.width, r0=fz.r0)
-        ctrl = TDEAFISMC(
-            model=system, reference=ref, tde=tde, surface=surf, lambda1=tuple(g["lambda1"]),
-            lambda2=tuple(g["lambda2"]), fuzzy=fz,
-        )  # fmt: skip
+        fz = {"sets": 5, "spacing": 0.004, "width": 0.003, "r0": 0.01}
+        gains.update(Lambda1=list(g["lambda1"]), Lambda2=list(g["lambda2"]))
+        ctrl = AFISMC.controller(system, ref, gains=gains, fuzzy=fz, **table)
+        g.update(centres=fuzzy_centres(ctrl.values), sigma=fz["width"], r0=fz["r0"])
     else:
         g["phi"] = 0.02
-        ctrl = TDEISMC(
-            model=system, reference=ref, tde=tde, surface=surf, g=tuple(g["g"]),
-            switching=switching, phi=g["phi"],
-        )  # fmt: skip
+        gains["G"] = list(g["g"])
+        law = ISMC_SAT if switching == "sat" else ISMC_SIGN
+        if switching == "sat":
+            gains["Phi"] = g["phi"]
+        ctrl = law.controller(system, ref, gains=gains, **table)
     law = law_of(ctrl, plant)
     count = delay + 6
     # fuzzy: small errors, so that s moves across the sets (P not one-hot)
@@ -286,7 +285,7 @@ def test_tde_family_matches_equations(system, plant, ref, switching, estimator, 
 
 def test_sliding_surface_zero_at_start_to_roundoff(system, plant, ref):
     """Eq. 29 at kg = 0 on states off the floating-point grid: |s(0)| at round-off."""
-    ctrl = TDEAFISMC(model=system, reference=ref)
+    ctrl = AFISMC.controller(system, ref)
     rng = np.random.default_rng(11)
     worst = 0.0
     for _ in range(50):
@@ -301,7 +300,7 @@ def test_sliding_surface_zero_at_start_to_roundoff(system, plant, ref):
 
 def test_sliding_surface_exactly_zero_at_start(system, plant, ref):
     """Eq. 29: s(0) = 0 exactly for any initial error (so sgn(s(0)) = 0)."""
-    ctrl = TDEISMC(model=system, reference=ref)
+    ctrl = ISMC_SIGN.controller(system, ref)
     rng = np.random.default_rng(12)
     for _ in range(50):
         law = ctrl.compiled(plant.model, DT, np.arange(5) * DT)
@@ -319,7 +318,7 @@ def test_ctc_reproduces_loop_consistent_acceleration(system, plant, ref):
     is the minimum-norm one (no component along A's null space, the internal-force
     directions)."""
     kp, kd = 100.0, 20.0
-    ctrl = ComputedTorque(model=system, reference=ref, kp=kp, kd=kd)
+    ctrl = CTC.controller(system, ref, gains={"Kp": kp, "Kd": kd})
     law = ctrl.compiled(plant.model, DT, np.arange(50) * DT)
     model = plant.model
     rng = np.random.default_rng(5)
@@ -351,7 +350,7 @@ def test_warm_start_torque_is_nominal_inverse_dynamics(system, plant, ref):
     """On the reference at kg = 0 (e = e_dot = 0, s = 0, r(0) = 0) the warm-started law
     returns ``tau_ff``, the nominal closed-chain inverse dynamics of the reference, which
     does produce theta_ddot_d(0) on the nominal plant."""
-    ctrl = TDEAFISMC(model=system, reference=ref)
+    ctrl = AFISMC.controller(system, ref)
     law = ctrl.compiled(plant.model, DT, np.arange(50) * DT)
     x = np.concatenate([ref.configuration(0), ref.velocity(0)])
     tau, _, _ = call_law(law, 0, x)
@@ -370,11 +369,11 @@ def _pi_params(mode: int, kp, ki, dt=DT):
     """The closed loop's PI bundles for two arms, and the state's integral z."""
     kp = np.broadcast_to(np.asarray(kp, dtype=float), 12).copy()
     ki = np.broadcast_to(np.asarray(ki, dtype=float), 12).copy()
-    loop = Loop(
+    loop = ForcePI(
         mode, kp, ki, np.asarray(F_ID, dtype=float), False, np.zeros(N), False, -1, -1, False,
         False, -1,
     )  # fmt: skip
-    ls = LoopState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.zeros(12),
+    ls = ForcePIState(np.zeros(12), np.zeros(12), np.zeros(1), np.zeros(12), np.zeros(12),
                    np.zeros((3, 3)))  # fmt: skip
     return loop, ls
 
@@ -469,9 +468,9 @@ def test_fuzzy_basis_properties(sets):
     reads ``exp(-(s - mu0)^2 / sigma^2)`` in the extracted text (sigma_paper = sqrt(2) sigma),
     a reparametrisation of an unspecified width.
     """
-    fz = FuzzySets(sets=sets)
-    c = fz.centres()
-    sigma = fz.width
+    v = AFISMC.validate({"fuzzy": {"sets": sets}}, N, 2)
+    c = fuzzy_centres(v)
+    sigma = v["fuzzy.width"]
     out = np.zeros(sets)
     grid = np.linspace(-0.2, 0.2, 40001)
     h = grid[1] - grid[0]
@@ -525,7 +524,7 @@ def test_nominal_afismc_tracks_reference(nominal_run, ref):
 
 
 def test_tracking_pd_is_the_joint_pd_law(system, plant, ref, x0):
-    """``pd_track`` (TrackingPD, Kp = 200, Kd = 20): the applied torque is exactly
+    """``pd_track`` (Kp = 200, Kd = 20): the applied torque is exactly
     Kp (theta_d - theta) + Kd (theta_dot_d - theta_dot) at every sample with the internal-force
     loop off; it keeps the target within a few mm of the helix over 1 s (zero torque drifts
     13 cm); with the algebraic PI loop tau_p is the same law and f_I,x reaches f_Id = 20 N."""
@@ -533,7 +532,7 @@ def test_tracking_pd_is_the_joint_pd_law(system, plant, ref, x0):
     drift = np.abs(ref.target_position[:1000] - zero.target_position).max()
     for mode in ("off", "algebraic"):
         ctrl = build_controller({"kind": "pd_track", "internal_force": {"mode": mode}}, system, ref)
-        assert isinstance(ctrl, TrackingPD)
+        assert isinstance(ctrl, LawController) and ctrl.law is PD_TRACK
         res = simulate(plant, ctrl, duration=1.0, x0=x0)
         assert res.status == "ok"
         law = 200.0 * (ref.q[:1000] - res.q) + 20.0 * (ref.qd[:1000] - res.qd)
@@ -550,20 +549,23 @@ def test_tracking_pd_is_the_joint_pd_law(system, plant, ref, x0):
 # ----------------------------------------------------------------------------- 4. PI loop
 
 
-class _CausalKp10(TDEAFISMC):
+class _CausalKp10(LawController):
     """Causal loop with K_p = 10 written into the packed parameters (bypassing the check)."""
 
     def compiled(self, plant, dt, t):
         law = super().compiled(plant, dt, t)
-        law.bundle.loop.kp[:] = 10.0
+        law.bundle.force.kp[:] = 10.0
         return law
+
+
+def _afismc(system, ref, cls=LawController, **table):
+    """AFISMC with the keys of a ``[controller]`` table, as ``cls``."""
+    return cls(AFISMC, system, ref, AFISMC.validate(table, system.n_joints, system.n_arms))
 
 
 def test_causal_pi_refuses_unstable_gain(system, plant, ref):
     """NOTES.md: the one-sample-delayed loop has a pole at -K_p; K_p = 10 is refused."""
-    ctrl = TDEAFISMC(
-        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=10.0, ki=100.0)
-    )
+    ctrl = _afismc(system, ref, internal_force={"mode": "causal", "Kp": 10.0, "Ki": 100.0})
     with pytest.raises(ValueError, match=r"stable only for kp < 1 and ki \* dt < 2 \(1 - kp\)"):
         ctrl.compiled(plant.model, DT, np.arange(10) * DT)
     spec = {"kind": "afismc", "internal_force": {"mode": "causal", "Kp": 10.0}}
@@ -574,9 +576,8 @@ def test_causal_pi_refuses_unstable_gain(system, plant, ref):
 def test_causal_pi_kp10_diverges_by_ten_per_step(system, plant, ref, x0):
     """Bypassing the check, causal K_p = 10 diverges within milliseconds, the internal-force
     error multiplied by about -K_p every step (pole at -K_p)."""
-    ctrl = _CausalKp10(
-        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=100.0)
-    )
+    ctrl = _afismc(system, ref, _CausalKp10,
+                   internal_force={"mode": "causal", "Kp": 0.5, "Ki": 100.0})  # fmt: skip
     with pytest.raises(SimulationDiverged) as info:
         simulate(plant, ctrl, duration=0.05, x0=x0)
     res = info.value.result
@@ -599,9 +600,7 @@ def test_algebraic_pi_kp10_converges(nominal_run):
 
 def test_causal_pi_small_gain_converges(system, plant, ref, x0):
     """Causal loop with K_p = 0.5, K_i = 50 (inside the bound) converges."""
-    ctrl = TDEAFISMC(
-        model=system, reference=ref, internal=InternalForcePI(mode="causal", kp=0.5, ki=50.0)
-    )
+    ctrl = _afismc(system, ref, internal_force={"mode": "causal", "Kp": 0.5, "Ki": 50.0})
     res = simulate(plant, ctrl, duration=2.0, x0=x0)
     ef = res.internal_force - F_ID
     early, late = np.abs(ef[:10]).max(), rms(ef[1000:])
@@ -614,11 +613,10 @@ def test_causal_pi_small_gain_converges(system, plant, ref, x0):
 
 
 def _case_c5(system, ref, estimator):
-    return TDEAFISMC(
-        model=system, reference=ref, tde=TDE(delay_steps=5, estimator=estimator),
-        surface=SlidingSurface(tuple(3 * k for k in K1_PAPER), tuple(3 * k for k in K2_PAPER)),
-        lambda1=60.0, lambda2=0.5, internal=InternalForcePI(kp=5.0, ki=200.0),
-    )  # fmt: skip
+    gains = {"K1": [3 * k for k in K1_PAPER], "K2": [3 * k for k in K2_PAPER],
+             "Lambda1": 60.0, "Lambda2": 0.5}  # fmt: skip
+    return AFISMC.controller(system, ref, gains=gains, delay_steps=5, estimator=estimator,
+                             internal_force={"Kp": 5.0, "Ki": 200.0})  # fmt: skip
 
 
 def test_delay5_forward_difference_and_position_estimator(system, plant, ref, x0):
@@ -650,7 +648,7 @@ def test_delay5_forward_difference_and_position_estimator(system, plant, ref, x0
 # ----------------------------------------------------------------------------- 6. warm start
 
 
-class _Cold(TDEAFISMC):
+class _Cold(LawController):
     """The same law with the warm start removed (tau_ff column of the table zeroed)."""
 
     def compiled(self, plant, dt, t):
@@ -670,8 +668,8 @@ def test_warm_start(system, plant, ref, x0):
     after delta samples, so both runs show ~0.02 N; the start shows in the pose instead.
     """
     out = {}
-    for name, cls in (("warm", TDEAFISMC), ("cold", _Cold)):
-        res = simulate(plant, cls(model=system, reference=ref), duration=1.0, x0=x0)
+    for name, cls in (("warm", LawController), ("cold", _Cold)):
+        res = simulate(plant, _afismc(system, ref, cls), duration=1.0, x0=x0)
         ep, _ = pose_errors(res, ref)
         out[name] = (rms(res.internal_force - F_ID), rms(ep))
         print(f"\n{name}: f_I RMS (first s) {out[name][0]:.3g} N, pose RMS {out[name][1]:.3g} m")
@@ -686,8 +684,8 @@ def _one_joint(r0: np.ndarray, h: float, *, exact: bool, T: float = 2.0):
     """``I theta'' = tau + d(t)`` under the AFISMC law (Eq. 38 with this file's TDE or an
     exact estimate), RK4 at ``h`` with tau held over the step. Returns s, r per sample."""
     inertia, hbar, k1, k2, l1, l2 = 0.3, 0.26, 20.0, 25.0, 360.0, 3.0
-    fz = FuzzySets()
-    c, sigma = fz.centres(), fz.width
+    v = AFISMC.validate({}, N, 2)
+    c, sigma = fuzzy_centres(v), v["fuzzy.width"]
 
     def dist(t):  # bounded smooth disturbance [N m]
         return 0.2 + 0.5 * math.sin(2 * math.pi * t) + 0.3 * math.cos(3 * t)
@@ -843,7 +841,7 @@ def test_random_valid_gains_never_nan():
             res = simulate(c["plant"], ctrl, duration=0.2, x0=c["x0"])
         except SimulationDiverged as exc:
             res = exc.result
-            assert any(exc.args[0].startswith(r) for r in _REASONS.values()), exc.args[0]
+            assert any(exc.args[0].startswith(r) for r in REASONS.values()), exc.args[0]
         else:
             assert res.n_samples == 200
         outcomes.append(res.status)
@@ -860,58 +858,90 @@ def test_random_valid_gains_never_nan():
 
 
 BAD = [
-    ({"gains": {"Hbar": -0.1}}, "TDE.hbar"),
-    ({"gains": {"Hbar": [0.1] * 11}}, "TDE.hbar"),
-    ({"gains": {"K1": float("nan")}}, "K1"),
-    ({"gains": {"K2": 0.0}}, "K2"),
-    ({"gains": {"K2": float("inf")}}, "K2"),
-    ({"gains": {"Lambda1": -360.0}}, "Lambda1"),
-    ({"gains": {"Lambda1": [360.0] * 13}}, "Lambda1"),
-    ({"gains": {"Lambda2": 0.0}}, "Lambda2"),
-    ({"gains": {"Lambda2": "three"}}, "Lambda2"),
-    ({"delay_steps": 1.5}, "delay_steps"),
-    ({"delay_steps": 0}, "delay_steps"),
-    ({"fuzzy": {"sets": 0}}, "FuzzySets.sets"),
-    ({"fuzzy": {"sets": 2.5}}, "FuzzySets.sets"),
-    ({"fuzzy": {"width": 0.0}}, "FuzzySets.width"),
-    ({"fuzzy": {"spacing": -1.0}}, "FuzzySets.spacing"),
-    ({"internal_force": {"Kp": -1.0}}, "InternalForcePI.kp"),
-    ({"internal_force": {"Ki": [1.0] * 5}}, "InternalForcePI.ki"),
-    ({"internal_force": {"f_Id": [0.0] * 11}}, "InternalForcePI.f_id"),
-    ({"torque_limit": -1.0}, "tau_max"),
+    ({"gains": {"Hbar": -0.1}}, "controller.gains.Hbar: got -0.1; want a finite number > 0"),
+    (
+        {"gains": {"Hbar": [0.1] * 11}},
+        "controller.gains.Hbar: 11 values; want a finite number "
+        "> 0 or a list of 12 (one per joint, 12 (2 arms x 6 joints))",
+    ),
+    ({"gains": {"K1": float("nan")}}, "controller.gains.K1: got nan"),
+    ({"gains": {"K2": 0.0}}, "controller.gains.K2: got 0.0"),
+    ({"gains": {"K2": float("inf")}}, "controller.gains.K2: got inf"),
+    ({"gains": {"Lambda1": -360.0}}, "controller.gains.Lambda1: got -360.0"),
+    ({"gains": {"Lambda1": [360.0] * 13}}, "controller.gains.Lambda1: 13 values"),
+    ({"gains": {"Lambda2": 0.0}}, "controller.gains.Lambda2: got 0.0"),
+    ({"gains": {"Lambda2": "three"}}, "controller.gains.Lambda2: got 'three'"),
+    ({"delay_steps": 1.5}, "controller.delay_steps: got 1.5; want a whole number >= 1"),
+    ({"delay_steps": 0}, "controller.delay_steps: got 0"),
+    ({"fuzzy": {"sets": 0}}, "controller.fuzzy.sets: got 0"),
+    ({"fuzzy": {"sets": 2.5}}, "controller.fuzzy.sets: got 2.5"),
+    ({"fuzzy": {"width": 0.0}}, "controller.fuzzy.width: got 0.0"),
+    ({"fuzzy": {"spacing": -1.0}}, "controller.fuzzy.spacing: got -1.0"),
+    ({"fuzzy": {"r0": math.inf}}, "controller.fuzzy.r0: got inf"),
+    ({"internal_force": {"Kp": -1.0}}, "controller.internal_force.Kp: got -1.0"),
+    (
+        {"internal_force": {"Ki": [1.0] * 5}},
+        "controller.internal_force.Ki: 5 values; want a "
+        "finite number >= 0 or a list of 12 (one per internal-force component, 6 per arm, 12 (2 "
+        "arms))",
+    ),
+    ({"internal_force": {"f_Id": [0.0] * 11}}, "controller.internal_force.f_Id: 11 values"),
+    (
+        {"internal_force": {"mode": "x"}},
+        "controller.internal_force.mode: got 'x'; want one of 'algebraic', 'causal', 'off'",
+    ),
+    ({"torque_limit": -1.0}, "controller.torque_limit: got -1.0"),
+    ({"estimator": "x"}, "controller.estimator: got 'x'; want one of 'velocity', 'position'"),
+    (
+        {"gains": {"G": 3.0}},
+        "controller.gains.G: unknown key; allowed in [controller.gains]: "
+        "Hbar, K1, K2, Lambda1, Lambda2",
+    ),
+    (
+        {"fuzz": {}},
+        "controller.fuzz: unknown key; allowed in [controller]: delay_steps, "
+        "estimator, fuzzy, gains, internal_force, kind, model, tde_torque, torque_limit",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("extra", "name"), BAD)
-def test_invalid_gains_refused_by_name_registry(system, plant, ref, extra, name):
-    """Invalid gains (negative, zero where > 0 is required, wrong length, not finite, not a
-    number, non-integer delay) raise a ValueError naming the gain, at the latest when the
-    controller is packed for a run (``compiled``, which ``simulate`` calls)."""
-    spec = {"kind": "afismc", **extra}
-    with pytest.raises(ValueError, match=name.replace(".", r"\.")):
-        build_controller(spec, system, ref).compiled(plant.model, DT, np.arange(10) * DT)
+@pytest.mark.parametrize(("extra", "message"), BAD)
+def test_invalid_gains_refused_by_name(system, ref, extra, message):
+    """Invalid keys (negative, zero where > 0 is required, wrong length, not finite, not a
+    number, non-integer delay, unknown) raise a ValueError when the controller is built, whose
+    message starts with the case key and the expected form (the law's declaration)."""
+    with pytest.raises(ValueError) as info:
+        build_controller({"kind": "afismc", **extra}, system, ref)
+    assert str(info.value).startswith(message), str(info.value)
 
 
 @pytest.mark.parametrize(
-    ("make", "name"),
+    ("kind", "extra", "message"),
     [
-        (lambda s, r: TDEISMC(model=s, reference=r, g=0.0), "G"),
-        (lambda s, r: TDEISMC(model=s, reference=r, g=[3.0] * 3), "G"),
-        (lambda s, r: TDEISMC(model=s, reference=r, switching="sat", phi=0.0), "phi"),
-        (lambda s, r: TDEISMC(model=s, reference=r, phi=float("nan")), "phi"),
-        (lambda s, r: TDEISMC(model=s, reference=r, switching="tanh"), "switching"),
-        (lambda s, r: TDEAFISMC(model=s, reference=r, lambda2=-3.0), "Lambda2"),
-        (lambda s, r: TDEAFISMC(model=s, reference=r, tde=TDE(delay_steps=2.0)), "delay_steps"),
-        (lambda s, r: TDEAFISMC(model=s, reference=r, tde=TDE(estimator="x")), "estimator"),
-        (lambda s, r: TDEAFISMC(model=s, reference=r, fuzzy=FuzzySets(r0=math.inf)), "r0"),
-        (lambda s, r: TDEAFISMC(model=s, reference=r, tau_max=0.0), "tau_max"),
-        (lambda s, r: ComputedTorque(model=s, reference=r, kp=-1.0), "Kp"),
-        (lambda s, r: TDEISMC(model=s, reference=r, internal=InternalForcePI(mode="x")), "mode"),
+        ("ismc_sign", {"gains": {"G": 0.0}}, "controller.gains.G: got 0.0"),
+        ("ismc_sign", {"gains": {"G": [3.0] * 3}}, "controller.gains.G: 3 values"),
+        (
+            "ismc_sat",
+            {"gains": {"Phi": 0.0}},
+            "controller.gains.Phi: got 0.0; want a finite number > 0",
+        ),
+        ("ismc_sat", {"gains": {"Phi": float("nan")}}, "controller.gains.Phi: got nan"),
+        ("ismc_sign", {"gains": {"Phi": 0.05}}, "controller.gains.Phi: unknown key"),
+        ("ctc", {"gains": {"Kp": -1.0}}, "controller.gains.Kp: got -1.0"),
+        (
+            "tsismc",
+            {"gains": {"K1": [20.0] * 12}},
+            "controller.gains.K1: 12 values; want a "
+            "finite number > 0 or a list of 6 (one per task axis x, y, z, rx, ry, rz)",
+        ),
+        ("no_such_law", {}, "controller.kind: got 'no_such_law'; want one of"),
     ],
 )
-def test_invalid_gains_refused_by_name_classes(system, plant, ref, make, name):
-    with pytest.raises(ValueError, match=name):
-        make(system, ref).compiled(plant.model, DT, np.arange(10) * DT)
+def test_invalid_keys_of_other_laws(system, ref, kind, extra, message):
+    """Each law's declared keys: the message names the case key and the expected form."""
+    with pytest.raises(ValueError) as info:
+        build_controller({"kind": kind, **extra}, system, ref)
+    assert str(info.value).startswith(message), str(info.value)
 
 
 # ----------------------------------------------------------------------------- 9. torque limit
@@ -922,7 +952,7 @@ def test_torque_limit(system, plant, ref, x0):
     clipped samples; off by default (no counting, larger torques pass)."""
     tmax = np.full(N, 10.0)
     tmax[[0, 8]] = 1.2, 3.05  # within the range these joints need: some samples clipped
-    ctrl = TDEAFISMC(model=system, reference=ref, tau_max=tuple(tmax))
+    ctrl = AFISMC.controller(system, ref, torque_limit=list(tmax))
     try:
         res = simulate(plant, ctrl, duration=0.2, x0=x0)
     except SimulationDiverged as exc:
@@ -930,21 +960,21 @@ def test_torque_limit(system, plant, ref, x0):
     law = ctrl._law
     assert np.all(np.abs(res.tau) <= tmax + 1e-12)
     clipped = np.any(np.abs(np.abs(res.tau) - tmax) < 1e-12, axis=1).sum()
-    hits = law.bundle.lstate.hits[0]
+    hits = law.bundle.fstate.hits[0]
     print(f"\ntorque limit: {hits:.0f} clipped samples of {res.t.size}")
     assert 0 < hits < res.t.size and hits == clipped
-    free = TDEAFISMC(model=system, reference=ref)
+    free = AFISMC.controller(system, ref)
     res2 = simulate(plant, free, duration=0.2, x0=x0)
-    assert not free._law.bundle.loop.limit and free._law.bundle.lstate.hits[0] == 0.0
+    assert not free._law.bundle.force.limit and free._law.bundle.fstate.hits[0] == 0.0
     assert np.any(np.abs(res2.tau) > tmax)
 
 
 # ----------------------------------------------------------------------------- 10. paths
 
 
-def _causal(system, ref, cls=TDEAFISMC, frame="inertial"):
-    pi = InternalForcePI(mode="causal", kp=0.5, ki=50, frame=frame)
-    return cls(model=system, reference=ref, internal=pi)
+def _causal(system, ref, frame="inertial"):
+    pi = {"mode": "causal", "Kp": 0.5, "Ki": 50, "frame": frame}
+    return AFISMC.controller(system, ref, internal_force=pi)
 
 
 FIELDS = ("q", "qd", "tau", "internal_force", "target_position", "base_twist")
@@ -992,5 +1022,5 @@ def test_tde_applied_torque_option(name):
 
 def test_tde_applied_torque_refused_without_tde(system, plant, ref):
     # refused when the controller is built (where its gains are validated), before any run
-    with pytest.raises(ValueError, match="tde_torque = 'applied' needs a TDE law"):
-        ComputedTorque(model=system, reference=ref, tde_torque="applied")
+    with pytest.raises(ValueError, match=r"controller\.tde_torque: unknown key"):
+        CTC.controller(system, ref, tde_torque="applied")

@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spacecoop.control.afismc import FuzzySets
-from spacecoop.control.pismc import TDEPISMC
+from spacecoop.control import LawController
+from spacecoop.control.laws.afismc import fuzzy_centres
+from spacecoop.control.laws.pismc import PISMC
 from spacecoop.control.registry import build_controller
 from spacecoop.dynamics.closure import closure_basis
 from spacecoop.dynamics.compiled import compile_system
@@ -40,6 +41,11 @@ def _run(name: str, duration: float, changes: dict | None = None):
     return case, plant, ctl, ref, res
 
 
+def ctl_dims(res) -> tuple[int, int]:
+    """Joints and arms of a result."""
+    return res.q.shape[1], res.ee_wrench.shape[1]
+
+
 def _q_full(res) -> np.ndarray:
     return np.concatenate([res.base_position, res.base_quaternion, res.q], axis=1)
 
@@ -47,11 +53,11 @@ def _q_full(res) -> np.ndarray:
 def test_registry_builds_pismc_with_the_case_gains() -> None:
     case = load_case("C5-pismc-linear")
     _, ctl, _, _, _ = case.build(0.01)
-    assert isinstance(ctl, TDEPISMC)
-    assert ctl.tde.delay_steps == 5 and ctl.lambda1 == (60,) * 12
+    assert isinstance(ctl, LawController) and ctl.law is PISMC
+    assert ctl.values["delay_steps"] == 5 and list(ctl.values["gains.Lambda1"]) == [60] * 12
     assert ctl.internal.kp == (5,) * 12 and ctl.internal.mode == "algebraic"
     assert case.method == "pismc" and case.paper["case"] == "C5"
-    with pytest.raises(ValueError, match="controller.fuzzy"):
+    with pytest.raises(ValueError, match=r"controller\.fuzzy\.centres: unknown key"):
         build_controller({"kind": "pismc", "fuzzy": {"sets": 5, "centres": 1}},
                          case.controller_system, ctl.reference)  # fmt: skip
 
@@ -104,8 +110,8 @@ def test_compiled_law_matches_numpy_rebuild() -> None:
             # Eq. 25, velocity estimator, delta = 1 ms: the tau_p held over the last period
             nhat = log["tau_p"][k - 1] - hbar * (res.qd[k] - res.qd[k - 1]) / DT
             np.testing.assert_allclose(log["N_hat"][k], nhat, rtol=1e-12, atol=1e-9)
-            fz = FuzzySets()
-            d = 0.5 * ((s[:, None] - fz.centres()[None, :]) / fz.width) ** 2
+            v = PISMC.validate({}, *ctl_dims(res))
+            d = 0.5 * ((s[:, None] - fuzzy_centres(v)[None, :]) / v["fuzzy.width"]) ** 2
             mu = np.exp(-(d - d.min(axis=1, keepdims=True)))
             P = mu / mu.sum(axis=1, keepdims=True)  # Eq. 35-36
             fhat = np.sum(log["r"][k - 1] * P, axis=1)  # Eq. 34 with r before its update
@@ -241,11 +247,8 @@ def test_three_arms_projected_surface_and_basis() -> None:
     """Three arms (n = 18, r = 12 closure directions): the compiled basis (12 rows) spans the
     SVD's row space, so the projected s has no inconsistent part beyond round-off, and the
     law tracks (0.3 s of the helix; measured pose RMS 2-3e-7 m, 6e-7 rad)."""
-    from test_three_arms import _three_arm_paper, _thrice
+    from test_three_arms import _three_arm_paper, three_arm_table
 
-    from spacecoop.control.afismc import LAMBDA1_PAPER
-    from spacecoop.control.internal_force import InternalForcePI
-    from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
     from spacecoop.planning import initial_state, plan_joint_reference
     from spacecoop.sim import Plant
 
@@ -254,11 +257,7 @@ def test_three_arms_projected_surface_and_basis() -> None:
     ref = plan_joint_reference(system, np.arange(300) * DT)
     f_id = np.zeros(18)
     f_id[0], f_id[6] = 20.0, -20.0
-    ctrl = TDEPISMC(
-        model=system, reference=ref, tde=TDE(hbar=_thrice(HBAR_PAPER)),
-        surface=SlidingSurface(k1=_thrice(K1_PAPER), k2=_thrice(K2_PAPER)),
-        lambda1=_thrice(LAMBDA1_PAPER), internal=InternalForcePI(f_id=tuple(f_id)),
-    )  # fmt: skip
+    ctrl = PISMC.controller(system, ref, **three_arm_table(f_id))
     r = simulate(plant, ctrl, duration=0.3, x0=initial_state(plant.model, ref))
     assert r.status == "ok"
     s = r.controller["s"]

@@ -21,7 +21,7 @@ import pytest
 from _helpers import loop_jacobian, quat_to_rot, rotation_angle
 
 from spacecoop.control import JointPD, Measurement, ZeroTorque
-from spacecoop.control.baselines import ComputedTorque
+from spacecoop.control.laws.ctc import CTC
 from spacecoop.dynamics import (
     compile_system,
     end_effector_poses,
@@ -447,12 +447,12 @@ def test_singular_controller_model_is_its_own_status() -> None:
     planar, tilted = _two_arm("planar", 0.0), _two_arm("tilted", 0.3)
     ref = _hold(tilted, 60)
     with pytest.raises(SimulationDiverged) as info:
-        simulate(Plant(tilted), ComputedTorque(model=planar, reference=ref), duration=0.05)
+        simulate(Plant(tilted), CTC.controller(planar, ref), duration=0.05)
     msg = str(info.value)
     assert msg == "the controller model's GJM or closed chain is singular at the measured " \
         "state at t = 0 s"  # fmt: skip
     assert info.value.result.n_samples == 0
-    r = simulate(Plant(tilted), ComputedTorque(model=tilted, reference=ref), duration=0.05)
+    r = simulate(Plant(tilted), CTC.controller(tilted, ref), duration=0.05)
     assert r.status == "ok"
 
 

@@ -19,9 +19,8 @@ from test_closed_chain import _make_rig
 from test_plant import joint_momentum_scale, momentum_drift, moving_state, states
 
 from spacecoop.control import JointPD, ZeroTorque
-from spacecoop.control.afismc import LAMBDA1_PAPER, TDEAFISMC
-from spacecoop.control.internal_force import InternalForcePI
-from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
+from spacecoop.control.laws.afismc import AFISMC, LAMBDA1_PAPER
+from spacecoop.control.laws.tde import HBAR_PAPER, K1_PAPER, K2_PAPER
 from spacecoop.experiments.metrics import pose_errors, summary
 from spacecoop.experiments.runner import with_reference
 from spacecoop.model.presets import load_preset
@@ -123,6 +122,13 @@ def _thrice(gains: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(gains[:6]) * 3
 
 
+def three_arm_table(f_id: np.ndarray) -> dict:
+    """The ``[controller]`` keys of the paper's TDE gains on three arms and ``f_id``."""
+    gains = {"Hbar": _thrice(HBAR_PAPER), "K1": _thrice(K1_PAPER), "K2": _thrice(K2_PAPER),
+             "Lambda1": _thrice(LAMBDA1_PAPER)}  # fmt: skip
+    return {"gains": gains, "internal_force": {"f_Id": list(f_id)}}
+
+
 def test_three_arm_afismc_tracks_with_the_18_component_loop() -> None:
     """2 s of the helix: pose RMS of the paper's order (1e-6), the 18-component internal
     force on f_Id after the first second; zero torque leaves the helix by ~0.45 m."""
@@ -132,11 +138,7 @@ def test_three_arm_afismc_tracks_with_the_18_component_loop() -> None:
     x0 = initial_state(plant.model, ref)
     f_id = np.zeros(18)
     f_id[0], f_id[6] = 20.0, -20.0  # collinear and opposite: internal
-    ctrl = TDEAFISMC(
-        model=system, reference=ref, tde=TDE(hbar=_thrice(HBAR_PAPER)),
-        surface=SlidingSurface(k1=_thrice(K1_PAPER), k2=_thrice(K2_PAPER)),
-        lambda1=_thrice(LAMBDA1_PAPER), internal=InternalForcePI(f_id=tuple(f_id)),
-    )  # fmt: skip
+    ctrl = AFISMC.controller(system, ref, **three_arm_table(f_id))
     r = simulate(plant, ctrl, duration=2.0, x0=x0)
     assert r.status == "ok" and r.internal_force.shape == (2000, 18)
     rms = summary(pose_errors(with_reference(r, ref, f_id)))["rms"]

@@ -149,7 +149,7 @@ def test_sliding_variable_is_the_task_space_one_and_decays() -> None:
 def test_tsismc_gains_are_checked() -> None:
     """Task-space gains are 6 per case file key; bad values name the key."""
     case = load_case("A-tsismc-none")
-    with pytest.raises(ValueError, match="controller.gains.K1 must be a list of 6"):
+    with pytest.raises(ValueError, match=r"controller\.gains\.K1: 12 values; want .* list of 6"):
         case.derive({"controller.gains.K1": [20.0] * 12})
     with pytest.raises(ValueError, match="Phi"):
         case.derive({"controller.gains.Phi": [0.0] * 6}).build(0.01)

@@ -11,7 +11,12 @@ them, and editing a study or report module does not cost every worker a full rec
 """
 
 import hashlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
 import os
+import sys
+import types
 from pathlib import Path
 from typing import Any
 
@@ -84,7 +89,47 @@ COMPILE_SECONDS = 60
 
 
 def cache_ready() -> bool:
-    """Whether the disk cache holds the compiled run loop (``control.closed_loop.run``), so a
+    """Whether the disk cache holds the compiled run loop (``control.loop.run``), so a
     run loads the kernels instead of compiling them (about :data:`COMPILE_SECONDS`)."""
     root = Path(numba.config.CACHE_DIR)  # type: ignore[attr-defined]
-    return root.is_dir() and any(root.rglob("closed_loop.run-*.nbi"))
+    return root.is_dir() and any(root.rglob("loop.run-*.nbi"))
+
+
+#: Module-name prefix of a control law of the user's own, imported from the law store.
+LAW_MODULE_PREFIX = "spacecoop_law_"
+
+
+def law_store() -> Path:
+    """The content-addressed store of the users' law files, beside the numba cache: one
+    folder per SHA-256 (first 16 hex digits) holding the file as it was loaded
+    (:mod:`spacecoop.control.lawfile`)."""
+    return Path(numba.config.CACHE_DIR) / "laws"  # type: ignore[attr-defined]
+
+
+class _Stub(importlib.abc.Loader):
+    """A law version no longer in the store: every name is a fresh class, so that a cache
+    index that names its bundles still unpickles (its entries then match nothing)."""
+
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> types.ModuleType | None:
+        return None
+
+    def exec_module(self, module: types.ModuleType) -> None:
+        module.__getattr__ = lambda name: type(name, (), {})  # type: ignore[method-assign]
+
+
+class _LawFinder(importlib.abc.MetaPathFinder):
+    """Imports ``spacecoop_law_<sha16>`` from the law store, in any process: numba's cache
+    indexes pickle the law's bundle classes by module name."""
+
+    def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
+        if not fullname.startswith(LAW_MODULE_PREFIX) or "." in fullname:
+            return None
+        folder = law_store() / fullname.removeprefix(LAW_MODULE_PREFIX)
+        files = sorted(folder.glob("*.py")) if folder.is_dir() else []
+        if files:
+            return importlib.util.spec_from_file_location(fullname, files[0])
+        return importlib.machinery.ModuleSpec(fullname, _Stub())
+
+
+if not any(isinstance(f, _LawFinder) for f in sys.meta_path):
+    sys.meta_path.append(_LawFinder())

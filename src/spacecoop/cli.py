@@ -27,7 +27,31 @@ def _cmd_systems(args: argparse.Namespace) -> int:
     return 0
 
 
+def _show_law(kind: str) -> int:
+    """A law's declaration: its case keys with their defaults (on the paper's system),
+    units and meanings."""
+    from .control.registry import find_law
+    from .model.presets import load_preset
+
+    law = find_law(kind)
+    paper = load_preset("paper")
+    print(f"control law {law.name}: {law.doc}")
+    if law.source is not None:
+        print(f"from {law.source.origin} (sha256 {law.source.sha256[:16]})")
+    rows = law.describe(paper.n_joints, paper.n_arms)
+    width = max((len(r[0]) for r in rows), default=0)
+    for key, default, unit, doc in rows:
+        print(f"  {key:<{width}}  {default}{f' [{unit}]' if unit else ''}  {doc}")
+    print(f"(defaults for the paper's {paper.n_joints} joints on {paper.n_arms} arms; a number "
+          "stands for one value per joint, task axis or component)")  # fmt: skip
+    return 0
+
+
 def _cmd_show(args: argparse.Namespace) -> int:
+    from .control.registry import controller_kinds
+
+    if args.system in controller_kinds() or ".py:" in args.system:
+        return _show_law(args.system)
     from .dynamics import compile_system, end_effector_poses
 
     system = _system(args.system)
@@ -46,6 +70,12 @@ def _listing(names: list[str], describe) -> int:
     for name in names:
         print(f"{name:<{width}}  {describe(name)}")
     return 0
+
+
+def _cmd_laws(args: argparse.Namespace) -> int:
+    from .control.registry import controller_kinds, find_law
+
+    return _listing(controller_kinds(), lambda k: find_law(k).doc)
 
 
 def _cmd_cases(args: argparse.Namespace) -> int:
@@ -115,9 +145,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .experiments.cases import BEYOND_ENV
     from .experiments.reproduce import Interrupted, reproduce
     from .experiments.runner import ERROR_FILE
 
+    for folder in args.beyond or []:
+        if not Path(folder).is_dir():
+            raise ValueError(f"--beyond {folder}: no such folder of case files")
+    if args.beyond:  # the workers (and a resumed run's command) see them through the env
+        os.environ[BEYOND_ENV] = os.pathsep.join(str(Path(f).resolve()) for f in args.beyond)
     try:
         out = reproduce(
             args.out, jobs=args.jobs, force=args.force, resume=args.resume,
@@ -238,10 +274,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=f"spacecoop {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("systems", help="list the preset systems").set_defaults(func=_cmd_systems)
-    p = sub.add_parser("show", help="summarise a preset or a system TOML file")
-    p.add_argument("system", help="preset name or path to a system .toml")
+    p = sub.add_parser(
+        "show", help="summarise a preset, a system TOML file or a control law and its keys"
+    )
+    p.add_argument(
+        "system", help="preset name, path to a system .toml, a law kind or 'path/law.py:name'"
+    )
     p.set_defaults(func=_cmd_show)
     sub.add_parser("cases", help="list the registered cases").set_defaults(func=_cmd_cases)
+    laws = sub.add_parser("laws", help="list the control laws (controller.kind)")
+    laws.set_defaults(func=_cmd_laws)
     p = sub.add_parser("run", help="run one case into OUT/<case name>")
     p.add_argument("case", metavar="CASE_OR_TOML", help="registered case name or a case .toml")
     p.add_argument("--out", required=True, help="parent folder of the run folder")
@@ -277,6 +319,10 @@ def main(argv: list[str] | None = None) -> int:
         help="case groups to run, comma-separated from paper, beyond, long (default all)",
     )
     p.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
+    p.add_argument(
+        "--beyond", action="append", metavar="DIR",
+        help="also run the case files of DIR in group 'beyond' (e.g. examples/laws/cases)",
+    )  # fmt: skip
     p.add_argument("--duration", type=float, help="simulated time [s] of every run")
     p.add_argument(
         "--executor",

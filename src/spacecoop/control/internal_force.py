@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import exact
-from .gains import per_joint
+from .keys import per_joint
 
 PI_OFF, PI_ALGEBRAIC, PI_CAUSAL = 0, 1, 2
 MODES = {"off": PI_OFF, "algebraic": PI_ALGEBRAIC, "causal": PI_CAUSAL}
@@ -44,7 +44,7 @@ class InternalForcePI:
         runs): ``f_id`` is constant in the inertial frame. "target": ``f_id`` is the
         reference at t = 0, in inertial axes, and it turns with the target afterwards,
         ``f_d(t) = blockdiag(R_t(t) R_t(0)^T, ...) f_id`` on each arm's force and moment
-        (:func:`.closed_loop.force_reference`). Over minutes the free base, and with it the
+        (:func:`.loop.force_reference`). Over minutes the free base, and with it the
         line between the grasps, turns (31 deg in 300 s on the long cases): a squeeze fixed
         in inertial axes then has a net moment on the target that no internal force can
         match, and the error grows with the turn (``docs/long_horizon.md``, part 5). Given
@@ -64,47 +64,44 @@ class InternalForcePI:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(
-                f"InternalForcePI.mode must be one of {sorted(MODES)}; got {self.mode!r}"
+                f"controller.internal_force.mode: got {self.mode!r}; want one of {sorted(MODES)}"
             )
         if self.frame not in FRAMES:
             raise ValueError(
-                f"InternalForcePI.frame must be one of {list(FRAMES)}; got {self.frame!r}"
-            )
-        if self.frame == "target" and self.mode == "off":
-            raise ValueError(
-                "InternalForcePI.frame = 'target' turns the reference of the internal-force "
-                "loop, which mode = 'off' switches off: use frame = 'inertial' or turn the "
-                "loop on ('algebraic' or 'causal')"
+                f"controller.internal_force.frame: got {self.frame!r}; want one of {list(FRAMES)}"
             )
 
     def arrays(self, m: int, dt: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validated ``(kp, ki, f_id)`` for ``m`` arms; with the control period ``dt`` [s]
         also the causal loop's stability bound."""
         nm = 6 * m
-        kp = per_joint(self.kp, nm, "InternalForcePI.kp", positive=False)
-        ki = per_joint(self.ki, nm, "InternalForcePI.ki", positive=False)
+        kp = per_joint(self.kp, nm, "controller.internal_force.Kp", positive=False)
+        ki = per_joint(self.ki, nm, "controller.internal_force.Ki", positive=False)
         fd = np.asarray(self.f_id if self.f_id is not None else paper_f_id(m), dtype=float)
         if fd.shape != (nm,) or not np.all(np.isfinite(fd)):
-            raise ValueError(f"InternalForcePI.f_id must be {nm} finite numbers; got {self.f_id!r}")
+            raise ValueError(
+                f"controller.internal_force.f_Id: got {self.f_id!r}; want {nm} finite numbers"
+            )
         if self.mode == "causal" and dt is not None:
             bad = (kp >= 1.0) | (ki * dt >= 2.0 * (1.0 - kp))
             if np.any(bad):
                 raise ValueError(
-                    "InternalForcePI (causal): the one-sample-delayed loop is stable only for "
+                    "controller.internal_force (mode 'causal'): the one-sample-delayed loop is "
+                    "stable only for "
                     f"kp < 1 and ki * dt < 2 (1 - kp); got kp = {kp[bad][0]}, ki = {ki[bad][0]}, "
-                    f"dt = {dt}: use mode='algebraic' or smaller gains"
+                    f"dt = {dt}: use mode = 'algebraic' or smaller gains"
                 )
         return kp, ki, fd
 
 
 @exact
-def pi_update(loop, ls, fd, g, dt, u, ef):
+def pi_update(fp, ls, fd, g, dt, u, ef):
     """Internal-force PI of Eq. 39; ``fd`` the reference ``f_Id`` of this period (6m,)
-    (:func:`.closed_loop.force_reference`), ``g`` the internal force the loop sees, ``u``
+    (:func:`.loop.force_reference`), ``g`` the internal force the loop sees, ``u``
     the internal wrench to apply (``tau_I = J_g^T u``), ``ef`` the resulting error.
 
-    ``loop`` and ``ls`` are the closed loop's parameter and state bundles
-    (:class:`.closed_loop.Loop`, :class:`.closed_loop.LoopState`). Algebraic mode: ``g`` is
+    ``fp`` and ``ls`` are the force PI's parameter and state bundles
+    (:class:`.fp.ForcePI`, :class:`.fp.ForcePIState`). Algebraic mode: ``g`` is
     the internal force that ``tau_p`` alone produces; since an internal ``u`` adds to it
     exactly (rigid grasp), the loop ``u = f_Id + Kp e + Ki int e`` with ``e = f_Id - (g +
     u)`` is solved in closed form (backward-Euler integral). Causal mode: ``g`` is the
@@ -112,11 +109,11 @@ def pi_update(loop, ls, fd, g, dt, u, ef):
     """
     z = ls.z
     for c in range(u.shape[0]):
-        kp = loop.kp[c]
-        ki = loop.ki[c]
+        kp = fp.kp[c]
+        ki = fp.ki[c]
         fc = fd[c]
         zc = z[c]
-        if loop.pi_mode == PI_ALGEBRAIC:
+        if fp.pi_mode == PI_ALGEBRAIC:
             uc = (fc + (kp + ki * dt) * (fc - g[c]) + ki * zc) / (1.0 + kp + ki * dt)
             e = fc - g[c] - uc
             z[c] = zc + dt * e

@@ -1,30 +1,45 @@
-"""The compiled closed loop: sample -> law -> internal-force PI -> torque -> plant step.
+"""The control loop core: its bundles, the law dispatch and the compiled period loop.
 
 One control period of :func:`run` (paper Eq. 22: ``tau = tau_p + tau_I``):
 
-1. the law (a compiled function of its own module, passed in as ``law``) computes the
+1. the law (a compiled function of its own module, :class:`~.law.Law`) computes the
    trajectory torques ``tau_p`` from the sampled state and its reference rows;
-2. with the internal-force loop on, the controller model's GJM at the measured state gives
+2. with the internal-force PI on, the controller model's GJM at the measured state gives
    ``tau_I = J_g^T u`` with ``u`` from the PI of Eq. 39 (:mod:`.internal_force`), whose
-   reference is ``Loop.f_d`` or, in the target frame, that turned with the measured target
-   attitude (:func:`force_reference`, logged when ``Loop.log_f_d`` is set);
-3. optional torque limits clip ``tau``; with ``Loop.tde_applied`` the law's TDE history then
-   receives this applied torque (its hook, :func:`register_law`) instead of ``tau_p``;
+   reference is ``ForcePI.f_d`` or, in the target frame, that turned with the measured
+   target attitude (:func:`force_reference`, logged when ``ForcePI.log_f_d`` is set);
+3. optional torque limits clip ``tau``; with ``ForcePI.tde_applied`` the law's TDE history
+   then receives this applied torque (its hook, :func:`register_law`) instead of ``tau_p``;
 4. the plant (:mod:`spacecoop.sim.kernels`) samples its outputs and integrates the period.
 
-The loop's state lives in bundles -- the law's own ``state``, the PI integral and the last
-measured internal force in :class:`LoopState`, the plant's state in ``x`` -- so a run can be
-split into segments (:meth:`.base.CompiledLaw.run`) with the reference given per segment.
-The simulator (:mod:`spacecoop.sim`) knows none of this: it calls ``CompiledLaw.run``.
+Bundles. The loop's state lives in named bundles -- the law's own ``params`` and ``state``
+inside :class:`ControlData`, the PI integral and the last measured internal force in
+:class:`ForcePIState`, the plant's state in ``x`` -- so a run can be split into segments
+(:meth:`.compiled_law.CompiledLaw.run`) with the reference given per segment. The status
+codes are the simulator's (:mod:`spacecoop.sim.kernels`); the simulator knows none of this
+module: it calls ``CompiledLaw.run``.
 
-A law is ``law(c, k, kg, x, ref, tau, log) -> status`` with ``c`` the :class:`Ctl` bundle
-(its ``params`` and ``state`` are the law's own named bundles), ``k`` the sample in the
-segment, ``kg`` the sample of the run, ``ref`` the segment's :class:`Ref` rows and ``log``
-sample k's row of the controller log. A new law is one module defining its bundles and
-this function and calling :func:`register_law` with them, plus its builder in
-:mod:`.registry`. The loop finds the law from the type of ``c.params`` when it is compiled
-(:func:`apply_law`): one compiled loop per law, cached by numba like any kernel (a law
-passed in as a function value would make the loop uncacheable).
+A law is ``law(c, k, kg, x, ref, tau, log) -> status`` with ``c`` the :class:`ControlData`
+bundle, ``k`` the sample in the segment, ``kg`` the sample of the run, ``ref`` the segment's
+:class:`Ref` rows and ``log`` sample k's row of the controller log.
+
+Dispatch. A :class:`~.law.Law` declaration registers its compiled function for the type of
+its parameter bundle (:func:`register_law`). :func:`apply_law`, :func:`law_fills_gjm`,
+:func:`store_applied` and :func:`law_periods` are numba ``@overload`` functions: when the loop
+is compiled for a :class:`ControlData` whose ``params`` is of that type, they resolve to
+that law's function, constants and period loop, so there is one compiled loop per law,
+cached on disk like any kernel (a law passed in as a function value would make the loop
+uncacheable). The periods are compiled twice from one source, :func:`_periods`:
+
+* :data:`periods`, without reference counting (``@exact``), for the laws that only borrow
+  arrays (``@exact`` laws): the law is compiled *into* the loop (numba IR inlining, the
+  loop's options), since a call would pass the whole :class:`ControlData` bundle, flattened
+  into some 500 machine words, every period;
+* :data:`periods_counted`, reference-counted (``@kernel``), for a law that allocates (e.g.
+  computed torque's least squares): called from there, as numba compiles the callees of a
+  function without reference counting without it too.
+
+The law's type selects one of the two, so their cached signatures never overlap.
 """
 
 from __future__ import annotations
@@ -39,14 +54,19 @@ from .._jit import exact, inlined, kernel
 from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force, target_rotation
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.layout import Data, Model, nq_of
-from ..sim.kernels import BAD_TORQUE, LOOP_OPEN, OK, advance, derivative, sample
+from ..sim.kernels import (
+    BAD_REFERENCE as BAD_REFERENCE,
+)
+from ..sim.kernels import (
+    BAD_TORQUE,
+    GRASP_OPEN,
+    OK,
+    SINGULAR_GJM,
+    advance,
+    derivative,
+    sample,
+)
 from .internal_force import PI_ALGEBRAIC, PI_OFF, pi_update
-
-#: Status codes of the controller side (the plant's are 0-5 in :mod:`spacecoop.sim.kernels`).
-SINGULAR_GJM = 10
-#: The reference could not be planned for a segment (set outside the compiled loop, by
-#: :meth:`.base.CompiledLaw.run`).
-BAD_REFERENCE = 11
 
 #: Zero-width rows: the task-space fields of :class:`Ref` for the laws that do not use them.
 _NO_ROWS = np.zeros((0, 0))
@@ -66,8 +86,9 @@ class Ref(NamedTuple):
     x_v: np.ndarray = _NO_ROWS  # (K, 6) target twist [v of its origin; w] [m/s, rad/s]
 
 
-class Loop(NamedTuple):
-    """Parameters of the closed loop around every law."""
+class ForcePI(NamedTuple):
+    """Parameters of what the loop adds around every law: the internal-force PI (Eq. 39),
+    torque limits and the TDE applied-torque option."""
 
     pi_mode: int  # PI_OFF, PI_ALGEBRAIC or PI_CAUSAL of .internal_force
     kp: np.ndarray  # (6m,) Eq. 39 gains
@@ -83,27 +104,27 @@ class Loop(NamedTuple):
     log_f_d: int  # log column of the reference used (6m wide), -1: not logged
 
 
-class LoopState(NamedTuple):
-    """State of the closed loop around the law (carried across segments)."""
+class ForcePIState(NamedTuple):
+    """State of the internal-force PI around the law (carried across segments)."""
 
     z: np.ndarray  # (6m,) PI integral of e_f
     wi_prev: np.ndarray  # (6m,) last measured internal force
     hits: np.ndarray  # (1,) samples with a clipped torque
-    fd: np.ndarray  # (6m,) internal-force reference of this period (Loop.target_frame)
+    fd: np.ndarray  # (6m,) internal-force reference of this period (ForcePI.target_frame)
     fb: np.ndarray  # (6m,) the reference in target axes, R_t(0)^T f_d(0) per 3-vector
     Rt: np.ndarray  # (3, 3) scratch: target attitude now (controller model)
 
 
-class Ctl(NamedTuple):
-    """Everything the compiled controller needs: its law's bundles, the loop around it, its
-    own model of the robot and scratch (one per run or thread)."""
+class ControlData(NamedTuple):
+    """Everything the compiled controller needs: its law's bundles, the force loop around
+    it, its own model of the robot and scratch (one per run or thread)."""
 
     params: Any  # the law's parameter bundle (a NamedTuple of its module)
     state: Any  # the law's state bundle
-    loop: Loop
-    lstate: LoopState
+    force: ForcePI
+    fstate: ForcePIState
     model: Model  # the controller's model (may differ from the plant's)
-    vw: Data  # scratch on the controller's model
+    kin: Data  # kinematics and dynamics scratch on the controller's model
     Jg: np.ndarray  # (6m, n) GJM at the measured state
     H1: np.ndarray  # (6, 6) scratch of the GJM
     H2: np.ndarray  # (6, n)
@@ -129,31 +150,26 @@ def register_law(
 
     ``fills_gjm``: the law itself leaves the controller model's GJM at the measured state in
     ``c.Jg`` (it needs it for ``tau_p``), so :func:`law_step` does not compute it again;
-    such a law also leaves the forward kinematics of that state in ``c.vw`` (the GJM needs
+    such a law also leaves the forward kinematics of that state in ``c.kin`` (the GJM needs
     them), which :func:`force_reference` reads.
 
     ``applied(c, kg, tau)``, optional, is the law's hook for the TDE applied-torque option
-    (``Loop.tde_applied``): the loop calls it with the torque actually applied at run sample
+    (``ForcePI.tde_applied``): the loop calls it with the torque actually applied at run sample
     ``kg`` (``tau_p + tau_I`` after the torque limit), and the law writes it into its TDE
     history in place of the ``tau_p`` it stored (Eq. 25 then estimates ``N_bar`` from the
     torque the plant received; see ``docs/long_horizon.md``, part 1, stage 2).
     """
+    known = _LAWS.get(params_type)
+    if known is not None and known is not law:
+        raise ValueError(f"parameters {params_type.__qualname__} already name another law: "
+                         "give each law a parameter bundle class of its own")  # fmt: skip
     _LAWS[params_type] = law
-    # a law without reference counting (``@exact``) is compiled into the loop itself (numba
-    # IR inlining, the loop's options): a call would pass the whole Ctl bundle, flattened
-    # into some 500 machine words, every period. A law that allocates (``@kernel``, e.g.
-    # computed torque) stays a call, from the reference-counted copy of the loop
-    # (:data:`periods_counted`).
+    # compiled into the loop itself or called from the counted copy: the module docstring
     _INLINED[params_type] = inlined(law.py_func) if _borrows(law) else law
     if applied is not None:
         _APPLIED[params_type] = applied
     if fills_gjm:
         _FILLS_GJM.add(params_type)
-
-
-def takes_applied_torque(params_type: type) -> bool:
-    """Whether the law of ``params_type`` registered an applied-torque hook."""
-    return params_type in _APPLIED
 
 
 def apply_law(c, k, kg, x, ref, tau, log):  # pragma: no cover - compiled code only
@@ -205,7 +221,7 @@ def _store_applied(c, kg, tau):
     cls = getattr(params, "instance_class", None)
     hook = _APPLIED[cls] if cls in _APPLIED else None
     if hook is None:
-        # no hook: PackedController.compiled refuses tde_torque = 'applied' for such a law
+        # no hook: such a law has no tde_torque key (Law.all_keys)
 
         def nothing(c, kg, tau):
             return None
@@ -248,13 +264,13 @@ def gjm_transpose_times(Jg, u, out, add):
 
 
 @exact
-def limit_torques(loop, lstate, tau):
+def limit_torques(fp, fs, tau):
     """Clip to +-tau_max when the limit is on; count the clipped samples."""
-    if not loop.limit:
+    if not fp.limit:
         return
     hit = False
     for j in range(tau.shape[0]):
-        tm = loop.tau_max[j]
+        tm = fp.tau_max[j]
         if tau[j] > tm:
             tau[j] = tm
             hit = True
@@ -262,7 +278,7 @@ def limit_torques(loop, lstate, tau):
             tau[j] = -tm
             hit = True
     if hit:
-        lstate.hits[0] += 1.0
+        fs.hits[0] += 1.0
 
 
 @exact
@@ -271,32 +287,32 @@ def controller_gjm(c, x, nb):
     J_g^T u``, Eq. 39); False if the model's composite inertia is singular."""
     mf, mi, _ = c.model
     q = x[: nq_of(nb)]
-    prepare_views(mf, mi, q, c.vw)
-    return gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg)
+    prepare_views(mf, mi, q, c.kin)
+    return gjm_into(mf, mi, q, c.kin, c.H1, c.H2, c.Jbm, c.Jg)
 
 
 @exact
 def force_reference(c, kg):
     """The internal-force reference of run sample ``kg`` in the target frame, into
-    ``c.lstate.fd`` (6m,) [N, N m] (``Loop.target_frame``; the inertial frame of the paper's
-    Section 4 uses ``Loop.f_d`` as it is).
+    ``c.fstate.fd`` (6m,) [N, N m] (``ForcePI.target_frame``; the inertial frame of the paper's
+    Section 4 uses ``ForcePI.f_d`` as it is).
 
     ``f_d(t) = blockdiag(Q, Q, ..., Q) f_d(0)`` with ``Q = R_t(t) R_t(0)^T`` applied to the
-    force and the moment of every arm, ``f_d(0) = Loop.f_d`` and ``R_t`` the target attitude
+    force and the moment of every arm, ``f_d(0) = ForcePI.f_d`` and ``R_t`` the target attitude
     of the controller model's forward kinematics at the measured state (arm 1's last frame
     times its grasp offset, :func:`~spacecoop.dynamics.closed_chain_kernels.
-    target_rotation`), read from ``c.vw``: call after :func:`law_step`, which leaves the
+    target_rotation`), read from ``c.kin``: call after :func:`law_step`, which leaves the
     kinematics of ``x`` there. At sample 0 the reference is taken into target axes once
-    (``c.lstate.fb = blockdiag(R_t(0)^T) f_d(0)``); afterwards ``f_d = blockdiag(R_t) fb``.
+    (``c.fstate.fb = blockdiag(R_t(0)^T) f_d(0)``); afterwards ``f_d = blockdiag(R_t) fb``.
     The grasp points are fixed on the target, so the lever arms ``p_a - p_t`` turn by the
     same ``Q``: a reference internal at t = 0 (Eq. 17-19, checked by the case) stays internal
     at every sample. No allocation.
     """
-    loop = c.loop
-    ls = c.lstate
+    fp = c.force
+    ls = c.fstate
     mf, mi, _ = c.model
-    f0, fd, fb, Rt = loop.f_d, ls.fd, ls.fb, ls.Rt
-    target_rotation(mf, mi, c.vw.Rw, Rt)
+    f0, fd, fb, Rt = fp.f_d, ls.fd, ls.fb, ls.Rt
+    target_rotation(mf, mi, c.kin.Rw, Rt)
     first = kg == 0
     for b in range(fd.shape[0] // 3):  # the force, then the moment, of each arm
         o = 3 * b
@@ -319,14 +335,13 @@ def law_step(c, k, kg, x, ref, tau, log):
     """``tau_p`` of ``c``'s law at sample ``k`` (run sample ``kg``); with the internal-force
     loop on, the controller model's GJM at ``x`` is left in ``c.Jg``. Returns a status.
 
-    One sample from Python (:meth:`.packed.PackedController.step`); :func:`run` does the same
-    inline: a reference-counted function that takes the bundle ``c`` increfs and decrefs
-    each of its ~40 arrays on every call, which made the joint-PD loop ~12 % slower in CPU
-    time than the pre-bundle core (14.5 against 12.9 us per period, side by side)."""
+    One sample from Python (:meth:`.law.LawController.step`); :func:`run` does the same
+    inline, because a reference-counted function that takes the bundle ``c`` increfs and
+    decrefs each of its ~40 arrays on every call."""
     s = apply_law(c, k, kg, x, ref, tau, log)
     if s != OK:
         return s
-    gjm_needed = c.loop.pi_mode != PI_OFF and not law_fills_gjm(c)
+    gjm_needed = c.force.pi_mode != PI_OFF and not law_fills_gjm(c)
     if gjm_needed and not controller_gjm(c, x, tau.shape[0]):
         return SINGULAR_GJM
     return OK
@@ -389,15 +404,15 @@ def _periods(c, pm, pd, x, k0, ref, out, sc):
     nb = out.tau.shape[1]
     na = out.W.shape[1]
     nm = 6 * na
-    loop = c.loop
-    ls = c.lstate
+    fp = c.force
+    ls = c.fstate
     tau, u, ef, g, Wg, WIg, pe, pt, Vt = sc
     n_steps = out.t.shape[0]
     LOG, W, WI, wi_prev, Jg, K0 = out.log, out.W, out.WI, ls.wi_prev, c.Jg, pd.K[0]
-    pi_mode, o_ti, o_ef, dt, tol = loop.pi_mode, loop.log_tau_i, loop.log_e_f, pm.dt, pm.loop_tol
-    o_fd, target_frame = loop.log_f_d, loop.target_frame
-    fd = ls.fd if target_frame else loop.f_d
-    tde_applied = loop.tde_applied
+    pi_mode, o_ti, o_ef, dt, tol = fp.pi_mode, fp.log_tau_i, fp.log_e_f, pm.dt, pm.grasp_tol
+    o_fd, target_frame = fp.log_f_d, fp.target_frame
+    fd = ls.fd if target_frame else fp.f_d
+    tde_applied = fp.tde_applied
     for k in range(n_steps):
         kg = k0 + k
         t = kg * dt
@@ -432,7 +447,7 @@ def _periods(c, pm, pd, x, k0, ref, out, sc):
             else:
                 for i in range(nm):
                     g[i] = wi_prev[i]
-            pi_update(loop, ls, fd, g, c.dt, u, ef)
+            pi_update(fp, ls, fd, g, c.dt, u, ef)
             if pi_mode == PI_ALGEBRAIC:
                 # keep u internal at the current geometry (pe, pt of the evaluation above):
                 # then J_g^T u moves nothing and adds exactly u to the internal force
@@ -456,9 +471,9 @@ def _periods(c, pm, pd, x, k0, ref, out, sc):
             # with the controller's kinematics equal to the plant's, J_g^T u = J_m^T u is an
             # internal load: accelerations and the other wrenches are those under tau_p, so
             # the evaluation above is the first RK4 stage (saves one derivative per period)
-            reuse = loop.reuse
+            reuse = fp.reuse
         if not reuse:
-            limit_torques(loop, ls, tau)
+            limit_torques(fp, ls, tau)
             s = derivative(pm, pd, x, t, tau, K0)
             if s != OK:
                 return k, s
@@ -474,7 +489,7 @@ def _periods(c, pm, pd, x, k0, ref, out, sc):
             for i in range(6):
                 wi_prev[6 * a + i] = WI[k, a, i]
         if not err <= tol:
-            return k + 1, LOOP_OPEN
+            return k + 1, GRASP_OPEN
         s = advance(pm, pd, x, t, tau)
         if s != OK:
             return k + 1, s

@@ -1,220 +1,88 @@
-"""Build a controller from its case-file description (the ``[controller]`` table)."""
+"""Find a control law by ``controller.kind`` and build its controller from a case table.
+
+A kind is a built-in law (:data:`spacecoop.control.laws.BUILTIN`), a law of the user's own
+in a Python file (``"laws/my_law.py:name"``, relative to the case file) or an installed
+entry point of group ``spacecoop.laws`` (:mod:`.lawfile`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from ..model.system import System
 from ..planning.joint_reference import JointReference, ReferencePlan
-from .base import Controller
-from .simple import JointPD, ZeroTorque
-
-# the reference: a JointReference, a ReferencePlan (compiled laws plan it window by window)
-# or None
-Builder = Callable[[Mapping[str, Any], System, Any], Controller]
-_BUILDERS: dict[str, Builder] = {}
-
-
-def register(kind: str) -> Callable[[Builder], Builder]:
-    """Decorator: register a builder for controller ``kind``."""
-
-    def deco(fn: Builder) -> Builder:
-        _BUILDERS[kind] = fn
-        return fn
-
-    return deco
+from . import lawfile
+from .law import Law
+from .laws import BUILTIN
 
 
 def controller_kinds() -> list[str]:
-    """Names accepted by :func:`build_controller`."""
-    return sorted(_BUILDERS)
+    """The built-in kinds and the installed laws' entry-point names."""
+    import importlib.metadata
+
+    eps = importlib.metadata.entry_points(group=lawfile.ENTRY_POINTS)
+    return sorted({*BUILTIN, *(ep.name for ep in eps)})
+
+
+def find_law(kind: Any, base: Path | None = None, source: Any = None) -> Law:
+    """The law of ``controller.kind``.
+
+    Parameters
+    ----------
+    kind : str
+    base : Path, optional
+        The folder a law file's path is relative to (the case file's); default the working
+        folder.
+    source : LawSource, optional
+        The law's code already read (a case sent to a worker carries it): used instead of
+        reading the file when its name and law match ``kind``.
+
+    Raises
+    ------
+    ValueError
+        ``controller.kind: ...`` naming the allowed kinds, the missing file, or the file's
+        import error.
+    """
+    if not isinstance(kind, str) or not kind:
+        raise ValueError(f"controller.kind: got {kind!r}; want one of {controller_kinds()} "
+                         "or 'path/to/law.py:name'")  # fmt: skip
+    if kind in BUILTIN:
+        return BUILTIN[kind]
+    if lawfile.is_file_kind(kind):
+        if source is None or not kind.endswith(f"{source.stem}.py:{source.name}"):
+            source = lawfile.source_of(kind, base or Path.cwd())
+        return lawfile.load(source)
+    entry = lawfile.entry_point_source(kind)
+    if entry is None:
+        raise ValueError(f"controller.kind: got {kind!r}; want one of {controller_kinds()} "
+                         "or 'path/to/law.py:name' (a file of your own)")  # fmt: skip
+    return lawfile.load(entry)
 
 
 def build_controller(
     spec: Mapping[str, Any],
     model: System,
     reference: JointReference | ReferencePlan | None = None,
-) -> Controller:
-    """A controller from ``spec`` (the case's ``[controller]`` table without ``model``).
+    *,
+    base: Path | None = None,
+) -> Any:
+    """A controller from ``spec`` (a case's ``[controller]`` table: ``kind`` and the law's
+    keys), validated against the law's declaration.
 
     Parameters
     ----------
     spec : mapping
-        ``kind`` plus the kind's own keys (gains, options).
+        ``kind`` plus the law's own keys (``gains``, ``internal_force``, ...).
     model : System
         The controller's model of the robot.
     reference : JointReference or ReferencePlan, optional
-        The planned motion the controller tracks (a plan: planned window by window as a
+        The planned motion the controller tracks (a plan is planned window by window as a
         compiled law asks).
+    base : Path, optional
+        The folder a law file's path is relative to.
     """
-    kind = spec.get("kind")
-    if kind not in _BUILDERS:
-        raise ValueError(f"controller kind must be one of {controller_kinds()}; got {kind!r}")
-    return _BUILDERS[kind](spec, model, reference)
-
-
-def _check_keys(spec: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(spec) - allowed)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-
-
-@register("zero")
-def _zero(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-    _check_keys(spec, {"kind", "model"}, "controller")
-    return ZeroTorque()
-
-
-@register("pd")
-def _pd(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-    _check_keys(spec, {"kind", "model", "gains"}, "controller")
-    gains = dict(spec.get("gains", {}))
-    _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
-    return JointPD(**_renamed(gains, {"Kp": "kp", "Kd": "kd"}))
-
-
-def _tuple(v: Any) -> Any:
-    return tuple(v) if isinstance(v, list) else v
-
-
-def _renamed(table: Mapping[str, Any], names: Mapping[str, str]) -> dict[str, Any]:
-    """The keys of ``table`` present in ``names``, renamed to the constructor's keywords.
-
-    Only keys the case gives are passed on: every default lives in one place, the
-    controller's dataclass, which validates the values once.
-    """
-    return {names[k]: _tuple(v) for k, v in table.items() if k in names}
-
-
-def _common(spec: Mapping[str, Any], extra_gains: set[str]):
-    from .tde import TDE, SlidingSurface
-
-    _check_keys(
-        spec,
-        {"kind", "model", "delay_steps", "estimator", "gains", "fuzzy", "internal_force",
-         "torque_limit", "tde_torque"},
-        "controller",
-    )  # fmt: skip
-    gains = dict(spec.get("gains", {}))
-    _check_keys(gains, {"Hbar", "K1", "K2"} | extra_gains, "controller.gains")
-    tde = TDE(**_renamed({**spec, **gains}, {"Hbar": "hbar", "delay_steps": "delay_steps",
-                                              "estimator": "estimator"}))  # fmt: skip
-    surface = SlidingSurface(**_renamed(gains, {"K1": "k1", "K2": "k2"}))
-    return tde, surface, _internal(spec), gains, _tuple(spec.get("torque_limit"))
-
-
-def _tde_torque(spec: Mapping[str, Any]) -> dict[str, Any]:
-    """``tde_torque`` of the ``[controller]`` table, when given (the default lives in
-    :class:`.packed.PackedController`): checked here so that a case file fails when loaded."""
-    from .packed import TDE_TORQUES
-
-    if "tde_torque" not in spec:
-        return {}
-    v = spec["tde_torque"]
-    if v not in TDE_TORQUES:
-        raise ValueError(f"controller.tde_torque must be one of {list(TDE_TORQUES)}; got {v!r}")
-    return {"tde_torque": str(v)}
-
-
-def _internal(spec: Mapping[str, Any]) -> Any:
-    """The PI internal-force loop of a ``[controller.internal_force]`` table (Eq. 39)."""
-    from .internal_force import InternalForcePI
-
-    pi = dict(spec.get("internal_force", {}))
-    _check_keys(pi, {"mode", "Kp", "Ki", "f_Id", "frame"}, "controller.internal_force")
-    names = {"Kp": "kp", "Ki": "ki", "f_Id": "f_id", "mode": "mode", "frame": "frame"}
-    return InternalForcePI(**_renamed(pi, names))
-
-
-def _ismc(switching: str) -> Builder:
-    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-        from .ismc import TDEISMC
-
-        if ref is None:
-            raise ValueError(f"controller ismc_{switching} needs a reference")
-        if "fuzzy" in spec:
-            raise ValueError("controller: key 'fuzzy' applies to kinds 'afismc' and 'pismc' only")
-        extra = {"G", "Phi"} if switching == "sat" else {"G"}
-        tde, surface, internal, gains, tmax = _common(spec, extra)
-        return TDEISMC(
-            model=model, reference=ref, internal=internal, tde=tde, surface=surface,
-            switching=switching, tau_max=tmax, **_renamed(gains, {"G": "g", "Phi": "phi"}),
-            **_tde_torque(spec),
-        )  # fmt: skip
-
-    return build
-
-
-register("ismc_sign")(_ismc("sign"))
-register("ismc_sat")(_ismc("sat"))
-
-
-def _fuzzy_law(kind: str) -> Builder:
-    """AFISMC (Eq. 38) and its projected variant (``pismc``): the same keys and gains."""
-
-    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-        from .afismc import TDEAFISMC, FuzzySets
-        from .pismc import TDEPISMC
-
-        if ref is None:
-            raise ValueError(f"controller {kind} needs a reference")
-        tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"})
-        fz = dict(spec.get("fuzzy", {}))
-        _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
-        cls = TDEPISMC if kind == "pismc" else TDEAFISMC
-        return cls(
-            model=model, reference=ref, internal=internal, tde=tde, surface=surface,
-            fuzzy=FuzzySets(**fz), tau_max=tmax,
-            **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}), **_tde_torque(spec),
-        )  # fmt: skip
-
-    return build
-
-
-register("afismc")(_fuzzy_law("afismc"))
-register("pismc")(_fuzzy_law("pismc"))
-
-
-@register("tsismc")
-def _tsismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-    from .tsismc import TDETSISMC
-
-    if ref is None:
-        raise ValueError("controller tsismc needs a reference")
-    _check_keys(
-        spec, {"kind", "model", "delay_steps", "estimator", "gains", "internal_force",
-               "torque_limit"}, "controller",
-    )  # fmt: skip
-    if spec.get("estimator", "velocity") != "velocity":
-        raise ValueError(
-            "controller.estimator: tsismc offers only 'velocity' (theta_ddot(t - delta) from "
-            f"the forward difference of joint rates); got {spec['estimator']!r}"
-        )
-    gains = dict(spec.get("gains", {}))
-    _check_keys(gains, {"Hbar", "K1", "K2", "G", "Phi"}, "controller.gains")
-    names = {"Hbar": "hbar", "K1": "k1", "K2": "k2", "G": "g", "Phi": "phi",
-             "delay_steps": "delay_steps"}  # fmt: skip
-    kw = _renamed({**spec, **gains}, names)
-    return TDETSISMC(model=model, reference=ref, internal=_internal(spec),
-                     tau_max=_tuple(spec.get("torque_limit")), **kw)  # fmt: skip
-
-
-def _baseline(cls_name: str) -> Builder:
-    def build(spec: Mapping[str, Any], model: System, ref: JointReference | None) -> Controller:
-        from . import baselines
-
-        if ref is None:
-            raise ValueError(f"controller {spec.get('kind')} needs a reference")
-        _check_keys(spec, {"kind", "model", "gains", "internal_force"}, "controller")
-        gains = dict(spec.get("gains", {}))
-        _check_keys(gains, {"Kp", "Kd"}, "controller.gains")
-        cls = getattr(baselines, cls_name)
-        kw = _renamed(gains, {"Kp": "kp", "Kd": "kd"})
-        return cls(model=model, reference=ref, internal=_internal(spec), **kw)
-
-    return build
-
-
-register("ctc")(_baseline("ComputedTorque"))
-register("pd_track")(_baseline("TrackingPD"))
+    law = find_law(spec.get("kind"), base)
+    values = law.validate(spec, model.n_joints, model.n_arms)
+    return law.controller(model, reference, values)

@@ -3,7 +3,7 @@
 For matrices with no tree structure to exploit (the tree's own mass matrix has the sparse
 ``L^T L`` of :mod:`.factor`): the Schur complement of the closed chain's loop constraints
 (:mod:`.closed_chain_kernels`, symmetric positive definite) and the square GJM of the
-task-space law (:mod:`spacecoop.control.tsismc`). Every routine works in place, allocates
+task-space law (:mod:`spacecoop.control.laws.tsismc`). Every routine works in place, allocates
 nothing and reports a singular matrix by its return value. The triangular solves are
 :data:`.._jit.inlined`, so each caller keeps its own arithmetic options (FMA contraction or
 none) and the results of the registered runs stay bit for bit what they were when each

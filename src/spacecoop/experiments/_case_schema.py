@@ -18,6 +18,7 @@ from typing import Any
 
 import tomli_w
 
+from ..control.registry import find_law
 from ..model.io import load_system, loads_system
 from ..model.presets import load_preset, preset_names
 from ..model.system import System
@@ -43,10 +44,6 @@ _SCHEMA: dict[str, dict[str, Any]] = {
 FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
 DISTURBANCES = ("none", "paper")
 PLAN_ON = ("plant", "controller")
-#: Controller sub-tables whose lists have one entry per joint (n) or per internal-force
-#: component (6m); other lists are left to the controller's builder.
-_PER_JOINT = ("gains",)
-_PER_WRENCH = {"internal_force": ("Kp", "Ki", "f_Id")}
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
@@ -142,20 +139,7 @@ def _system(src: str, key: str, value: Any) -> System:
         raise ValueError(f"{src}: {key} = {value!r}: {exc}") from None
 
 
-def _check_numbers(src: str, key: str, value: Any, size: int, what: str) -> None:
-    if not isinstance(value, list):
-        return
-    ok = all(isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
-             for v in value)  # fmt: skip
-    if len(value) != size or not ok:
-        raise _bad(src, key, f"a list of {size} finite numbers ({what})", value)
-
-
-#: Gains of controller kinds that act on the 6 target pose axes (Eq. 51), not on the joints.
-_TASK_SPACE_GAINS = {"tsismc": ("K1", "K2", "G", "Phi")}
-
-
-def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict[str, Any]:
+def _controller(src: str, data: Any, default_model: str) -> dict[str, Any]:
     if not isinstance(data, Mapping):
         raise _bad(src, "controller", "a table", data)
     out = dict(data)
@@ -163,27 +147,14 @@ def _controller(src: str, data: Any, default_model: str, n: int, m: int) -> dict
         raise ValueError(f"{src}: missing required key 'controller.kind' in [controller]")
     _string(src, "controller.kind", out["kind"])
     out.setdefault("model", default_model)
-    for table in (*_PER_JOINT, *_PER_WRENCH):
-        sub = out.get(table)
-        if sub is None:
-            continue
-        if not isinstance(sub, Mapping):
-            raise _bad(src, f"controller.{table}", "a table", sub)
-        for key, value in sub.items():
-            if table == "gains" and key in _TASK_SPACE_GAINS.get(out["kind"], ()):
-                _check_numbers(src, f"controller.{table}.{key}", value, 6,
-                               "one per task axis x, y, z, rx, ry, rz")  # fmt: skip
-            elif table in _PER_JOINT:
-                _check_numbers(src, f"controller.{table}.{key}", value, n, "one per joint")
-            elif key in _PER_WRENCH[table]:
-                _check_numbers(src, f"controller.{table}.{key}", value, 6 * m,
-                               "one per internal-force component, 6 per arm")  # fmt: skip
     return out
 
 
-def parse_tables(data: Mapping[str, Any], source: str) -> dict[str, Any]:
+def parse_tables(data: Mapping[str, Any], source: str, law_source: Any = None) -> dict[str, Any]:
     """The tables of a case file, validated: plain dicts with the defaults filled in, plus
-    ``plant_system`` and ``controller_system`` (ValueError naming ``source`` and the key)."""
+    ``plant_system`` and ``controller_system``, the ``law`` of ``controller.kind`` and its
+    validated ``values`` (ValueError naming ``source`` and the key). ``law_source``: the
+    code of a law file already read (:class:`~spacecoop.control.lawfile.LawSource`)."""
     src = str(source)
     top = _table(data, "", src)
     name = _string(src, "name", top["name"])
@@ -198,11 +169,16 @@ def parse_tables(data: Mapping[str, Any], source: str) -> dict[str, Any]:
     n, m = plant_system.n_joints, plant_system.n_arms
     if plant["disturbance"] == "paper" and n != 6 * m:
         raise _bad(src, "plant.disturbance", "'none' for arms without 6 joints (Eq. 53)", "paper")
-    ctl = _controller(src, top["controller"], plant["system"], n, m)
+    ctl = _controller(src, top["controller"], plant["system"])
     controller_system = _system(src, "controller.model", ctl["model"])
     if (controller_system.n_joints, controller_system.n_arms) != (n, m):
         raise _bad(src, "controller.model", f"a system with {n} joints on {m} arms like "
                    "plant.system", ctl["model"])  # fmt: skip
+    try:
+        law = find_law(ctl["kind"], Path(src).parent, law_source)
+        values = law.validate(ctl, n, m)
+    except ValueError as exc:
+        raise ValueError(f"{src}: {exc}") from None
     ref = _table(top["reference"], "reference", src)
     _choice(src, "reference.trajectory", ref["trajectory"], tuple(TRAJECTORIES))
     trajectory_of(ref, src)
@@ -218,11 +194,12 @@ def parse_tables(data: Mapping[str, Any], source: str) -> dict[str, Any]:
                    "whole number", h)  # fmt: skip
     _choice(src, "run.integrator", run["integrator"], tuple(INTEGRATORS))
     paper = _table(top["paper"], "paper", src)
-    for key, default in (("case", name), ("method", ctl["kind"]), ("friction", plant["friction"])):
+    for key, default in (("case", name), ("method", law.name), ("friction", plant["friction"])):
         paper[key] = _string(src, f"paper.{key}", default if paper[key] is None else paper[key])
     _choice(src, "paper.friction", paper["friction"], tuple(FRICTIONS))
     return {
         "name": name, "description": top["description"], "paper": paper, "plant": plant,
         "controller": ctl, "reference": ref, "run": run,
         "plant_system": plant_system, "controller_system": controller_system,
+        "law": law, "values": values,
     }  # fmt: skip

@@ -7,10 +7,10 @@ edit it and run it by path). Tables and keys, defaults in brackets::
     [paper]      case [name], method [controller.kind], friction [plant.friction]
     [plant]      system (preset or .toml relative to the case file), friction ["none"]:
                  none | linear (Eq. 52a) | stribeck (Eq. 52b), disturbance ["none"]: none | paper
-    [controller] kind, model [plant.system], and the kind's own keys, checked by
-                 spacecoop.control.registry.build_controller (lists in [controller.gains]:
-                 one entry per joint; Kp, Ki, f_Id of [controller.internal_force]: 6 per arm;
-                 its frame ["inertial"]: inertial | target, the frame f_Id is held in)
+    [controller] kind: a built-in law, "path/to/law.py:name" (a file of the user's own,
+                 relative to the case file: the case runs that file's code) or an installed
+                 law's entry point; model [plant.system]; and the law's own keys, declared by
+                 the law (spacecoop.control.law.Law; ``spacecoop show <kind>`` lists them)
     [reference]  trajectory ["paper_helix"] (Eq. 50): paper_helix | figure_eight |
                  point_to_point | hold, frame ["inertial"]: inertial | base, the kind's own
                  keys (paper_helix: amplitude [0.1], omega [2.0], rate [0.01]; figure_eight:
@@ -30,6 +30,7 @@ import copy
 import dataclasses
 import functools
 import numbers
+import os
 import re
 import tomllib
 from collections.abc import Mapping
@@ -42,8 +43,8 @@ import numpy as np
 import tomli_w
 
 from .. import __version__, planning
-from ..control.base import Controller
-from ..control.registry import build_controller
+from ..control import Controller, Law, Values
+from ..control.lawfile import RUN_LAW_DIR, LawSource
 from ..dynamics import end_effector_poses
 from ..dynamics.closed_chain_kernels import internal_force as _internal_force
 from ..model.io import dumps_system
@@ -75,10 +76,23 @@ def _case_dir(group: str = "paper") -> Path:
 
 
 #: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs, the 300-s
-#: long-horizon runs of issue 12 and "beyond": spacecoop's own controllers on the paper's
-#: 10-s cases (no paper row to compare with). ``reproduce`` runs all three by default
-#: (``--groups`` selects); :func:`spacecoop.experiments.windows.run_long` the long ones alone.
+#: long-horizon runs and "beyond": spacecoop's own controllers on the paper's 10-s cases (no
+#: paper row to compare with). ``reproduce`` runs all three by default (``--groups``
+#: selects); :func:`spacecoop.experiments.windows.run_long` the long ones alone.
 GROUPS = {"paper": "", "long": "long", "beyond": "beyond"}
+#: Environment variable naming more folders of group "beyond" (``os.pathsep``-separated):
+#: case files outside the package that ``reproduce`` runs and reports beside the paper's
+#: laws, e.g. ``make reproduce``'s ``examples/laws/cases`` (a law of the user's own). Set by
+#: ``spacecoop reproduce --beyond DIR``; the processes it starts inherit it.
+BEYOND_ENV = "SPACECOOP_BEYOND"
+
+
+def _case_dirs(group: str) -> list[Path]:
+    dirs = [_case_dir(group)]
+    if group == "beyond":
+        extra = os.environ.get(BEYOND_ENV, "")
+        dirs += [Path(d).resolve() for d in extra.split(os.pathsep) if d]
+    return dirs
 
 
 def case_names(group: str = "paper") -> list[str]:
@@ -93,14 +107,15 @@ def case_names(group: str = "paper") -> list[str]:
     if group not in GROUPS:
         raise ValueError(f"group must be one of {', '.join(map(repr, [*GROUPS, 'all']))}; "
                          f"got {group!r}")  # fmt: skip
-    return sorted(p.stem for p in _case_dir(group).glob("*.toml"))
+    return sorted({p.stem for d in _case_dirs(group) for p in d.glob("*.toml")})
 
 
 def case_path(name: str) -> Path:
     """File of the registered case ``name``, any group (ValueError listing the names)."""
     for group in GROUPS:
-        if name in case_names(group):
-            return _case_dir(group) / f"{name}.toml"
+        for folder in _case_dirs(group):
+            if (folder / f"{name}.toml").is_file():
+                return folder / f"{name}.toml"
     raise ValueError(
         f"unknown case {name!r}; registered cases: {', '.join(case_names('all'))} "
         "(or give the path of a case .toml file)"
@@ -139,6 +154,10 @@ class Case:
         The case file; relative system paths are resolved against its folder.
     plant_system, controller_system : System
         The loaded ``plant.system`` and ``controller.model``.
+    law : Law
+        The law of ``controller.kind`` (its ``source`` is the code of a law file).
+    values : Values
+        The law's validated keys, from which the controller is built.
     """
 
     name: str
@@ -151,12 +170,21 @@ class Case:
     source: Path
     plant_system: System = dataclasses.field(repr=False)
     controller_system: System = dataclasses.field(repr=False)
+    law: Law = dataclasses.field(repr=False)
+    values: Values = dataclasses.field(repr=False)
 
     def __repr__(self) -> str:
         return f"Case({self.name!r}, kind={self.controller['kind']!r}, source={str(self.source)!r})"
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return _parse, (self.to_dict(), str(self.source))
+        # a law file's code goes with the case: a worker loads it from the text, not the file
+        return _parse, (self.to_dict(), str(self.source), self.law.source)
+
+    def law_files(self) -> dict[str, str]:
+        """The files a run folder keeps beside its ``case.toml`` to repeat the run: the law
+        file's copy (``law/<stem>.py``: its text) for a law of the user's own, else none."""
+        src: LawSource | None = self.law.source
+        return {} if src is None else {f"{RUN_LAW_DIR}/{src.stem}.py": src.text}
 
     @functools.cached_property
     def registered(self) -> bool:
@@ -271,6 +299,8 @@ class Case:
         """
         data = self.to_dict()
         data["name"] = self.run_name
+        if self.law.source is not None:  # the run folder's copy (:meth:`law_files`)
+            data["controller"]["kind"] = self.law.source.run_kind
         if duration is not None:
             data["run"]["duration_s"] = self.check_duration(duration)
         for table, key, system in (("plant", "system", self.plant_system),
@@ -295,7 +325,7 @@ class Case:
             node[last] = copy.deepcopy(value)
         if name is not None:
             data["name"] = name
-        return _parse(data, str(self.source))
+        return _parse(data, str(self.source), self.law.source)
 
     def _check_f_Id(self, plant: Plant) -> None:
         """Refuse an ``f_Id`` with a net wrench on the target: the controller could only hold
@@ -379,7 +409,7 @@ class Case:
         -------
         plant : Plant
         controller : Controller
-            From :func:`~spacecoop.control.registry.build_controller`.
+            The case's law on ``controller.model`` (:meth:`~spacecoop.control.Law.controller`).
         reference : JointReference or ReferencePlan
             Planned on the plant's system or the controller's model (``reference.plan_on``),
             at ``arange(K) * control_period_s``; planning is cached in-process (a plan, with
@@ -427,20 +457,18 @@ class Case:
                 if stream:
                     raise
                 raise planning.SingularReference(explain(exc)) from None
-        # the frozen table goes to the builder as it is (tuples for lists): no thaw round trip
-        spec = {k: v for k, v in self.controller.items() if k != "model"}
         try:
-            controller = build_controller(spec, self.controller_system, ref)
+            controller = self.law.controller(self.controller_system, ref, self.values)
             if isinstance(ref, planning.ReferencePlan) and not hasattr(controller, "compiled"):
                 ref = ref.whole()  # a Python-path controller indexes the whole reference
-                controller = build_controller(spec, self.controller_system, ref)
-            # the constructor validated the gains; what depends on the plant and the period
-            # is checked here (before the run, without packing it)
+                controller = self.law.controller(self.controller_system, ref, self.values)
+            # what depends on the plant and the period is checked here (before the run,
+            # without packing it); the keys were validated when the case was loaded
             check = getattr(controller, "check", None)
             if check is not None:
                 check(plant.model, dt)
         except ValueError as exc:
-            raise ValueError(f"{self.source}: {_case_key(str(exc))}") from None
+            raise ValueError(f"{self.source}: {exc}") from None
         self._check_f_Id(plant)
         x0 = planning.initial_state(plant.model, first)
         config = self.to_dict()
@@ -517,43 +545,12 @@ def load_case(name_or_path: str | Path) -> Case:
     return _parse(data, str(path))
 
 
-def _parse(data: Mapping[str, Any], source: str) -> Case:
+def _parse(data: Mapping[str, Any], source: str, law_source: LawSource | None = None) -> Case:
     src = str(source)
-    fields = parse_tables(data, src)
+    fields = parse_tables(data, src, law_source)
     for table in ("paper", "plant", "controller", "reference", "run"):
         fields[table] = _freeze(fields[table])
     return Case(**fields, source=Path(src))
-
-
-#: Names the controller classes give their parameters in errors, and the case-file keys.
-_CASE_KEYS = {
-    "InternalForcePI (causal)": "controller.internal_force (mode 'causal')",
-    "InternalForcePI.kp": "controller.internal_force.Kp",
-    "InternalForcePI.ki": "controller.internal_force.Ki",
-    "InternalForcePI.f_id": "controller.internal_force.f_Id",
-    "InternalForcePI.mode": "controller.internal_force.mode",
-    "InternalForcePI.frame": "controller.internal_force.frame",
-    "TDE.delay_steps": "controller.delay_steps",
-    "TDE.estimator": "controller.estimator",
-    "TDE.hbar": "controller.gains.Hbar",
-    "TDEISMC.phi": "controller.gains.Phi",
-    "FuzzySets.": "controller.fuzzy.",
-    "JointPD.kp": "controller.gains.Kp",
-    "JointPD.kd": "controller.gains.Kd",
-    "tau_max": "controller.torque_limit",
-    **{g: f"controller.gains.{g}" for g in ("Lambda1", "Lambda2", "K1", "K2", "G", "Phi", "Kp",
-                                            "Kd")},
-}  # fmt: skip
-
-
-def _case_key(message: str) -> str:
-    """``message`` with a controller parameter name at its start replaced by the case key."""
-    for name in sorted(_CASE_KEYS, key=len, reverse=True):
-        rest = message[len(name) :]
-        whole = name.endswith(".") or not rest[:1].isalnum()  # "K1" is not "K10"
-        if message.startswith(name) and whole:
-            return _CASE_KEYS[name] + rest
-    return message
 
 
 def _disturbance(kind: str, n_arms: int) -> SinusoidalDisturbance:

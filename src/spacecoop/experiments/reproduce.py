@@ -62,7 +62,7 @@ from .._jit import COMPILE_SECONDS, cache_ready
 from ..sim.plant import Plant
 from ..sim.result import SimulationResult
 from . import figures, metrics, report, windows
-from .cases import Case, case_names, load_case
+from .cases import BEYOND_ENV, Case, case_names, load_case
 from .paper import AXES
 from .runfolder import (
     RECORD_FILE,
@@ -615,6 +615,8 @@ def _resume_command(
     parts = ["spacecoop", "reproduce", "--out", shlex.quote(str(out)), "--resume"]
     if tuple(groups) != DEFAULT_GROUPS:
         parts += ["--groups", ",".join(groups)]
+    for folder in filter(None, os.environ.get(BEYOND_ENV, "").split(os.pathsep)):
+        parts += ["--beyond", shlex.quote(folder)]
     if patterns is not None:
         text = patterns if isinstance(patterns, str) else ",".join(patterns)
         parts += ["--cases", shlex.quote(text)]

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.simple import JointPD
+from ..control import JointPD
 from ..planning import JointReference, ReferencePlan
 from ..sim.loop import SimulationDiverged, simulate
 from ..sim.plant import Plant
@@ -397,7 +397,7 @@ def run_case(
     text = case.dumps(duration)
     warm_up(plant, kwargs["dt_control"])
     with Transaction(run_dir, replace=overwrite) as tx:
-        (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
+        law_record = write_case(case, tx.path, text)
         n, m = plant.model.n_joints, plant.model.n_arms
         K = int(round(kwargs["duration"] / kwargs["dt_control"]))
         logged: dict[str, str] = {}
@@ -438,13 +438,28 @@ def run_case(
             "status": end.status, "message": message, "case": case.run_name,
             "code": case.code, "registered": case.registered, "source": str(case.source),
             "config_sha256": config_sha256(text), "samples": samples,
-            "simulation_time_s": wall, "total_time_s": total,
+            "simulation_time_s": wall, "total_time_s": total, **law_record,
         })  # fmt: skip
     return RunOutcome(
         name=case.run_name, case=case.code, method=case.method, friction=case.friction,
         status=end.status, message=message, rows=rows, wall_time_s=wall, total_time_s=total,
         directory=run_dir, figures=[run_dir / p.name for p in figs], config=text, phi=case.phi,
     )  # fmt: skip
+
+
+def write_case(case: Case, folder: Path, text: str) -> dict[str, str]:
+    """``case.toml`` (``text``) and the copy of a law file into a run's ``folder``; returns
+    what the completion record says of the law: its file and SHA-256 (none for a built-in
+    law), so that the saved case re-runs after the original file changed or was deleted."""
+    (folder / CASE_FILE).write_text(text, encoding="utf-8")
+    for rel, body in case.law_files().items():
+        (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+        (folder / rel).write_text(body, encoding="utf-8")
+    src = case.law.source
+    if src is None:
+        return {}
+    return {"law_file": next(iter(case.law_files())), "law_sha256": src.sha256,
+            "law_origin": src.origin}  # fmt: skip
 
 
 def write_failure(
@@ -464,13 +479,13 @@ def write_failure(
         text = case.dumps()
     try:
         with Transaction(run_dir, replace=True) as tx:
-            (tx.path / CASE_FILE).write_text(text, encoding="utf-8")
+            law_record = write_case(case, tx.path, text)
             tb = "".join(traceback.format_exception(exc))
             (tx.path / ERROR_FILE).write_text(f"{message}\n\n{tb}", encoding="utf-8")
             tx.commit({"status": "failed", "message": message, "case": case.run_name,
                        "code": case.code, "registered": case.registered,
                        "source": str(case.source), "config_sha256": config_sha256(text),
-                       "total_time_s": total_time_s})  # fmt: skip
+                       "total_time_s": total_time_s, **law_record})  # fmt: skip
     except OSError as err:
         message += f" (and the error could not be written: {err})"
     return RunOutcome(

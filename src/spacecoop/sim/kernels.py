@@ -9,7 +9,7 @@ The plant is two bundles, as Pinocchio's ``Model``/``Data`` and MuJoCo's ``mjMod
 Baumgarte gains, integrator settings, safety limits) and :class:`PlantData` (scratch, one
 per run or thread). Outputs of a run segment go to a :class:`Samples` bundle of views of the
 result arrays. Nothing here knows a control law: closed loops are composed in
-:mod:`spacecoop.control.closed_loop` from :func:`derivative`, :func:`sample` and
+:mod:`spacecoop.control.loop` from :func:`derivative`, :func:`sample` and
 :func:`advance`; :func:`run_torques` is the open loop (given torques per period).
 
 Sample k holds the state at ``t_k``, the torque applied over ``[t_k, t_k + dt)``
@@ -37,7 +37,14 @@ from ..dynamics.kernels import configuration_rate, inertia_times, views
 from ..dynamics.layout import MI_NA, MI_NB, V_BASE, Data, Model, nq_of, nv_of
 from ..dynamics.rotations import normalise_base_quaternion, rot_to_quat
 
-OK, BAD_TORQUE, BLOWUP, LOOP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
+#: Status codes of a run segment, the plant's and the controller side's (the controller side
+#: returns them through :class:`~spacecoop.sim.protocol.CompiledController`); the reasons
+#: :func:`spacecoop.sim.simulate` reports are in :data:`spacecoop.sim.loop.REASONS`.
+OK, BAD_TORQUE, BLOWUP, GRASP_OPEN, SINGULAR, NOT_PD = 0, 1, 2, 3, 4, 5
+#: The controller model's GJM or closed chain is singular at the measured state.
+SINGULAR_GJM = 10
+#: The reference could not be planned for a segment (set outside the compiled loop).
+BAD_REFERENCE = 11
 INTEGRATORS = {"rk4": 0, "heun": 1}
 RK4, HEUN = INTEGRATORS["rk4"], INTEGRATORS["heun"]
 
@@ -56,7 +63,7 @@ class PlantModel(NamedTuple):
     dt: float  # control period [s] (zero-order hold)
     n_sub: int  # integrator steps per period
     method: int  # RK4 or HEUN
-    loop_tol: float  # largest grasp position error [m]
+    grasp_tol: float  # largest grasp position error [m]
     blowup: float  # largest absolute state entry
 
 
@@ -288,8 +295,8 @@ def run_torques(pm, pd, x, k0, taus, out):
         if s != OK:
             return k, s
         err = sample(pm, pd, x, t, tau, out, k)
-        if not err <= pm.loop_tol:
-            return k + 1, LOOP_OPEN
+        if not err <= pm.grasp_tol:
+            return k + 1, GRASP_OPEN
         s = advance(pm, pd, x, t, tau)
         if s != OK:
             return k + 1, s

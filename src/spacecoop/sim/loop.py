@@ -19,17 +19,15 @@ from .plant import Plant
 from .protocol import CompiledController, Controller, Measurement, config_of
 from .result import SimulationResult
 
-#: Status codes the controller side may return (:mod:`spacecoop.control.closed_loop`).
-BAD_KIND, SINGULAR_GJM, BAD_REFERENCE = 9, 10, 11
-_REASONS = {
+#: Why a run stopped, per status code of :mod:`.kernels`.
+REASONS = {
     K.BAD_TORQUE: "the controller returned a non-finite torque",
     K.BLOWUP: "the state blew up (non-finite or beyond the plant's blow-up bound)",
-    K.LOOP_OPEN: "a grasp loop opened beyond the plant's loop tolerance",
+    K.GRASP_OPEN: "a grasp loop opened beyond the plant's loop tolerance",
     K.SINGULAR: "the grasp constraints became singular (J_c M^-1 J_c^T not invertible)",
     K.NOT_PD: "the mass matrix is not positive definite",
-    BAD_KIND: "unknown compiled control law",
-    SINGULAR_GJM: "the controller model's GJM or closed chain is singular at the measured state",
-    BAD_REFERENCE: "the reference could not be planned further",
+    K.SINGULAR_GJM: "the controller model's GJM or closed chain is singular at the measured state",
+    K.BAD_REFERENCE: "the reference could not be planned further",
 }
 
 
@@ -108,85 +106,22 @@ def simulate(
     n_sub = _steps(dt_control, dt_int, "dt_control", "dt_integrator")
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}; got {integrator!r}")
-    x = model.initial_configuration() if x0 is None else np.array(x0, dtype=float)
-    if x.shape == (model.nq,):
-        x = np.concatenate([x, np.zeros(model.nv)])
-    if x.shape != (model.nq + model.nv,):
-        raise ValueError(f"x0 must have shape ({model.nq + model.nv},); got {x.shape}")
-    t = np.arange(n_steps) * dt_control
+    x = _start_state(model, x0)
     law: CompiledController | None = None
     if compiled and hasattr(controller, "compiled"):
-        law = controller.compiled(model, dt_control, t)
+        law = controller.compiled(model, dt_control, np.arange(n_steps) * dt_control)
     else:
         controller.reset(model, dt_control)
-    n, m = model.n_joints, model.n_arms
-    log = law.log if law is not None else {}
-    shapes = {k: s for k, (_, s, _) in log.items()}
-    # sample buffers: the whole run, or one block of a streamed run
-    rows = n_steps if sink is None or law is None else min(n_steps, int(sink.block))
-    if sink is not None:
-        sink.declare(shapes, units={f"controller/{k}": u for k, (_, _, u) in log.items()})
-    res = SimulationResult.allocate(rows, n, m, controller_shapes=shapes)
-    out = Samples(
-        res.t, np.zeros((rows, x.size)), res.tau, np.zeros((rows, m, 6)),
-        np.zeros((rows, m, 6)), res.target_position, res.target_quaternion,
-        res.target_twist, res.momentum, res.loop_closure,
-        np.zeros((rows, law.log_size if law is not None else 0)),
-    )  # fmt: skip
-    off = 0  # run sample index of the buffers' first row
-    writing = [0.0]  # wall time spent in the sink [s], not part of the simulation time
-    pm = plant_model(plant, dt_control, n_sub, integrator)
-    pd = plant_data(plant)
+    run = _Run(plant, law, sink, n_steps, x, plant_model(plant, dt_control, n_sub, integrator))
     t_wall = time.perf_counter()
-
-    def segment(k0: int, count: int) -> Samples:
-        """Buffer rows of run samples ``k0 .. k0 + count``."""
-        return Samples(*(a[k0 - off : k0 - off + count] for a in out))
-
-    done, status = 0, K.OK
-    loop_error = float("nan")  # grasp position error of the sample where a loop opened [m]
     if law is not None:
-        chunk = max(1, n_steps // 50) if progress else n_steps
-        while done < n_steps and status == K.OK:
-            count = min(chunk, n_steps - done, rows - (done - off))
-            k, status = law.run(pm, pd, x, done, segment(done, count))
-            done += k
-            if status == K.LOOP_OPEN:  # read before the block is handed to the sink
-                loop_error = float(out.lc[done - 1 - off])
-            if sink is not None and (done - off == rows or done == n_steps or status != K.OK):
-                writing[0] += _flush(sink, res, out, log, model, done - off)
-                off = done
-            if progress:
-                progress(done / n_steps)
+        run.compiled_periods(law, progress)
     else:
-        nq = model.nq
-        tau = np.zeros((1, n))
-        for k0 in range(n_steps):
-            meas = Measurement(
-                t=k0 * dt_control, q=x[Q_BASE:nq].copy(), qd=x[nq + V_BASE :].copy(),
-                base_position=x[:Q_QUAT].copy(), base_quaternion=x[Q_QUAT:Q_BASE].copy(),
-                base_twist=x[nq : nq + V_BASE].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
-            )  # fmt: skip
-            tau[0] = np.asarray(controller.step(meas), dtype=float)
-            k, status = K.run_torques(pm, pd, x, k0, tau, segment(k0, 1))
-            done += k
-            if status == K.LOOP_OPEN:
-                loop_error = float(out.lc[done - 1 - off])
-            if status != K.OK:
-                break
-            if progress and k0 % max(1, n_steps // 50) == 0:
-                progress(done / n_steps)
+        run.python_periods(controller, dt_control, progress)
     # the sink's writing and the reference planned during the run are reported apart
     planning = float(getattr(law, "reference_seconds", 0.0))
-    wall = time.perf_counter() - t_wall - writing[0] - planning
-    if sink is not None and done > off:  # the Python path: streamed once, at the end
-        writing[0] += _flush(sink, res, out, log, model, done - off)
-        off = done
-    if sink is not None:
-        done_rows = 0
-    else:
-        done_rows = done
-        _fill(res, out.x[:done], out.W[:done], out.WI[:done], out.log[:done], log, model, done)
+    wall = time.perf_counter() - t_wall - run.writing - planning
+    run.close()
     cfg = {
         "spacecoop_version": __version__,
         "plant": plant.config(),
@@ -201,29 +136,145 @@ def simulate(
         "meta": {
             "version": __version__,
             "wall_time_s": wall,
-            "samples": done,
-            **({"write_time_s": writing[0]} if sink is not None else {}),
+            "samples": run.done,
+            **({"write_time_s": run.writing} if sink is not None else {}),
             **({"reference_time_s": planning} if planning else {}),
         },
-        "units": {f"controller/{k}": u for k, (_, _, u) in log.items()},
+        "units": {f"controller/{k}": u for k, (_, _, u) in run.log.items()},
     }
-    if status != K.OK:
+    if run.status != K.OK:
+        msg = run.failure(dt_control)
+        part = dataclasses.replace(run.res.truncated(run.rows_kept), status="diverged",
+                                   message=msg, **fields)  # fmt: skip
+        raise SimulationDiverged(msg, part)
+    return dataclasses.replace(run.res.truncated(run.rows_kept), **fields)
+
+
+def _start_state(model: Any, x0: np.ndarray | None) -> np.ndarray:
+    """``x0`` as a full state ``[q; nu]`` (a configuration alone starts at rest)."""
+    x = model.initial_configuration() if x0 is None else np.array(x0, dtype=float)
+    if x.shape == (model.nq,):
+        x = np.concatenate([x, np.zeros(model.nv)])
+    if x.shape != (model.nq + model.nv,):
+        raise ValueError(f"x0 must have shape ({model.nq + model.nv},); got {x.shape}")
+    return x
+
+
+class _Run:
+    """The sample buffers of one :func:`simulate` call and where the run has got to: the
+    whole run, or one block of a streamed run handed to ``sink`` when full."""
+
+    def __init__(self, plant: Plant, law: Any, sink: Any, n_steps: int, x: np.ndarray,
+                 pm: PlantModel) -> None:  # fmt: skip
+        model = plant.model
+        self.plant, self.law, self.sink, self.n_steps, self.x, self.pm = (
+            plant, law, sink, n_steps, x, pm)  # fmt: skip
+        self.pd = plant_data(plant)
+        n, m = model.n_joints, model.n_arms
+        self.log = law.log if law is not None else {}
+        shapes = {k: s for k, (_, s, _) in self.log.items()}
+        self.rows = n_steps if sink is None or law is None else min(n_steps, int(sink.block))
+        rows = self.rows
+        if sink is not None:
+            units = {f"controller/{k}": u for k, (_, _, u) in self.log.items()}
+            sink.declare(shapes, units=units)
+        res = self.res = SimulationResult.allocate(rows, n, m, controller_shapes=shapes)
+        self.out = Samples(
+            res.t, np.zeros((rows, x.size)), res.tau, np.zeros((rows, m, 6)),
+            np.zeros((rows, m, 6)), res.target_position, res.target_quaternion,
+            res.target_twist, res.momentum, res.loop_closure,
+            np.zeros((rows, law.log_size if law is not None else 0)),
+        )  # fmt: skip
+        self.off = 0  # run sample index of the buffers' first row
+        self.done, self.status = 0, K.OK
+        self.writing = 0.0  # wall time spent in the sink [s], not part of the simulation time
+        self.loop_error = float("nan")  # grasp error of the sample where a loop opened [m]
+
+    def segment(self, k0: int, count: int) -> Samples:
+        """Buffer rows of run samples ``k0 .. k0 + count``."""
+        return Samples(*(a[k0 - self.off : k0 - self.off + count] for a in self.out))
+
+    def _advanced(self, k: int, status: int) -> None:
+        self.done += k
+        self.status = status
+        if status == K.GRASP_OPEN:  # read before the block is handed to the sink
+            self.loop_error = float(self.out.lc[self.done - 1 - self.off])
+
+    def compiled_periods(self, law: Any, progress: Callable[[float], None] | None) -> None:
+        """The run in compiled segments (about 2 % of it each when ``progress`` is given)."""
+        n_steps = self.n_steps
+        chunk = max(1, n_steps // 50) if progress else n_steps
+        while self.done < n_steps and self.status == K.OK:
+            count = min(chunk, n_steps - self.done, self.rows - (self.done - self.off))
+            self._advanced(*law.run(self.pm, self.pd, self.x, self.done,
+                                    self.segment(self.done, count)))  # fmt: skip
+            full = self.done - self.off == self.rows
+            if self.sink is not None and (full or self.done == n_steps or self.status != K.OK):
+                self._flush()
+            if progress:
+                progress(self.done / n_steps)
+
+    def python_periods(self, controller: Controller, dt: float,
+                       progress: Callable[[float], None] | None) -> None:  # fmt: skip
+        """The run one control period at a time, the controller's ``step`` from Python."""
+        x, out, nq = self.x, self.out, self.plant.model.nq
+        tau = np.zeros((1, self.plant.model.n_joints))
+        for k0 in range(self.n_steps):
+            meas = Measurement(
+                t=k0 * dt, q=x[Q_BASE:nq].copy(), qd=x[nq + V_BASE :].copy(),
+                base_position=x[:Q_QUAT].copy(), base_quaternion=x[Q_QUAT:Q_BASE].copy(),
+                base_twist=x[nq : nq + V_BASE].copy(), wrenches=out.W[max(k0 - 1, 0)].copy(),
+            )  # fmt: skip
+            tau[0] = np.asarray(controller.step(meas), dtype=float)
+            self._advanced(*K.run_torques(self.pm, self.pd, x, k0, tau, self.segment(k0, 1)))
+            if self.status != K.OK:
+                break
+            if progress and k0 % max(1, self.n_steps // 50) == 0:
+                progress(self.done / self.n_steps)
+
+    def _flush(self) -> None:
+        """Hand the buffered rows to the sink as one block."""
+        k = self.done - self.off
+        t0 = time.perf_counter()
+        out = self.out
+        _fill(self.res, out.x[:k], out.W[:k], out.WI[:k], out.log[:k], self.log,
+              self.plant.model, k)  # fmt: skip
+        self.sink.append(self.res.truncated(k))
+        self.writing += time.perf_counter() - t0
+        self.off = self.done
+
+    def close(self) -> None:
+        """The samples not yet handed over: streamed (the Python path streams once, at the
+        end), or filled into the result."""
+        if self.sink is not None:
+            if self.done > self.off:
+                self._flush()
+            return
+        out, done = self.out, self.done
+        _fill(self.res, out.x[:done], out.W[:done], out.WI[:done], out.log[:done], self.log,
+              self.plant.model, done)  # fmt: skip
+
+    @property
+    def rows_kept(self) -> int:
+        """Samples the returned result holds (none when streamed)."""
+        return 0 if self.sink is not None else self.done
+
+    def failure(self, dt: float) -> str:
+        """Why the run stopped, and when."""
+        status, done = self.status, self.done
         # a loop is found open at the last recorded sample; any other failure happens in the
         # step that would have produced sample ``done``
-        k_fail = done - 1 if status == K.LOOP_OPEN else done
-        msg = f"{_REASONS.get(status, 'failed')} at t = {k_fail * dt_control:.6g} s"
-        if status == K.LOOP_OPEN:
-            msg += f"; grasp position error {loop_error:.3g} m > {plant.loop_tolerance:g} m"
+        k_fail = done - 1 if status == K.GRASP_OPEN else done
+        msg = f"{REASONS.get(status, 'failed')} at t = {k_fail * dt:.6g} s"
+        if status == K.GRASP_OPEN:
+            msg += (f"; grasp position error {self.loop_error:.3g} m > "
+                    f"{self.plant.loop_tolerance:g} m")  # fmt: skip
         if status == K.SINGULAR:
-            msg += f"; joint angles {np.round(x[7 : model.nq], 6).tolist()} rad"
-        if status == BAD_REFERENCE:
-            msg += f": {getattr(law, 'failure', '') or 'no reason given'}"
-        part = dataclasses.replace(res.truncated(done_rows), status="diverged", message=msg,
-                                   **fields)  # fmt: skip
-        raise SimulationDiverged(msg, part)
-    if sink is not None:
-        return dataclasses.replace(res.truncated(0), **fields)
-    return dataclasses.replace(res, **fields)
+            joints = np.round(self.x[7 : self.plant.model.nq], 6).tolist()
+            msg += f"; joint angles {joints} rad"
+        if status == K.BAD_REFERENCE:
+            msg += f": {getattr(self.law, 'failure', '') or 'no reason given'}"
+        return msg
 
 
 def plant_model(plant: Plant, dt: float, n_sub: int, integrator: str) -> PlantModel:
@@ -258,14 +309,6 @@ def _fill(res, X, W, WI, LOG, log, model, done) -> None:
     for name, (o, shape, _) in log.items():
         size = int(np.prod(shape))
         res.controller[name][:done] = LOG[:, o : o + size].reshape((done, *shape))
-
-
-def _flush(sink, res, out, log, model, k) -> float:
-    """Hand the first ``k`` rows of the buffers to ``sink`` as one block; the wall time [s]."""
-    t0 = time.perf_counter()
-    _fill(res, out.x[:k], out.W[:k], out.WI[:k], out.log[:k], log, model, k)
-    sink.append(res.truncated(k))
-    return time.perf_counter() - t0
 
 
 def _clean(d: Any) -> Any:

@@ -75,7 +75,10 @@ class Controller(Protocol):
 
 
 def config_of(obj: Any) -> dict[str, Any]:
-    """A TOML-serialisable description of a controller (its class and dataclass fields)."""
+    """A TOML-serialisable description of a controller: its ``config()`` if it has one, else
+    its class and its plain fields (numbers, strings, lists)."""
+    if callable(getattr(obj, "config", None)):
+        return dict(obj.config())
     out: dict[str, Any] = {"class": type(obj).__name__}
     for k, v in getattr(obj, "__dict__", {}).items():
         if k.startswith("_"):

@@ -3,51 +3,46 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact, inlined
+from ..._jit import exact, inlined
+from ..keys import Count, Key, PerJoint, Scalar, Values
+from ..law import Law, LogLayout
 from . import tde  # kernels by module name: ismc.py does not repeat this module's import list
-from .closed_loop import register_law
-from .gains import per_joint, positive_scalar
-from .tde import TDEController, TDEParams, TDEState, tde_log_layout
+from .tde import TDE_KEYS, TDEParams, TDEState, tde_log_layout
 
 #: Table 3 (case A); case B uses 400 on every joint, case C 60.
 LAMBDA1_PAPER = (360.0, 400.0, 360.0, 360.0, 360.0, 360.0) * 2
 LAMBDA2_PAPER = 3.0
 
 
-@dataclass(frozen=True)
-class FuzzySets:
-    """Single-input fuzzy system of each joint (Eq. 34-36): Gaussian sets on s_i.
+#: The fuzzy sets of Eq. 34-36 (Gaussian sets on each joint's s_i). The paper gives neither
+#: the number of sets, their centres and widths nor r(0). Defaults: 5 sets centred at -2w,
+#: -w, 0, w, 2w with w = ``spacing`` = 0.01 rad/s and width ``sigma`` = 0.01 rad/s, and
+#: r(0) = 0. Why: s has units of rad/s and stays within a few 1e-3 rad/s when the paper's
+#: accuracies are reached, so the sets resolve that range; beyond it the normalised basis
+#: tends to the outermost set, which makes ``r^T P(s)`` a smooth, bounded, sign-like
+#: function whose levels the adaptive law learns from r(0) = 0 (no prior compensation).
+FUZZY_KEYS: dict[str, Key] = {
+    "fuzzy.sets": Count(5, doc="Gaussian sets per joint, Eq. 35"),
+    "fuzzy.spacing": Scalar("rad/s", 0.01, doc="distance between set centres"),
+    "fuzzy.width": Scalar("rad/s", 0.01, doc="sigma of each set, Eq. 35"),
+    "fuzzy.r0": Scalar("N m", 0.0, low=None, doc="initial consequents r(0), Eq. 37"),
+}
+#: AFISMC's own gains (Eq. 38): Table 3 for case A; case B uses 400 on every joint, case C 60.
+AFISMC_KEYS: dict[str, Key] = {
+    **TDE_KEYS,
+    "gains.Lambda1": PerJoint("N m s/rad", LAMBDA1_PAPER, doc="Lambda1 of Eq. 38 (fuzzy term)"),
+    "gains.Lambda2": PerJoint("N m s/rad", LAMBDA2_PAPER, doc="Lambda2 of Eq. 38 (linear term)"),
+    **FUZZY_KEYS,
+}
 
-    The paper gives neither the number of sets, their centres and widths nor r(0). Defaults:
-    5 sets centred at -2w, -w, 0, w, 2w with w = ``spacing`` = 0.01 rad/s and width
-    ``sigma`` = 0.01 rad/s, and r(0) = 0. Why: s has units of rad/s and stays within a few
-    1e-3 rad/s when the paper's accuracies are reached, so the sets resolve that range; beyond
-    it the normalised basis tends to the outermost set, which makes ``r^T P(s)`` a smooth,
-    bounded, sign-like function whose levels the adaptive law learns from r(0) = 0 (no
-    prior compensation).
-    """
 
-    sets: int = 5
-    spacing: float = 0.01
-    width: float = 0.01
-    r0: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.sets, (int, np.integer)) or self.sets < 1:
-            raise ValueError(f"FuzzySets.sets must be a whole number >= 1; got {self.sets!r}")
-        positive_scalar(self.spacing, "FuzzySets.spacing")
-        positive_scalar(self.width, "FuzzySets.width")
-        if not np.isfinite(self.r0):
-            raise ValueError(f"FuzzySets.r0 must be finite; got {self.r0!r}")
-
-    def centres(self) -> np.ndarray:
-        """Set centres [rad/s], symmetric about 0."""
-        return (np.arange(self.sets) - (self.sets - 1) / 2.0) * self.spacing
+def fuzzy_centres(v: Values) -> np.ndarray:
+    """Set centres [rad/s], symmetric about 0."""
+    return (np.arange(v["fuzzy.sets"]) - (v["fuzzy.sets"] - 1) / 2.0) * v["fuzzy.spacing"]
 
 
 class AFISMCParams(NamedTuple):
@@ -129,41 +124,38 @@ def afismc_law(c, k, kg, x, ref, tau, log):
 
 @exact
 def afismc_applied(c, kg, tau):
-    """Applied-torque hook (:func:`.closed_loop.register_law`) on the TDE part of the state."""
+    """Applied-torque hook (:func:`..loop.register_law`) on the TDE part of the state."""
     tde.tde_store_applied(c.state.tde, kg, tau)
 
 
-register_law(AFISMCParams, afismc_law, afismc_applied)
+def afismc_logs(v: Values) -> LogLayout:
+    """The TDE logs and the consequents ``r`` (n, p) after them."""
+    logs = tde_log_layout(v.n, v.m)
+    col, shape, _ = logs["e_f"]
+    logs["r"] = (col + int(np.prod(shape)), (v.n, v["fuzzy.sets"]), "N m s/rad")
+    return logs
 
 
-@dataclass
-class TDEAFISMC(TDEController):
-    """TDE-based AFISMC, Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat +
-    Lambda1 f_hat(s | r) + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` and ``r_i' = s_i
-    P_i(s_i)``; plus the PI internal-force loop (Eq. 39), ``tau = tau_p + tau_I``."""
+def afismc_params(v: Values) -> AFISMCParams:
+    """The AFISMC parameter bundle."""
+    return AFISMCParams(
+        tde.tde_params(v), np.array(v["gains.Lambda1"]), np.array(v["gains.Lambda2"]),
+        fuzzy_centres(v), float(v["fuzzy.width"]), afismc_logs(v)["r"][0],
+    )  # fmt: skip
 
-    lambda1: float | tuple[float, ...] = LAMBDA1_PAPER
-    lambda2: float | tuple[float, ...] = LAMBDA2_PAPER
-    fuzzy: FuzzySets = field(default_factory=FuzzySets)
 
-    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
-        tde, tde_st, warm = self._tde_bundles(n)
-        centres = self.fuzzy.centres()
-        p = centres.size
-        params = AFISMCParams(
-            tde, per_joint(self.lambda1, n, "Lambda1"), per_joint(self.lambda2, n, "Lambda2"),
-            centres, float(self.fuzzy.width), self._log_r(n, m),
-        )  # fmt: skip
-        state = AFISMCState(tde_st, np.full((n, p), float(self.fuzzy.r0)), np.zeros(p))
-        return params, state, warm
+def afismc_state(v: Values) -> tuple[AFISMCState, int]:
+    """A fresh AFISMC state: the TDE's, the consequents at r(0) and the basis scratch."""
+    st, warm = tde.tde_state_of(v)
+    p = int(v["fuzzy.sets"])
+    return AFISMCState(st, np.full((v.n, p), float(v["fuzzy.r0"])), np.zeros(p)), warm
 
-    @staticmethod
-    def _log_r(n: int, m: int) -> int:
-        col, shape, _ = tde_log_layout(n, m)["e_f"]  # after the TDE law's last columns
-        return col + int(np.prod(shape))
 
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return {
-            **super()._logs(n, m),
-            "r": (self._log_r(n, m), (n, self.fuzzy.sets), "N m s/rad"),
-        }
+#: TDE + AFISMC, Eq. 38: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1
+#: f_hat(s | r) + Lambda2 s`` with ``f_hat_i = r_i^T P_i(s_i)`` and ``r_i' = s_i P_i(s_i)``;
+#: plus the PI internal-force loop (Eq. 39), ``tau = tau_p + tau_I``.
+AFISMC = Law(
+    name="afismc", function=afismc_law, params_type=AFISMCParams, keys=AFISMC_KEYS,
+    params=afismc_params, state=afismc_state, logs=afismc_logs, applied=afismc_applied,
+    doc="TDE + adaptive fuzzy integral sliding mode, Eq. 33-38",
+)  # fmt: skip

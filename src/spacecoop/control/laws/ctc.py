@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
-from ..dynamics.closed_chain_kernels import constrained_dynamics
-from ..dynamics.entry import prepare_views
-from ..dynamics.layout import MI_NA, V_BASE, joint_angle, joint_rate, nq_of, nv_of
-from .closed_loop import SINGULAR_GJM, register_law
-from .gains import per_joint
-from .packed import PackedController
-from .pd import baseline_log_layout
+from ..._jit import kernel
+from ...dynamics.closed_chain_kernels import constrained_dynamics
+from ...dynamics.entry import prepare_views
+from ...dynamics.layout import MI_NA, V_BASE, joint_angle, joint_rate, nq_of, nv_of
+from ...sim.kernels import SINGULAR_GJM
+from ..keys import Values
+from ..law import Law
+from .pd import baseline_log_layout, pd_gains
 
 #: CTC gains: critically damped at 10 rad/s.
 KP_CTC, KD_CTC = 100.0, 20.0
@@ -40,7 +39,7 @@ def ctc_law(c, k, kg, x, ref, tau, log):
     """
     p = c.params
     mf, mi, clf = c.model
-    vw = c.vw
+    vw = c.kin
     n = tau.shape[0]
     nq = nq_of(n)
     nv = nv_of(n)
@@ -76,26 +75,21 @@ def ctc_law(c, k, kg, x, ref, tau, log):
     return 0
 
 
-register_law(CTCParams, ctc_law)
+def ctc_params(v: Values) -> CTCParams:
+    """The computed-torque parameter bundle."""
+    lay = baseline_log_layout(v.n, v.m)
+    return CTCParams(np.array(v["gains.Kp"]), np.array(v["gains.Kd"]), lay["e"][0],
+                     lay["tau_p"][0])  # fmt: skip
 
 
-@dataclass
-class ComputedTorque(PackedController):
-    """Computed-torque control (CTC) on the controller's nominal closed-chain model.
-
-    ``tau_p`` is the minimum-norm torque that makes the nominal closed chain follow
-    ``theta_ddot_d + Kd e_dot + Kp e`` (least squares over the loop-consistent
-    accelerations); its accuracy depends entirely on the model (paper Section 1).
-    Defaults Kp = 100, Kd = 20 (critically damped, 10 rad/s).
-    """
-
-    kp: float | tuple[float, ...] = KP_CTC
-    kd: float | tuple[float, ...] = KD_CTC
-
-    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
-        lay = self._logs(n, m)
-        kp, kd = per_joint(self.kp, n, "Kp"), per_joint(self.kd, n, "Kd")
-        return CTCParams(kp, kd, lay["e"][0], lay["tau_p"][0]), (), 0
-
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return baseline_log_layout(n, m)
+#: Computed-torque control (CTC) on the controller's nominal closed-chain model: ``tau_p``
+#: is the minimum-norm torque that makes the nominal closed chain follow ``theta_ddot_d + Kd
+#: e_dot + Kp e`` (least squares over the loop-consistent accelerations); its accuracy
+#: depends entirely on the model (paper Section 1). Defaults Kp = 100, Kd = 20 (critically
+#: damped, 10 rad/s).
+CTC = Law(
+    name="ctc", function=ctc_law, params_type=CTCParams,
+    keys=pd_gains(KP_CTC, KD_CTC, "1/s^2", "1/s", True), params=ctc_params,
+    state=lambda v: ((), 0), logs=lambda v: baseline_log_layout(v.n, v.m),
+    doc="computed torque on the nominal closed chain, with the PI of Eq. 39 (baseline)",
+)  # fmt: skip

@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact
-from .closed_loop import register_law
-from .gains import per_joint, positive_scalar
+from ..._jit import exact
+from ..keys import Key, PerJoint, Scalar, Values
+from ..law import Law
 from .tde import (
-    TDEController,
+    TDE_KEYS,
     TDEParams,
-    TDEState,
     tde_joint,
+    tde_log_layout,
+    tde_params,
     tde_sample,
+    tde_state_of,
     tde_store,
     tde_store_applied,
 )
@@ -62,31 +63,32 @@ def ismc_law(c, k, kg, x, ref, tau, log):
 
 @exact
 def ismc_applied(c, kg, tau):
-    """Applied-torque hook (:func:`.closed_loop.register_law`): the TDE history is the state."""
+    """Applied-torque hook (:func:`..loop.register_law`): the TDE history is the state."""
     tde_store_applied(c.state, kg, tau)
 
 
-register_law(ISMCParams, ismc_law, ismc_applied)
+def _keys(switching: str) -> dict[str, Key]:
+    keys = {
+        **TDE_KEYS,
+        "gains.G": PerJoint("N m", G_PAPER, doc="switching gain G, Eq. 30 (Table 3)"),
+    }
+    if switching == "sat":
+        keys["gains.Phi"] = Scalar("rad/s", PHI_DEFAULT, doc="boundary layer of sat(s / Phi)")
+    return keys
 
 
-@dataclass
-class TDEISMC(TDEController):
-    """TDE-based ISMC, Eq. 30: ``tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat +
-    G sw(s)``, ``sw = sgn`` or ``sat(. / Phi)``; plus the PI internal-force loop (Eq. 39)
-    and ``tau = tau_p + tau_I`` (Eq. 22)."""
+def _law(switching: str) -> Law:
+    def params(v: Values) -> ISMCParams:
+        phi = v["gains.Phi"] if switching == "sat" else PHI_DEFAULT
+        return ISMCParams(tde_params(v), np.array(v["gains.G"]), SWITCHING[switching], phi)
 
-    g: float | tuple[float, ...] = G_PAPER
-    switching: str = "sign"
-    phi: float = PHI_DEFAULT
+    return Law(
+        name=f"ismc_{switching}", function=ismc_law, params_type=ISMCParams,
+        keys=_keys(switching), params=params, state=tde_state_of,
+        logs=lambda v: tde_log_layout(v.n, v.m), applied=ismc_applied,
+        doc=f"TDE + integral sliding mode with {switching} switching, Eq. 30",
+    )  # fmt: skip
 
-    def __post_init__(self) -> None:
-        if self.switching not in SWITCHING:
-            raise ValueError(f"TDEISMC.switching must be 'sign' or 'sat'; got {self.switching!r}")
-        positive_scalar(self.phi, "TDEISMC.phi")
-        super().__post_init__()
 
-    def _bundles(self, n: int, m: int) -> tuple[ISMCParams, TDEState, int]:
-        tde, state, warm = self._tde_bundles(n)
-        g = per_joint(self.g, n, "G")
-        params = ISMCParams(tde, g, SWITCHING[self.switching], positive_scalar(self.phi, "Phi"))
-        return params, state, warm
+#: TDE + ISMC with ``G sgn(s)`` (Eq. 30) and with ``G sat(s / Phi)``.
+ISMC_SIGN, ISMC_SAT = _law("sign"), _law("sat")

@@ -1,6 +1,7 @@
 """Joint PD, ``tau_p = Kp e + Kd e_dot`` with ``e = theta_d - theta``: one compiled law for
-the posture controller :class:`JointPD` (fixed ``theta_d``, no internal-force loop) and the
-baseline :class:`TrackingPD` (the planned reference, with the PI loop of Eq. 39)."""
+the posture controller :class:`JointPD` (kind ``pd``: fixed ``theta_d``, no internal-force
+loop) and the tracking baseline (kind ``pd_track``: the planned reference, with the PI loop
+of Eq. 39)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import exact
-from ..dynamics.compiled import CompiledModel
-from ..dynamics.layout import Q_BASE, joint_angle, joint_rate
-from .base import CompiledLaw, Measurement
-from .closed_loop import Ref, register_law
-from .gains import per_joint
-from .packed import PackedController, controller_bundle, open_loop
+from ..._jit import exact
+from ...dynamics.compiled import CompiledModel
+from ...dynamics.layout import Q_BASE, joint_angle, joint_rate
+from ...sim.protocol import Measurement
+from ..compiled_law import CompiledLaw
+from ..keys import Key, PerJoint, Values, per_joint
+from ..law import Law, LogLayout, control_data, open_loop
+from ..loop import Ref
 
 #: Tracking-PD baseline gains: critically damped at 10 rad/s is Kp = 100, Kd = 20; Kp = 200
 #: is stiffer (the README's "baselines" row).
@@ -47,9 +49,6 @@ def pd_law(c, k, kg, x, ref, tau, log):
         if p.log_tau >= 0:
             log[p.log_tau + j] = tau[j]
     return 0
-
-
-register_law(PDParams, pd_law)
 
 
 @dataclass
@@ -97,27 +96,11 @@ class JointPD:
             z = np.zeros((count, n))
             return Ref(np.tile(post, (count, 1)), z, z, z)
 
-        c = controller_bundle(PDParams(self._kp, self._kd, 0, -1), (), open_loop(n, m), model, dt)
+        c = control_data(PDParams(self._kp, self._kd, 0, -1), (), open_loop(n, m), model, dt)
         return CompiledLaw(c, None, model, log={"e": (0, (n,), "rad")}, rows=rows)
 
 
-@dataclass
-class TrackingPD(PackedController):
-    """Joint PD on the planned reference, ``tau_p = Kp e + Kd e_dot`` (no model), with the
-    PI internal-force loop."""
-
-    kp: float | tuple[float, ...] = KP_TRACKING
-    kd: float | tuple[float, ...] = KD_TRACKING
-
-    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
-        kp, kd = per_joint(self.kp, n, "Kp"), per_joint(self.kd, n, "Kd")
-        return PDParams(kp, kd, -1, self._logs(n, m)["tau_p"][0]), (), 0
-
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return baseline_log_layout(n, m)
-
-
-def baseline_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+def baseline_log_layout(n: int, m: int) -> LogLayout:
     """Logged internals of the baselines: tracking error, tau_p and the PI loop's signals."""
     return {
         "e": (0, (n,), "rad"),
@@ -125,3 +108,36 @@ def baseline_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...],
         "tau_I": (2 * n, (n,), "N m"),
         "e_f": (3 * n, (6 * m,), "N, N m"),
     }
+
+
+def pd_gains(kp: float, kd: float, unit_p: str, unit_d: str, strict: bool) -> dict[str, Key]:
+    """``gains.Kp`` and ``gains.Kd`` per joint, >= 0 (> 0 with ``strict``)."""
+    return {
+        "gains.Kp": PerJoint(unit_p, kp, strict=strict, doc="proportional gain"),
+        "gains.Kd": PerJoint(unit_d, kd, strict=strict, doc="derivative gain"),
+    }
+
+
+def _posture(law: Law, model: Any, reference: Any, v: Values) -> JointPD:
+    return JointPD(kp=tuple(v["gains.Kp"]), kd=tuple(v["gains.Kd"]))
+
+
+#: The posture PD (:class:`JointPD`): holds the initial configuration, no internal force.
+PD = Law(
+    name="pd", function=pd_law, params_type=PDParams,
+    keys=pd_gains(KP_POSTURE, KD_POSTURE, "N m/rad", "N m s/rad", False),
+    params=lambda v: PDParams(np.array(v["gains.Kp"]), np.array(v["gains.Kd"]), 0, -1),
+    state=lambda v: ((), 0), logs=lambda v: {"e": (0, (v.n,), "rad")}, reference="posture",
+    internal_force=False, factory=_posture, doc="joint PD about the initial posture",
+)  # fmt: skip
+
+#: Joint PD on the planned reference, ``tau_p = Kp e + Kd e_dot`` (no model), with the PI
+#: internal-force loop: the tracking baseline.
+PD_TRACK = Law(
+    name="pd_track", function=pd_law, params_type=PDParams,
+    keys=pd_gains(KP_TRACKING, KD_TRACKING, "N m/rad", "N m s/rad", True),
+    params=lambda v: PDParams(np.array(v["gains.Kp"]), np.array(v["gains.Kd"]), -1,
+                              baseline_log_layout(v.n, v.m)["tau_p"][0]),
+    state=lambda v: ((), 0), logs=lambda v: baseline_log_layout(v.n, v.m),
+    doc="joint PD on the planned reference, with the PI of Eq. 39 (baseline)",
+)  # fmt: skip

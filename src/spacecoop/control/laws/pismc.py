@@ -1,12 +1,12 @@
-"""Projected TDE + adaptive fuzzy integral sliding mode control (``pismc``).
+"""Projected TDE + adaptive fuzzy integral sliding mode control (``pismc``, spacecoop's own).
 
 The paper's surface (Eq. 29) puts one integral sliding variable on each of the n joints, but
 the closed chain has only n - 6 (m - 1) degrees of freedom: the part of ``s`` outside the
 null space of the closure Jacobian ``C = (E - J_te J_te^+) J_g`` (:mod:`spacecoop.dynamics.
 closure`) can never be removed by the plant, and it grows (``docs/long_horizon.md``). This
 law keeps every signal in the realisable subspace instead. With ``N = E - B^T B`` the
-projector onto ``null(C)`` at the measured configuration (the controller's model; ``B`` the
-orthonormal basis of ``range(C^T)``, rebuilt every control period by
+projector onto ``null(C)`` at the measured configuration (``B`` the orthonormal basis of
+``range(C^T)``, rebuilt every control period by
 :func:`~spacecoop.dynamics.closure.closure_basis_into`):
 
     e = N (theta_d - theta),  e_dot = N (theta_dot_d - theta_dot),
@@ -15,53 +15,33 @@ orthonormal basis of ``range(C^T)``, rebuilt every control period by
     tau_p = N [Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Lambda1 f_hat(s | r) + Lambda2 s]
     r_i' = s_i P_i(s_i)                                  (Eq. 37 / 38b on the projected s)
 
-``N_hat = tau(t - delta) - Hbar theta_ddot(t - delta)`` is Eq. 25 with the velocity or
-position estimator of :class:`~spacecoop.control.tde.TDE`, ``tau`` the law's ``tau_p``
-("planned") or the applied torque ("applied", ``controller.tde_torque``). The torque
-projection matters as much as the surface's: ``range(B^T) = J_g^T (internal wrenches)`` are
-exactly the torques that move nothing, so ``tau_p`` carries no internal force and the TDE
-has nothing to integrate along them (the growth mechanism of ``docs/long_horizon.md``,
-part 1, stage 2).
-
-Internal force: the closed loop's PI of Eq. 39 (:mod:`.internal_force`), in the "algebraic"
-mode of the paper's cases (Table 3's K_p = 10, K_i = 100): ``tau = tau_p + J_g^T u`` with
-``u`` solved against the internal force ``tau_p`` produces at this instant. With ``tau_p``
-projected by ``N`` that internal force holds only what no joint torque commands (velocity
-terms, friction and disturbance reactions, the model error), so the PI has no
-law-generated ramp to chase.
-
-Lyapunov argument (replaces the paper's Eq. 40-48, which assumes every component of s can be
-driven by tau). Project the reduced dynamics Eq. 21 with N: ``N J_g^T f_I = 0``, so
-``N (H theta_ddot + N_) = N (tau_p + tau_I - tau_f - tau_d)`` and ``N tau_I = 0``. With the
-TDE, ``N (Hbar theta_ddot) = N (Hbar theta_ddot*) + N eps`` where ``eps`` is the TDE error
-(bounded for delta small, as in Eq. 26-28), so along the motion ``N Hbar s_dot = -N
-(Lambda1 f_hat + Lambda2 s) + N eps + w`` with ``w = Hbar N_dot (...)`` the drift of the
-subspace, bounded by ``|theta_dot|`` times the signals. Take ``V = 1/2 s^T Hbar s +
-Lambda1 / 2 sum_i r~_i^T r~_i`` with ``r~ = r* - r`` and ``r*`` the optimal consequents of
-Eq. 43. Since s lies in ``null(C)``, ``s^T N = s^T``, and the paper's steps (Eq. 44-48) go
-through on the realisable subspace: ``V_dot <= -Lambda2 |s|^2 + |s| (|eps| + |w| + Lambda1
-|f_hat(s | r*) - f*|)``, negative outside a ball whose radius is the bound of the TDE error,
-the subspace drift and the fuzzy approximation error over Lambda2. (As in the paper,
-Hbar and the gains are diagonal, so ``Hbar`` does not commute with N: the step ``s^T Hbar
-N = s^T Hbar`` holds only to the extent Hbar is close to a multiple of E on null(C); the
-residual enters ``w``.) The argument fails for the per-joint surface precisely because
-``B s_dot`` does not depend on tau: ``V_dot`` has a term ``(B s)^T B s_dot`` that no gain
-can make negative.
+with AFISMC's keys (:mod:`.afismc`) and the PI of Eq. 39 around it. Why the torque is
+projected too, and the Lyapunov argument that replaces the paper's Eq. 40-48:
+``docs/laws/pismc.md``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact
-from ..dynamics.closure import closure_basis_into, project_out
-from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.layout import joint_angle, joint_rate, nq_of
-from .afismc import TDEAFISMC, AFISMCParams, AFISMCState, fuzzy_term
-from .closed_loop import SINGULAR_GJM, register_law
+from ..._jit import exact
+from ...dynamics.closure import closure_basis_into, project_out
+from ...dynamics.entry import gjm_into, prepare_views
+from ...dynamics.layout import joint_angle, joint_rate, nq_of
+from ...sim.kernels import SINGULAR_GJM
+from ..keys import Values
+from ..law import Law
+from .afismc import (
+    AFISMC_KEYS,
+    AFISMCParams,
+    AFISMCState,
+    afismc_logs,
+    afismc_params,
+    afismc_state,
+    fuzzy_term,
+)
 from .tde import tde_joint, tde_sample, tde_store, tde_store_applied
 
 
@@ -103,10 +83,10 @@ def pismc_law(c, k, kg, x, ref, tau, log):
     B, y, e, ed, s, w, nhat, z = st.B, st.y, st.e, st.ed, st.s, st.w, st.nhat, st.z
     mf, mi, _ = c.model
     q = x[:nq]
-    prepare_views(mf, mi, q, c.vw)
-    if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, c.Jg):
+    prepare_views(mf, mi, q, c.kin)
+    if not gjm_into(mf, mi, q, c.kin, c.H1, c.H2, c.Jbm, c.Jg):
         return SINGULAR_GJM
-    if not closure_basis_into(mf, mi, c.vw, c.Jg, B, st.pe):
+    if not closure_basis_into(mf, mi, c.kin, c.Jg, B, st.pe):
         return SINGULAR_GJM
     tde_sample(ab.tde, kg, x)
     for j in range(n):
@@ -143,25 +123,26 @@ def pismc_law(c, k, kg, x, ref, tau, log):
 
 @exact
 def pismc_applied(c, kg, tau):
-    """Applied-torque hook (:func:`.closed_loop.register_law`) on the TDE part of the state."""
+    """Applied-torque hook (:func:`..loop.register_law`) on the TDE part of the state."""
     tde_store_applied(c.state.base.tde, kg, tau)
 
 
-register_law(PISMCParams, pismc_law, pismc_applied, fills_gjm=True)
+def pismc_state(v: Values) -> tuple[PISMCState, int]:
+    """AFISMC's state, the projected integral and the fixed-size scratch."""
+    state, warm = afismc_state(v)
+    n, r = v.n, 6 * (v.m - 1)
+    z = [np.zeros(n) for _ in range(8)]
+    return PISMCState(
+        state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((v.m, 3)), np.zeros(r), *z[3:]
+    ), warm  # fmt: skip
 
 
-@dataclass
-class TDEPISMC(TDEAFISMC):
-    """TDE + projected adaptive fuzzy integral sliding mode (module docstring): AFISMC's
-    gains, fuzzy sets and TDE (Eq. 25, 29, 34-38) with ``e``, ``int e``, ``s`` and
-    ``tau_p`` projected onto the loop-consistent joint motions; plus the PI internal-force
-    loop (Eq. 39), ``tau = tau_p + tau_I``. Logs as :class:`~.afismc.TDEAFISMC` (``s`` is
-    the projected one)."""
-
-    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
-        params, state, warm = super()._bundles(n, m)
-        r = 6 * (m - 1)
-        z = [np.zeros(n) for _ in range(8)]
-        return PISMCParams(params), PISMCState(
-            state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((m, 3)), np.zeros(r), *z[3:]
-        ), warm  # fmt: skip
+#: TDE + projected adaptive fuzzy integral sliding mode (module docstring): AFISMC's gains,
+#: fuzzy sets and TDE with ``e``, ``int e``, ``s`` and ``tau_p`` projected onto the
+#: loop-consistent joint motions; logs as AFISMC (``s`` is the projected one).
+PISMC = Law(
+    name="pismc", function=pismc_law, params_type=PISMCParams, keys=AFISMC_KEYS,
+    params=lambda v: PISMCParams(afismc_params(v)), state=pismc_state, logs=afismc_logs,
+    applied=pismc_applied, fills_gjm=True,
+    doc="TDE + AFISMC projected onto the loop-consistent motions (docs/laws/pismc.md)",
+)  # fmt: skip

@@ -1,22 +1,37 @@
 """Time-delay estimation (Eq. 23-25) and the integral sliding surface (Eq. 29): the parts
-shared by the ISMC and AFISMC controllers.
+shared by the ISMC and AFISMC laws (and any TDE law of the user's own).
 
 The compiled part is :func:`tde_sample` (history of the measured state) and
 :func:`tde_joint` (one joint's ``s``, ``N_hat`` and equivalent torque); a law built on them
-adds its switching term and calls :func:`tde_store` (see :mod:`.ismc`, :mod:`.afismc`).
+adds its switching term and calls :func:`tde_store` (see :mod:`.ismc`, :mod:`.afismc`). The
+case keys they share are :data:`TDE_KEYS`; :func:`tde_params` and :func:`tde_state_of`
+build the bundles from their values.
+
+Time-delay estimation ``N_hat(t) = tau_p(t - delta) - Hbar theta_ddot(t - delta)``, with
+``theta_ddot(t - delta)`` estimated from measured samples (accelerations are not
+measured), ``controller.estimator``:
+
+* "velocity": the forward difference ``(theta_dot(t-delta+h) - theta_dot(t-delta)) / h`` --
+  the mean acceleration over the period in which ``tau_p(t - delta)`` acted under zero-order
+  hold, so the pair is consistent (the backward pairing diverges at delta = 5 ms);
+* "position": the second difference of the angles centred at ``t - delta``, paired with the
+  mean of the two torques that acted around it.
+
+Before delta of history exists, ``N_hat`` starts from the controller's nominal model (its
+closed-chain inverse dynamics on the reference). The surface of Eq. 29 is ``s = e_dot + K1 e
++ K2 int e - K1 e(0) - e_dot(0)`` with ``e = theta_d - theta``, so ``s(0) = 0`` and there is
+no reaching phase.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact, inlined
-from ..dynamics.layout import joint_angle, joint_rate
-from .gains import per_joint
-from .packed import PackedController
+from ..._jit import exact, inlined
+from ...dynamics.layout import joint_angle, joint_rate
+from ..keys import Choice, Count, Key, PerJoint, Values
 
 #: Table 3: Hbar = diag(hbar, hbar), hbar = diag(0.26, 0.57, 0.15, 0.25, 0.02, 0.02).
 HBAR_PAPER = (0.26, 0.57, 0.15, 0.25, 0.02, 0.02) * 2
@@ -140,7 +155,7 @@ def tde_store(st, kg, j, s, nhat, u, tau, log):
 @exact
 def tde_store_applied(st, kg, tau):
     """The applied torque of run sample ``kg`` into the history, over the ``tau_p`` that
-    :func:`tde_store` put there (the TDE applied-torque option, ``Loop.tde_applied``)."""
+    :func:`tde_store` put there (the TDE applied-torque option, ``ForcePI.tde_applied``)."""
     slot = kg % st.htau.shape[0]
     for j in range(tau.shape[0]):
         st.htau[slot, j] = tau[j]
@@ -158,7 +173,7 @@ _log_columns = inlined(_columns)
 
 def tde_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
     """Logged internals of the TDE laws: name -> (column, shape, unit); tau_I and e_f are
-    written by the closed loop (:class:`.closed_loop.Loop`'s log columns)."""
+    written by the loop around the law (:class:`..loop.ForcePI`'s log columns)."""
     o_s, o_nhat, o_taup, o_ti, o_ef = _columns(n)
     return {
         "s": (o_s, (n,), "rad/s"),
@@ -169,90 +184,28 @@ def tde_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]
     }
 
 
-@dataclass(frozen=True)
-class TDE:
-    """Time-delay estimation ``N_hat(t) = tau_p(t - delta) - Hbar theta_ddot(t - delta)``.
-
-    Parameters
-    ----------
-    hbar : sequence of float
-        Diagonal of ``Hbar`` [kg m^2] (Table 3 by default).
-    delay_steps : int
-        ``delta`` in control periods (>= 1; cases A/B: 1, case C: 3 and 5).
-    estimator : {"velocity", "position"}
-        How ``theta_ddot(t - delta)`` is estimated from measured samples (accelerations are not
-        measured). "velocity": the forward difference ``(theta_dot(t-delta+h) -
-        theta_dot(t-delta)) / h`` -- the mean acceleration over the period in which
-        ``tau_p(t - delta)`` acted under zero-order hold, so the pair is consistent (the
-        backward pairing diverges at delta = 5 ms). "position": the second difference of
-        the angles centred at ``t - delta``, paired with the mean of the two torques that
-        acted around it. Before delta of history exists, ``N_hat`` starts from the
-        controller's nominal model (its closed-chain inverse dynamics on the reference).
-    """
-
-    hbar: tuple[float, ...] = HBAR_PAPER
-    delay_steps: int = 1
-    estimator: str = "velocity"
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.delay_steps, (int, np.integer)) or self.delay_steps < 1:
-            raise ValueError(
-                "TDE.delay_steps must be a whole number of control periods >= 1; got "
-                f"{self.delay_steps!r}"
-            )
-        if self.estimator not in ESTIMATORS:
-            raise ValueError(
-                f"TDE.estimator must be one of {sorted(ESTIMATORS)}; got {self.estimator!r}"
-            )
-
-    def hbar_for(self, n: int) -> np.ndarray:
-        return per_joint(self.hbar, n, "TDE.hbar")
-
-    def params(self, surface: SlidingSurface, n: int) -> TDEParams:
-        """The compiled bundle of this TDE and ``surface`` for ``n`` joints."""
-        k1, k2 = surface.gains(n)
-        return TDEParams(
-            self.hbar_for(n), k1, k2, int(self.delay_steps), ESTIMATORS[self.estimator]
-        )
+#: The case keys of the TDE (Eq. 25) and the surface (Eq. 29), shared by the TDE laws.
+TDE_KEYS: dict[str, Key] = {
+    "gains.Hbar": PerJoint("kg m^2", HBAR_PAPER, doc="diagonal of Hbar, Eq. 25 (Table 3)"),
+    "gains.K1": PerJoint("1/s", K1_PAPER, doc="K1 of the surface, Eq. 29 (Table 3)"),
+    "gains.K2": PerJoint("1/s^2", K2_PAPER, doc="K2 of the surface, Eq. 29 (Table 3)"),
+    "delay_steps": Count(1, doc="delta of Eq. 25 in control periods (cases A, B: 1; C: 3, 5)"),
+    "estimator": Choice(tuple(ESTIMATORS), "velocity", doc=(
+        "theta_ddot(t - delta) from the rates' forward difference or the angles' second "
+        "difference (module docstring)")),
+}  # fmt: skip
 
 
-def delay_steps_of(delay_s: float, dt: float) -> int:
-    """``delta`` [s] as a whole number of control periods ``dt``, or a ValueError."""
-    k = delay_s / dt
-    if not (np.isfinite(k) and k >= 1 - 1e-9 and abs(k - round(k)) < 1e-9 * max(1.0, k)):
-        raise ValueError(
-            f"delay {delay_s} s must be a whole number (>= 1) of control periods of {dt} s"
-        )
-    return int(round(k))
+def tde_params(v: Values) -> TDEParams:
+    """The :class:`TDEParams` bundle of the values of :data:`TDE_KEYS`."""
+    return TDEParams(
+        np.array(v["gains.Hbar"]), np.array(v["gains.K1"]), np.array(v["gains.K2"]),
+        int(v["delay_steps"]), ESTIMATORS[v["estimator"]],
+    )  # fmt: skip
 
 
-@dataclass(frozen=True)
-class SlidingSurface:
-    """Integral sliding surface of Eq. 29: ``s = e_dot + K1 e + K2 int e - K1 e(0) - e_dot(0)``
-    with ``e = theta_d - theta``, so ``s(0) = 0`` and there is no reaching phase."""
-
-    k1: tuple[float, ...] = K1_PAPER
-    k2: tuple[float, ...] = K2_PAPER
-
-    def gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        return per_joint(self.k1, n, "K1"), per_joint(self.k2, n, "K2")
-
-
-@dataclass
-class TDEController(PackedController):
-    """Base of the TDE laws (:mod:`.ismc`, :mod:`.afismc`): the time-delay estimation, the
-    integral sliding surface and the optional torque limits; a subclass adds its switching
-    term's gains and bundles (its ``_bundles`` starts from :meth:`_tde_bundles`)."""
-
-    tde: TDE = field(default_factory=TDE)
-    surface: SlidingSurface = field(default_factory=SlidingSurface)
-    tau_max: float | tuple[float, ...] | None = None
-
-    def _tde_bundles(self, n: int) -> tuple[TDEParams, TDEState, int]:
-        """TDE parameters and a fresh state for ``n`` joints, and the warm-start rows (the
-        samples before delta of history exists)."""
-        d = self.tde.delay_steps
-        return self.tde.params(self.surface, n), tde_state(n, d), d + 2
-
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return tde_log_layout(n, m)
+def tde_state_of(v: Values) -> tuple[TDEState, int]:
+    """A fresh :class:`TDEState` and the warm-start rows (the samples before delta of
+    history exists)."""
+    d = int(v["delay_steps"])
+    return tde_state(v.n, d), d + 2

@@ -1,17 +1,12 @@
-"""TDE + task-space integral sliding mode (``tsismc``): the surface on the 6-D target pose error.
+"""TDE + task-space integral sliding mode (``tsismc``, spacecoop's own): the surface on the
+6-D target pose error.
 
 The paper's surface (Eq. 29) puts one integral sliding variable on each of the n joints, but
-the closed chain has only 6 degrees of freedom: the part of ``s`` that violates the loop
-closure can never be removed, and the TDE of Eq. 25 integrates the torque asked for along the
-internal-force directions without feedback (``docs/long_horizon.md``, stages 1 and 2). This
-law puts the surface where the plant can act and where Eq. 51 measures: on the target pose.
-
-Measured (the controller's model, whose kinematics are the plant's): the target pose ``(p_t,
-R_t)`` by forward kinematics of arm 1 and its grasp, the target twist ``V_t = [v_t; w_t]``
-from the measured base twist and joint rates along arm 1 (no zero-momentum assumption), the
-end-effector origins ``p_e,a`` (``r_a = p_e,a - p_t``) and the GJM ``J_g`` (Eq. 9). With the
-desired pose ``(p_d, R_d)`` and twist ``V_d`` (:meth:`TDETSISMC.compiled`) and the planned joint
-acceleration ``theta_ddot_d``:
+the closed chain has only 6 degrees of freedom; this law puts the surface where the plant can
+act and where Eq. 51 measures, on the target pose. Measured on the controller's model: the
+target pose ``(p_t, R_t)``, its twist ``V_t`` (from the measured base twist and joint rates
+along arm 1), the end-effector origins and the GJM ``J_g`` (Eq. 9). With the desired pose
+``(p_d, R_d)``, twist ``V_d`` and the planned ``theta_ddot_d``:
 
     e = [p_d - p_t; log(R_d R_t^T)],   e_dot = V_d - V_t             (the e of Eq. 51)
     s = e_dot + K1 e + K2 int e - e_dot(0) - K1 e(0)                 (Eq. 29 on the task axes)
@@ -20,64 +15,25 @@ acceleration ``theta_ddot_d``:
     tau* = Hbar theta_ddot* + N_hat,   N_hat = tau_p(t - delta) - Hbar theta_ddot(t - delta)
     tau_p = J_g^T J_te^{T+} J_te^T J_g^-T tau*                       (internal part removed)
 
-``N_hat`` is the paper's joint-space TDE (Eq. 25, Table 3's Hbar, the "velocity" estimator of
-:class:`~spacecoop.control.tde.TDE`, the nominal-model warm start), fed ``tau_p`` of the
-previous period as the last line made it (``tau_I`` is not fed back: it only loads the
-grasp). ``J_te^{T+} = Xi J_te (J_te^T Xi J_te)^-1`` is the wrench distribution of Eq. 17-19:
-the last line keeps of ``tau*`` the torques of the end-effector wrench ``f = J_g^-T tau*``
-that act on the target (``J_te^T f``) and drops those that only squeeze it, ``(E - J_te^{T+}
-J_te^T) f``, which move nothing. The PI loop of Eq. 39 (``tau_I = J_g^T u``,
-the algebraic mode of :mod:`.closed_loop`) alone sets the internal force.
-
-What it replaces and why. Eq. 29-30 and 38 (surface and torque): the per-joint surface has a
-closure-inconsistent part that no torque removes (stage 1); here ``s`` is 6-D and every target
-twist is realisable while ``J_g`` is regular, and ``J_g^-1 J_te a`` is a joint acceleration
-of the closed chain (``(E - J_te J_te^+) J_g`` maps it to zero). Eq. 25's TDE integrates
-``tau_p`` from one period to the next; the internal-force directions get no feedback from
-the motion, so whatever ``tau_p`` asks there accumulates (stage 2). Here ``tau_p`` has no
-component along them at any sample, so the TDE's memory has none either. A task-space TDE
-(a constant task inertia instead of Hbar) was tried first and rejected: the task inertia of
-the paper's arms changes by a factor of 7 along the first second of Eq. 50 (eigenvalues of
-``M_x(t)^-1 M_x(0)`` from 0.13 to 6.8), beyond the factor 2 the TDE's condition (Eq. 26)
-tolerates, and the loop diverged at 0.47 s; the joint-space Hbar of Table 3 does not.
-
-Lyapunov argument (replaces Eq. 31-32 and 40-48). Let ``P_m = J_g^T J_te^{T+} J_te^T J_g^-T``,
-the oblique projector onto the torques that move the target, null on the internal-force
-torques ``J_g^T f_I``. Eq. 21 projected by ``P_m``: ``P_m (H theta_ddot + N) = P_m (tau_p -
-tau_f - tau_d)``, since ``P_m J_g^T f_I = 0`` and ``P_m tau_I = 0``; ``P_m tau_p = tau_p``.
-With the TDE, ``P_m Hbar (theta_ddot - theta_ddot*) = P_m eps``, ``eps = N_bar(t) -
-N_bar(t - delta)`` the TDE error of Eq. 26-28 (bounded for delta small when ``|E -
-H^-1 Hbar| < 1``). ``theta_ddot`` and ``theta_ddot*`` satisfy the loop constraint to within
-``O(|e|, |e_dot|)`` (the planned ``theta_ddot_d`` is the closed chain's at the reference), and
-``P_m Hbar`` is invertible on the joint accelerations of the closed chain (``v^T Hbar v > 0``
-while ``v`` is orthogonal to the internal torques), so ``J_g (theta_ddot - theta_ddot*) =
-J_te (A_t - A_d - a) + O(|e|, |e_dot|)``, ``A_d`` the target acceleration of the planned
-motion: the target follows ``A_t = A_d + a + eps_x`` with ``eps_x`` the TDE error and the
-linearisation rest seen in task space. Then ``s_dot = A_d - A_t + K1 e_dot + K2 e =
--G sat(s / Phi) - eps_x``. With ``V = s^T s / 2``: outside the boundary
-layer ``V_dot <= sum_i |s_i| (|eps_x,i| - G_i) < 0`` when ``G_i`` bounds the estimation
-error; inside it ``V_dot <= -min_i(G_i / Phi_i) |s|^2 + |s| |eps_x|``, so ``|s|`` ends within
-``max_i(Phi_i / G_i) |eps_x|``. On the surface ``e_ddot + K1 e_dot + K2 e = s_dot`` (Hurwitz
-for ``K1, K2 > 0``), so the pose error is bounded by ``s``. All of it lives in the 6-D space
-the closed chain moves in: the paper's Eq. 31-32 fail for the per-joint surface because the
-inconsistent part ``B^T s_dot`` does not depend on the torque.
+``J_te^{T+} = Xi J_te (J_te^T Xi J_te)^-1`` is the wrench distribution of Eq. 17-19; the PI of
+Eq. 39 (:mod:`spacecoop.control.loop`) alone sets the internal force. What it replaces and
+why, and the Lyapunov argument that replaces Eq. 31-32 and 40-48: ``docs/laws/tsismc.md``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import exact, inlined, kernel
-from ..dynamics.closed_chain_kernels import target_rotation
-from ..dynamics.compiled import CompiledModel
-from ..dynamics.dense import lu_factor, lu_solve
-from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.kernels import ee_origin, target_origin, views
-from ..dynamics.layout import (
+from ..._jit import exact, inlined, kernel
+from ...dynamics.closed_chain_kernels import target_rotation
+from ...dynamics.compiled import CompiledModel
+from ...dynamics.dense import lu_factor, lu_solve
+from ...dynamics.entry import gjm_into, prepare_views
+from ...dynamics.kernels import ee_origin, target_origin, views
+from ...dynamics.layout import (
     MI_NA,
     MI_NB,
     arm_end,
@@ -88,12 +44,9 @@ from ..dynamics.layout import (
     joint_rate,
     nq_of,
 )
-from ..planning.joint_reference import ReferencePlan
-from ..sim.kernels import OK
-from .base import CompiledLaw
-from .closed_loop import SINGULAR_GJM, register_law
-from .gains import per_joint
-from .packed import PackedController
+from ...sim.kernels import OK, SINGULAR_GJM
+from ..keys import Choice, Count, Key, PerAxis, PerJoint, Values
+from ..law import Law, LogLayout
 from .tde import HBAR_PAPER
 
 #: Task axes: x, y, z [m], rx, ry, rz [rad], the columns of Eq. 51.
@@ -207,37 +160,31 @@ def attitude_error_into(Rd, Rt, e):
     e[5] = fac * az
 
 
-@exact
-def tsismc_law(c, k, kg, x, ref, tau, log):
-    """The torque ``tau_p`` of the module docstring at sample ``k`` (run sample ``kg``).
-    Leaves the GJM at ``x`` in ``c.Jg`` (registered with ``fills_gjm``, so the loop does not
-    compute it again) and returns a status."""
-    p = c.params
-    st = c.state
+@inlined
+def _measure(c, x, st, n):
+    """Kinematics, GJM (into ``c.Jg``), target motion and the LU of ``J_g`` at ``x``;
+    False if ``J_g`` is singular."""
     mf, mi, _ = c.model
-    n = tau.shape[0]
-    na = st.pe.shape[0]
-    nq = nq_of(n)
-    h = c.dt
-    q = x[:nq]
-    prepare_views(mf, mi, q, c.vw)
+    q = x[: nq_of(n)]
+    prepare_views(mf, mi, q, c.kin)
     Jg = c.Jg
-    if not gjm_into(mf, mi, q, c.vw, c.H1, c.H2, c.Jbm, Jg):
-        return SINGULAR_GJM
-    pt, pe, e, ed, a, w, xv, lu = st.pt, st.pe, st.e, st.ed, st.a, st.w, st.x, st.lu
-    target_motion_into(mf, mi, x, c.vw, pt, st.rt, st.vt, pe)
+    if not gjm_into(mf, mi, q, c.kin, c.H1, c.H2, c.Jbm, Jg):
+        return False
+    target_motion_into(mf, mi, x, c.kin, st.pt, st.rt, st.vt, st.pe)
+    lu = st.lu
     for i in range(n):
         for j in range(n):
             lu[i, j] = Jg[i, j]
-    if not lu_factor(lu, st.piv):
-        return SINGULAR_GJM
-    D = st.hqd.shape[0]
-    slot = kg % D
-    for j in range(n):
-        st.hqd[slot, j] = joint_rate(x, n, j)
-    # Eq. 51's e: position, then the rotation vector of R_d R_t^T
+    return lu_factor(lu, st.piv)
+
+
+@inlined
+def _task_acceleration(p, st, k, kg, h, ref, log, o_s, o_e):
+    """Eq. 51's ``e``, ``e_dot``, the surface ``s`` (Eq. 29 on the task axes) and the task
+    acceleration correction ``a`` into ``st.a``; ``s`` and ``e`` into the log row."""
+    e, ed, a = st.e, st.ed, st.a
     for i in range(3):
-        e[i] = ref.x_p[k, i] - pt[i]
+        e[i] = ref.x_p[k, i] - st.pt[i]
     attitude_error_into(ref.x_r[k].reshape((3, 3)), st.rt, e)
     for i in range(6):
         ed[i] = ref.x_v[k, i] - st.vt[i]
@@ -249,20 +196,25 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
     else:
         for i in range(6):
             st.int_e[i] += 0.5 * h * (e[i] + st.e_prev[i])  # trapezoidal integral of e
-    o_s, o_e, o_f, o_n, o_t, _, _ = _log_columns(n)
     for i in range(6):
         st.e_prev[i] = e[i]
         k1 = p.k1[i]
         k2 = p.k2[i]
-        # Eq. 29 on the task axes, grouped so that s(0) = 0 exactly
+        # grouped so that s(0) = 0 exactly
         s = (ed[i] - st.ed0[i]) + k1 * (e[i] - st.e0[i]) + k2 * st.int_e[i]
         y = s / p.phi[i]
         sat = y if abs(y) <= 1.0 else (1.0 if y > 0 else -1.0)
         a[i] = k1 * ed[i] + k2 * e[i] + p.g[i] * sat
         log[o_s + i] = s
         log[o_e + i] = e[i]
-    # J_te a: the end-effector twist rates of a rigid target moving with a
-    for b in range(na):
+
+
+@inlined
+def _rigid_twist_rates(st):
+    """``J_te a`` into ``st.w``: the end-effector twist rates of a rigid target moving with
+    the task acceleration ``st.a``."""
+    a, pe, pt, w = st.a, st.pe, st.pt, st.w
+    for b in range(pe.shape[0]):
         rx, ry, rz = pe[b, 0] - pt[0], pe[b, 1] - pt[1], pe[b, 2] - pt[2]
         r0 = 6 * b
         w[r0] = a[0] + a[4] * rz - a[5] * ry
@@ -271,7 +223,13 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         w[r0 + 3] = a[3]
         w[r0 + 4] = a[4]
         w[r0 + 5] = a[5]
-    lu_solve(lu, st.piv, w, False)  # J_g^-1 J_te a
+
+
+@inlined
+def _tde_torque(p, st, k, kg, h, ref, log, o_n, n):
+    """``tau* = Hbar theta_ddot* + N_hat`` into ``st.x`` (Eq. 25's ``N_hat`` into the log
+    row), with ``theta_ddot* = theta_ddot_d + J_g^-1 J_te a`` from ``st.w``."""
+    D = st.hqd.shape[0]
     d = p.delay
     have = kg - d >= 0
     s1 = (kg - d) % D
@@ -284,12 +242,17 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         else:
             # warm start from the nominal model until delta of history exists
             nhat = ref.tau_ff[k, j] - hb * ref.qdd[k, j]
-        xv[j] = hb * (ref.qdd[k, j] + w[j]) + nhat
+        st.x[j] = hb * (ref.qdd[k, j] + st.w[j]) + nhat
         log[o_n + j] = nhat
-    # the end-effector wrench of tau*, reduced to the net wrench on the target (J_te^T)
-    lu_solve(lu, st.piv, xv, True)
+
+
+@inlined
+def _target_wrench(st):
+    """``J_te^T f``: the end-effector wrenches ``f`` in ``st.x`` reduced to the net wrench on
+    the target (force, moment about ``p_t``)."""
+    pe, pt, xv = st.pe, st.pt, st.x
     fx = fy = fz = mx = my = mz = 0.0
-    for b in range(na):
+    for b in range(pe.shape[0]):
         r0 = 6 * b
         rx, ry, rz = pe[b, 0] - pt[0], pe[b, 1] - pt[1], pe[b, 2] - pt[2]
         ux, uy, uz = xv[r0], xv[r0 + 1], xv[r0 + 2]
@@ -299,10 +262,15 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         mx += xv[r0 + 3] + ry * uz - rz * uy
         my += xv[r0 + 4] + rz * ux - rx * uz
         mz += xv[r0 + 5] + rx * uy - ry * ux
-    wrench = (fx, fy, fz, mx, my, mz)
-    for i in range(6):
-        log[o_f + i] = wrench[i]
-    # J_te^{T+} of that wrench: each arm 1/m of the force and of the moment about p_t
+    return fx, fy, fz, mx, my, mz
+
+
+@inlined
+def _distribute(st, fx, fy, fz, mx, my, mz):
+    """``J_te^{T+}`` of the net wrench into ``st.w``: each arm 1/m of the force and of the
+    moment about ``p_t``."""
+    pe, pt, w = st.pe, st.pt, st.w
+    na = pe.shape[0]
     inv = 1.0 / na
     for b in range(na):
         rx, ry, rz = pe[b, 0] - pt[0], pe[b, 1] - pt[1], pe[b, 2] - pt[2]
@@ -313,18 +281,42 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         w[r0 + 3] = inv * (mx - (ry * fz - rz * fy))
         w[r0 + 4] = inv * (my - (rz * fx - rx * fz))
         w[r0 + 5] = inv * (mz - (rx * fy - ry * fx))
-    nr = 6 * na
+
+
+@exact
+def tsismc_law(c, k, kg, x, ref, tau, log):
+    """The torque ``tau_p`` of the module docstring at sample ``k`` (run sample ``kg``).
+    Leaves the GJM at ``x`` in ``c.Jg`` (registered with ``fills_gjm``, so the loop does not
+    compute it again) and returns a status."""
+    p = c.params
+    st = c.state
+    n = tau.shape[0]
+    h = c.dt
+    if not _measure(c, x, st, n):
+        return SINGULAR_GJM
+    slot = kg % st.hqd.shape[0]
     for j in range(n):
+        st.hqd[slot, j] = joint_rate(x, n, j)
+    o_s, o_e, o_f, o_n, o_t, _, _ = _log_columns(n)
+    _task_acceleration(p, st, k, kg, h, ref, log, o_s, o_e)
+    _rigid_twist_rates(st)
+    lu_solve(st.lu, st.piv, st.w, False)  # J_g^-1 J_te a
+    _tde_torque(p, st, k, kg, h, ref, log, o_n, n)
+    # the end-effector wrench of tau*, reduced to the net wrench on the target (J_te^T)
+    lu_solve(st.lu, st.piv, st.x, True)
+    fx, fy, fz, mx, my, mz = _target_wrench(st)
+    log[o_f], log[o_f + 1], log[o_f + 2] = fx, fy, fz
+    log[o_f + 3], log[o_f + 4], log[o_f + 5] = mx, my, mz
+    _distribute(st, fx, fy, fz, mx, my, mz)
+    Jg, w = c.Jg, st.w
+    for j in range(n):  # tau_p = J_g^T J_te^{T+} J_te^T f
         acc = 0.0
-        for r in range(nr):
+        for r in range(w.shape[0]):
             acc += Jg[r, j] * w[r]
         tau[j] = acc
         st.htau[slot, j] = acc
         log[o_t + j] = acc
     return OK
-
-
-register_law(TSISMCParams, tsismc_law, fills_gjm=True)
 
 
 def _columns(n: int) -> tuple[int, ...]:
@@ -343,7 +335,7 @@ def _columns(n: int) -> tuple[int, ...]:
 _log_columns = inlined(_columns)
 
 
-def tsismc_log_layout(n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+def tsismc_log_layout(n: int, m: int) -> LogLayout:
     """Logged internals of tsismc: name -> (column, shape, unit); tau_I and e_f are written
     by the closed loop."""
     o_s, o_e, o_f, o_n, o_t, o_ti, o_ef = _columns(n)
@@ -379,122 +371,56 @@ def target_motion(model: CompiledModel, states: np.ndarray) -> tuple[np.ndarray,
     return P, R, V
 
 
-def _six(value: Any, name: str) -> np.ndarray:
-    """A task-space gain as a (6,) array, > 0 on every axis, or a ValueError naming it."""
-    arr = per_joint(value, 6, f"{name} (one per task axis x, y, z, rx, ry, rz)", positive=False)
-    if np.any(arr <= 0):
-        raise ValueError(f"{name} must be > 0 on every task axis; got {arr.tolist()}")
-    return arr
+#: The case keys of tsismc: the joint-space TDE's Hbar and delay, the task-space surface.
+TSISMC_KEYS: dict[str, Key] = {
+    "gains.Hbar": PerJoint("kg m^2", HBAR_PAPER, doc="diagonal of Hbar of the joint TDE, Eq. 25"),
+    "gains.K1": PerAxis("1/s", K1_TASK, doc="K1 of the task-space surface (Eq. 29 on Eq. 51's e)"),
+    "gains.K2": PerAxis("1/s^2", K2_TASK, doc="K2 of the task-space surface"),
+    "gains.G": PerAxis("m/s^2, rad/s^2", G_TASK, doc="switching gain, a target acceleration"),
+    "gains.Phi": PerAxis("m/s, rad/s", PHI_TASK, doc="boundary layer of sat(s / Phi)"),
+    "delay_steps": Count(1, doc="delta in control periods"),
+    "estimator": Choice(
+        ("velocity",),
+        "velocity",
+        doc=("theta_ddot(t - delta) from the forward difference of joint rates (the only one)"),
+    ),
+}
 
 
-@dataclass
-class TDETSISMC(PackedController):
-    """TDE + integral sliding mode on the 6-D target pose error (see the module docstring),
-    plus the PI internal-force loop (Eq. 39), ``tau = tau_p + tau_I``.
-
-    Parameters
-    ----------
-    hbar : float or n floats
-        Diagonal of Hbar [kg m^2] of the joint-space TDE (Table 3 by default).
-    k1, k2 : float or 6 floats
-        Surface gains per task axis x, y, z, rx, ry, rz [1/s], [1/s^2]; default Table 3's 20
-        and 25 (those of joints 1 and 3-6) on every axis.
-    g : float or 6 floats
-        Switching gain [m/s^2, rad/s^2], a target acceleration.
-    phi : float or 6 floats
-        Boundary layer of ``sat(s / Phi)`` [m/s, rad/s]; default 0.005 with G = 1, i.e.
-        G / Phi = 200 1/s (see :data:`PHI_TASK`).
-    delay_steps : int
-        ``delta`` in control periods (>= 1).
-    tau_max : float or n floats, optional
-        Torque limits (clipped and counted), off by default.
-    """
-
-    hbar: float | tuple[float, ...] = HBAR_PAPER
-    k1: float | tuple[float, ...] = K1_TASK
-    k2: float | tuple[float, ...] = K2_TASK
-    g: float | tuple[float, ...] = G_TASK
-    phi: float | tuple[float, ...] = PHI_TASK
-    delay_steps: int = 1
-    tau_max: float | tuple[float, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.delay_steps, (int, np.integer)) or self.delay_steps < 1:
-            raise ValueError(
-                "TDETSISMC.delay_steps must be a whole number of control periods >= 1; got "
-                f"{self.delay_steps!r}"
-            )
-        for attr, name in (("k1", "K1"), ("k2", "K2"), ("g", "G"), ("phi", "Phi")):
-            _six(getattr(self, attr), name)
-        super().__post_init__()
-
-    def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
-        D = self.delay_steps + 2
-        params = TSISMCParams(
-            per_joint(self.hbar, n, "Hbar"), _six(self.k1, "K1"), _six(self.k2, "K2"),
-            _six(self.g, "G"), _six(self.phi, "Phi"), int(self.delay_steps),
-        )  # fmt: skip
-        z = np.zeros
-        state = TSISMCState(
-            int_e=z(6), e0=z(6), ed0=z(6), e_prev=z(6), hqd=z((D, n)), htau=z((D, n)), e=z(6),
-            ed=z(6), a=z(6), vt=z(6), pt=z(3), rt=z((3, 3)), pe=z((m, 3)), w=z(6 * m), x=z(n),
-            lu=z((n, n)), piv=np.zeros(n, dtype=np.int64),
-        )  # fmt: skip
-        return params, state, D
-
-    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
-        return tsismc_log_layout(n, m)
-
-    def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
-        """The law with the task-space reference rows added to the joint ones.
-
-        Desired pose: the reference's target pose (what Eq. 51 compares with). Desired twist:
-        the target twist of the planned motion (joint rates and the planned base twist,
-        :func:`target_motion`), inertial whatever the trajectory's frame. The desired
-        acceleration enters through the planned ``theta_ddot_d``.
-        """
-        law = super().compiled(plant, dt, t)
-        if 6 * law.model.n_arms != law.model.n_joints:
-            raise ValueError(
-                "controller tsismc needs 6 joints per arm (a square GJM); the model has "
-                f"{law.model.n_joints} joints on {law.model.n_arms} arms"
-            )
-        model, plan = law.model, self.reference
-        if isinstance(plan, ReferencePlan):  # planned window by window: task rows per segment
-            joint_rows = law.rows
-            assert joint_rows is not None  # PackedController.compiled gives a plan's rows
-
-            def rows(k0: int, count: int) -> Any:
-                return _with_task_rows(joint_rows(k0, count), plan.rows(k0, count), model)
-
-            law.rows = rows
-        else:
-            K_ = np.asarray(t).size
-            law.ref = _with_task_rows(law.ref, plan, model, K_)
-        return law
-
-
-def _with_task_rows(joint: Any, ref: Any, model: CompiledModel, count: int | None = None) -> Any:
-    """``joint`` (a :class:`.closed_loop.Ref`) with the task-space rows of the first ``count``
-    samples of ``ref`` (a :class:`~spacecoop.planning.JointReference`; all of them by
-    default): the target pose and twist of the planned motion."""
-    K_ = ref.t.size if count is None else count
-    X = np.concatenate([ref.base[:K_], ref.q[:K_], ref.base_twist[:K_], ref.qd[:K_]], axis=1)
-    _, _, V = target_motion(model, X)
-    R = _rotations(np.asarray(ref.target_quaternion[:K_], dtype=float))
-    return joint._replace(
-        x_p=np.ascontiguousarray(ref.target_position[:K_], dtype=float),
-        x_r=np.ascontiguousarray(R), x_v=V,
+def tsismc_params(v: Values) -> TSISMCParams:
+    """The tsismc parameter bundle."""
+    return TSISMCParams(
+        np.array(v["gains.Hbar"]), np.array(v["gains.K1"]), np.array(v["gains.K2"]),
+        np.array(v["gains.G"]), np.array(v["gains.Phi"]), int(v["delay_steps"]),
     )  # fmt: skip
 
 
-def _rotations(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrices, row by row (K, 9), of unit quaternions (K, 4) (w, x, y, z):
-    vectorised over the samples (a per-sample Python loop made the task rows cost ~20 % of
-    a 10-s run), elementwise the same operations as the scalar formula."""
-    w, x, y, z = quat.T
-    return np.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], axis=1)  # fmt: skip
+def tsismc_state(v: Values) -> tuple[TSISMCState, int]:
+    """A fresh tsismc state (histories of D = delay + 2 rows, fixed-size scratch)."""
+    n, m = v.n, v.m
+    D = int(v["delay_steps"]) + 2
+    z = np.zeros
+    state = TSISMCState(
+        int_e=z(6), e0=z(6), ed0=z(6), e_prev=z(6), hqd=z((D, n)), htau=z((D, n)), e=z(6),
+        ed=z(6), a=z(6), vt=z(6), pt=z(3), rt=z((3, 3)), pe=z((m, 3)), w=z(6 * m), x=z(n),
+        lu=z((n, n)), piv=np.zeros(n, dtype=np.int64),
+    )  # fmt: skip
+    return state, D
+
+
+def _square(n: int, m: int) -> str:
+    if 6 * m != n:
+        return f"needs 6 joints per arm (a square GJM); the system has {n} joints on {m} arms"
+    return ""
+
+
+#: TDE + integral sliding mode on the 6-D target pose error (module docstring), plus the PI
+#: internal-force loop (Eq. 39), ``tau = tau_p + tau_I``. Desired pose: the reference's target
+#: pose (what Eq. 51 compares with); desired twist: the target twist of the planned motion
+#: (:func:`target_motion`); the desired acceleration enters through ``theta_ddot_d``.
+TSISMC = Law(
+    name="tsismc", function=tsismc_law, params_type=TSISMCParams, keys=TSISMC_KEYS,
+    params=tsismc_params, state=tsismc_state, logs=lambda v: tsismc_log_layout(v.n, v.m),
+    fills_gjm=True, reference="task", refuse=_square,
+    doc="TDE + integral sliding mode on the target pose (docs/laws/tsismc.md)",
+)  # fmt: skip

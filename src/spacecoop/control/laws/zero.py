@@ -1,20 +1,21 @@
-"""Simple controllers: zero torque (passive plant) and joint PD (:mod:`.pd`)."""
+"""Zero torque: the passive plant."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._jit import exact
-from ..dynamics.compiled import CompiledModel
-from .base import CompiledLaw, Measurement
-from .closed_loop import reference_rows, register_law
-from .packed import controller_bundle, open_loop
-from .pd import JointPD
+from ..._jit import exact
+from ...dynamics.compiled import CompiledModel
+from ...sim.protocol import Measurement
+from ..compiled_law import CompiledLaw
+from ..keys import Values
+from ..law import Law, control_data, open_loop
+from ..loop import reference_rows
 
-__all__ = ["JointPD", "ZeroParams", "ZeroTorque", "zero_law"]
+__all__ = ["ZERO", "ZeroParams", "ZeroTorque", "zero_law"]
 
 
 class ZeroParams(NamedTuple):
@@ -31,9 +32,6 @@ def zero_law(c, k, kg, x, ref, tau, log):
     return 0
 
 
-register_law(ZeroParams, zero_law)
-
-
 @dataclass
 class ZeroTorque:
     """No actuation: every joint torque is zero."""
@@ -46,5 +44,17 @@ class ZeroTorque:
 
     def compiled(self, model: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
         n, m = model.n_joints, model.n_arms
-        c = controller_bundle(ZeroParams(n), (), open_loop(n, m), model, dt)
+        c = control_data(ZeroParams(n), (), open_loop(n, m), model, dt)
         return CompiledLaw(c, None, model, rows=lambda k0, count: reference_rows(count, n))
+
+
+def _zero(law: Law, model: Any, reference: Any, v: Values) -> ZeroTorque:
+    return ZeroTorque()
+
+
+#: No actuation (:class:`ZeroTorque`).
+ZERO = Law(
+    name="zero", function=zero_law, params_type=ZeroParams, keys={},
+    params=lambda v: ZeroParams(v.n), state=lambda v: ((), 0), logs=lambda v: {},
+    reference="none", internal_force=False, factory=_zero, doc="every joint torque zero",
+)  # fmt: skip
