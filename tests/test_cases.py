@@ -313,7 +313,8 @@ def test_any_corrupted_registered_case_names_key_and_file(
     with tempfile.TemporaryDirectory() as tmp:
         path = write(Path(tmp), data)
         text = refused(path, dotted)
-    assert "unknown key" in text or "must be" in text
+    # the case schema's "must be ...; got ..." or a law key's "got ...; want ..."
+    assert "unknown key" in text or "must be" in text or "; want " in text
 
 
 # ----------------------------------------------------------------------------- user files

@@ -72,7 +72,7 @@ def test_example_law_runs_and_its_run_folder_repeats_it(tmp_path: Path) -> None:
     assert max(rms["x"], rms["y"], rms["z"]) < 1e-4
     first, _ = signature(run / "result.h5")
     # the original is edited, then deleted: the saved case runs its own copy
-    (tmp_path / "super_twisting.py").write_text(text.replace("2.0, doc=", "7.0, doc="))
+    (tmp_path / "super_twisting.py").write_text(text.replace("k1 |s|", "k1 * |s|"))
     again = subprocess.run(
         [sys.executable, "-m", "spacecoop.cli", "run", str(run / "case.toml"), "--out",
          str(tmp_path / "again")], capture_output=True, text=True, timeout=600,

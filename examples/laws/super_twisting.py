@@ -15,14 +15,14 @@ the TDE torque of Eq. 30 without its switching term, plus a super-twisting term 
 the TDE's own inertia ``Hbar`` (per joint ``j``):
 
     tau_p = Hbar (theta_ddot_d + K1 e_dot + K2 e) + N_hat + Hbar (k1 |s|^(1/2) sgn(s) + v),
-    v' = k2 sgn(s)      (explicit Euler at the control period).
+    v' = k2 sgn(s),  |v| <= v_max      (explicit Euler at the control period).
 
 It is continuous (the discontinuity sits under the integral), so it does not chatter as
 ``G sgn(s)`` does, and it needs no boundary layer (``sat(s / Phi)`` trades that for
 accuracy). With the TDE, Eq. 27 gives ``Hbar theta_ddot = Hbar theta_ddot* + Delta``
 (``Delta`` the TDE error, Eq. 26-28), so per joint
 
-    s' = -k1 |s|^(1/2) sgn(s) + w + d,   w' = -k2 sgn(s),   w = -v,   d = Delta / Hbar:
+    s' = -k1 |s|^(1/2) sgn(s) + w + d,   w' = -k2 sgn(s),   w = -v,   d = Delta / Hbar,
 
 the super-twisting algorithm of Levant (1993) in its standard form. Gain condition: if the
 perturbation is Lipschitz, ``|d'| <= L``, then ``s = s' = 0`` is reached in finite time
@@ -34,11 +34,23 @@ and held (second-order sliding) for
 58(6), 1993, 1247-1263, with unit control gain; the usual choice ``k1 = 1.5 sqrt(L)``,
 ``k2 = 1.1 L``: A. Levant, "Robust exact differentiation via sliding mode technique",
 Automatica 34(3), 1998, 379-384). The TDE error of a delay ``delta`` changes as fast as
-the plant's ``N_bar`` does over ``delta`` (Eq. 26), so ``L`` grows with the motion's
-jerk and with the delay. Sampled at ``h``, the second-order sliding ends within
-``|s| = O(h^2)``, ``|s'| = O(h)`` instead of exactly zero (Levant 2007). The defaults,
-``k1 = 2 (rad/s)^(1/2)/s`` and ``k2 = 1 rad/s^3`` on every joint, satisfy the condition
-for ``L`` up to 0.6 rad/s^3 (``k1^2 = 4 >= 4 L (1 + L) / (1 - L)``).
+the plant's ``N_bar`` does over ``delta`` (Eq. 26), so ``L`` grows with the motion's jerk
+and with the delay. Sampled at ``h``, the second-order sliding ends within ``|s| = O(h^2)``,
+``|s'| = O(h)`` instead of exactly zero (A. Levant, "Principles of 2-sliding mode design",
+Automatica 43(4), 2007, 576-586).
+
+The integral is bounded, ``|v| <= v_max`` (an anti-windup clamp). On the closed chain the
+per-joint surface has a part that violates the loop closure, which no torque can remove
+(``docs/laws/pismc.md``): there ``sgn(s)`` does not average to zero and ``v`` would grow
+without bound, each of its steps a torque along the internal-force directions. Measured on
+case A over 10 s (x position RMS): k1 = 2, k2 = 1 with v bounded at 1 rad/s^2, 2.8e-3 m;
+the square-root term alone (k2, v_max -> 0), 1.1e-7 m at k1 = 10. The defaults, ``k1 = 20
+(rad/s)^(1/2)/s``, ``k2 = 1 rad/s^3`` and ``v_max = 0.01 rad/s^2`` on every joint, satisfy
+the gain condition for ``L`` up to 0.98 rad/s^3 (``k1^2 = 400 >= 4 L (1 + L) / (1 - L)``),
+and the clamp holds the finite-time result while ``|d| <= v_max``; beyond that the
+square-root term alone acts, as a continuous switching term. Measured over 10 s (x, z
+position RMS): C3 4.6e-8, 1.2e-7 m; C5 5.4e-8, 1.2e-7 m; B with Stribeck friction 4.0e-6,
+8.1e-6 m.
 """
 
 from __future__ import annotations
@@ -69,6 +81,7 @@ class STParams(NamedTuple):
     tde: TDEParams
     k1: np.ndarray  # (n,) [(rad/s)^(1/2) / s]
     k2: np.ndarray  # (n,) [rad/s^3]
+    v_max: np.ndarray  # (n,) bound of |v| [rad/s^2]
     log_v: int  # log column of v (n wide)
 
 
@@ -89,7 +102,8 @@ def super_twisting_law(c, k, kg, x, ref, tau, log):
         s, nhat, u = tde_joint(p.tde, st.tde, k, kg, c.dt, x, ref, j)
         sg = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
         u += p.tde.hbar[j] * (p.k1[j] * math.sqrt(abs(s)) * sg + st.v[j])
-        st.v[j] += c.dt * p.k2[j] * sg
+        v = st.v[j] + c.dt * p.k2[j] * sg
+        st.v[j] = min(max(v, -p.v_max[j]), p.v_max[j])
         log[p.log_v + j] = st.v[j]
         tde_store(st.tde, kg, j, s, nhat, u, tau, log)
     return 0
@@ -110,7 +124,7 @@ def _logs(v: Values) -> dict[str, tuple[int, tuple[int, ...], str]]:
 
 def _params(v: Values) -> STParams:
     return STParams(tde_params(v), np.array(v["gains.k1"]), np.array(v["gains.k2"]),
-                    _logs(v)["v"][0])  # fmt: skip
+                    np.array(v["gains.v_max"]), _logs(v)["v"][0])  # fmt: skip
 
 
 def _state(v: Values) -> tuple[STState, int]:
@@ -124,8 +138,9 @@ super_twisting = Law(
     params_type=STParams,
     keys={
         **TDE_KEYS,
-        "gains.k1": PerJoint("(rad/s)^(1/2)/s", 2.0, doc="super-twisting k1 (|s|^(1/2) term)"),
+        "gains.k1": PerJoint("(rad/s)^(1/2)/s", 20.0, doc="super-twisting k1 (|s|^(1/2) term)"),
         "gains.k2": PerJoint("rad/s^3", 1.0, doc="super-twisting k2 (integral of sgn(s))"),
+        "gains.v_max": PerJoint("rad/s^2", 0.01, doc="bound of the integral |v| (anti-windup)"),
     },
     params=_params,
     state=_state,

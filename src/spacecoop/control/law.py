@@ -50,7 +50,7 @@ LogLayout = dict[str, tuple[int, tuple[int, ...], str]]
 #: Keys of the loop around every law that takes ``internal_force``: the PI of Eq. 39 in
 #: ``[controller.internal_force]`` (Table 3: K_p = 10, K_i = 100; case C 5 and 200).
 FORCE_KEYS: dict[str, Key] = {
-    "internal_force.mode": Choice(tuple(MODES), "algebraic", doc=(
+    "internal_force.mode": Choice(("algebraic", "causal", "off"), "algebraic", doc=(
         "algebraic: the rigid-grasp loop solved within the step; causal: the previous "
         "sample's wrench (stable only for Kp < 1); off")),
     "internal_force.Kp": PerWrench("1", 10.0, low=0.0, strict=False, doc="K_p of Eq. 39"),
