@@ -151,6 +151,7 @@ def load(source: LawSource) -> Law:
     except Exception as exc:  # the user's code: any error it raises is a bad law file
         raise ValueError(f"controller.kind: law file {source.origin} failed to load: "
                          f"{type(exc).__name__}: {exc}") from exc  # fmt: skip
+    _version_names(module, source)
     law = getattr(module, source.name, None)
     if not isinstance(law, Law):
         found = [v for v in vars(module).values() if isinstance(v, Law) and v.name == source.name]
@@ -161,6 +162,23 @@ def load(source: LawSource) -> Law:
                              f"{names or 'none'}")  # fmt: skip
         law = found[0]
     return dataclasses.replace(law, source=source)
+
+
+def _version_names(module: object, source: LawSource) -> None:
+    """Give the bundle classes of ``module`` names of their version (``STParams`` ->
+    ``STParams_<sha8>``, once): numba names a compiled loop's machine code after the type
+    names of its arguments, not their modules, so two versions of a law loaded in one process
+    (an edit in a notebook, a long-lived Dask worker) would otherwise share the loop compiled
+    first. ``__qualname__`` stays, so pickle still finds the class in its module."""
+    tag = f"_{source.sha256[:8]}"
+    for value in list(vars(module).values()):
+        if (
+            isinstance(value, type)
+            and hasattr(value, "_fields")
+            and value.__module__ == source.module
+            and not value.__name__.endswith(tag)
+        ):
+            value.__name__ += tag  # fmt: skip
 
 
 def _store(source: LawSource) -> Path:
