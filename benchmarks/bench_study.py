@@ -42,8 +42,8 @@ def _rate(workers: int, samples: int, folder: Path) -> float:
     from distributed import Client, LocalCluster
     from rich.console import Console
 
-    from spacecoop.experiments.study import load_study
-    from spacecoop.experiments.study_run import WarmUp, run_study
+    from spacecoop.experiments.studies.run import WarmUp, run_study
+    from spacecoop.experiments.studies.spec import load_study
 
     spec = folder / f"study-{workers}.toml"
     spec.write_text(STUDY.format(samples=samples), encoding="utf-8")

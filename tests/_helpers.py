@@ -75,8 +75,8 @@ def paper_run(case: Any) -> tuple[str, str, list[dict[str, Any]], np.ndarray]:
     status, message, its two Eq. 51 rows (named, as the runner computes them) and its Eq. 51b
     RMS pose errors (x, y, z, rx, ry, rz). A module-level function so that a spawned worker
     process can import it."""
-    from spacecoop.experiments.metrics import metrics_rows, pose_errors, summary
-    from spacecoop.experiments.runner import simulate_case
+    from spacecoop.experiments.analysis.metrics import metrics_rows, pose_errors, summary
+    from spacecoop.experiments.run.runner import simulate_case
 
     result = simulate_case(case)
     rows = metrics_rows(result, case=case.code, method=case.method, friction=case.friction)
@@ -87,6 +87,6 @@ def paper_run(case: Any) -> tuple[str, str, list[dict[str, Any]], np.ndarray]:
 def registered_cases() -> list[Any]:
     """The 27 registered paper runs and the 4-run Phi sweep, in the order of ``reproduce``."""
     from spacecoop.experiments.cases import case_names, load_case
-    from spacecoop.experiments.reproduce import PHI_BASE, phi_variants
+    from spacecoop.experiments.paper.reproduce import PHI_BASE, phi_variants
 
     return [load_case(name) for name in case_names()] + phi_variants(load_case(PHI_BASE))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.runner import run_case
+from spacecoop.experiments.run.runner import run_case
 
 #: Long enough for the arms to move visibly between the first and the last frame.
 DURATION_S = 0.3

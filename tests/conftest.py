@@ -59,7 +59,7 @@ WARM_UP = (
 _WARM_CODE = """
 import sys
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.runner import simulate_case, warm_up
+from spacecoop.experiments.run.runner import simulate_case, warm_up
 from spacecoop.model.presets import load_preset
 from spacecoop.sim import Plant
 for task in sys.argv[1:]:

@@ -21,9 +21,9 @@ import pytest
 from _viz_runs import short_run
 from PIL import Image
 
-from spacecoop.experiments.runner import read_outcome
+from spacecoop.experiments.paper.html_report import write_html_report
+from spacecoop.experiments.run.runner import read_outcome
 from spacecoop.experiments.viz.browser import chromium_executable, launch, wait_for_plots
-from spacecoop.experiments.viz.html_report import write_html_report
 from spacecoop.experiments.viz.viewer import write_view
 from spacecoop.sim import SimulationResult
 

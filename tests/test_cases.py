@@ -23,7 +23,7 @@ import tomli_w
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spacecoop.experiments import cases as C
+from spacecoop.experiments.cases import case as C
 from spacecoop.experiments.cases import case_names, case_path, load_case, planned_reference
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset

@@ -24,10 +24,10 @@ import numpy as np
 import pytest
 
 from spacecoop.cli import main
-from spacecoop.experiments import reproduce as reproduce_module
 from spacecoop.experiments.cases import case_names, load_case
-from spacecoop.experiments.reproduce import PHI_SWEEP, Job, execute_job, reproduce
-from spacecoop.experiments.runner import move_aside
+from spacecoop.experiments.paper import reproduce as reproduce_module
+from spacecoop.experiments.paper.reproduce import PHI_SWEEP, Job, execute_job, reproduce
+from spacecoop.experiments.run.runner import move_aside
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset
 from spacecoop.sim import SimulationResult

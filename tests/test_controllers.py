@@ -972,7 +972,7 @@ def test_tde_applied_torque_option(name):
     tau(k-1)``; the default "planned" holds tau_p (the paper's Eq. 25), which differs from
     tau by tau_I = J_g^T u (f_Id = 20 N keeps u away from zero)."""
     from spacecoop.experiments.cases import load_case
-    from spacecoop.experiments.runner import simulate_case
+    from spacecoop.experiments.run.runner import simulate_case
 
     hbar = np.asarray(HBAR_PAPER)
     case = load_case(name)

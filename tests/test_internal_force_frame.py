@@ -17,8 +17,9 @@ from _helpers import quat_to_rot
 
 from spacecoop.dynamics import end_effector_poses
 from spacecoop.dynamics.compiled import compile_system
-from spacecoop.experiments.cases import internal_part, load_case
-from spacecoop.experiments.runner import RESULT_FILE, run_case, simulate_case
+from spacecoop.experiments.cases import load_case
+from spacecoop.experiments.cases.case import internal_part
+from spacecoop.experiments.run.runner import RESULT_FILE, run_case, simulate_case
 from spacecoop.sim.result import SimulationResult
 
 

@@ -1,4 +1,4 @@
-"""Tests of spacecoop.experiments.metrics (Eq. 51, FFT of Figures 9/12, chattering)."""
+"""Tests of spacecoop.experiments.analysis.metrics (Eq. 51, FFT of Figures 9/12, chattering)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from _helpers import quat_to_rot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spacecoop.experiments.metrics import (
+from spacecoop.experiments.analysis.metrics import (
     METRIC_COLUMNS,
     chattering_index,
     fft_amplitude,
@@ -22,7 +22,7 @@ from spacecoop.experiments.metrics import (
     summary,
     write_metrics_csv,
 )
-from spacecoop.experiments.paper import reported_errors
+from spacecoop.experiments.paper.values import reported_errors
 from spacecoop.sim.result import SimulationResult
 
 DT = 1e-3

@@ -21,10 +21,10 @@ from spacecoop.control.pismc import TDEPISMC
 from spacecoop.control.registry import build_controller
 from spacecoop.dynamics.closure import closure_basis
 from spacecoop.dynamics.compiled import compile_system
+from spacecoop.experiments.analysis.metrics import pose_errors
+from spacecoop.experiments.analysis.windows import inconsistent_norms, window_metrics
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.metrics import pose_errors
-from spacecoop.experiments.runner import force_reference, simulate_case, with_reference
-from spacecoop.experiments.windows import inconsistent_norms, window_metrics
+from spacecoop.experiments.run.runner import force_reference, simulate_case, with_reference
 from spacecoop.sim.loop import simulate
 
 DT = 1e-3
@@ -220,7 +220,7 @@ def test_pismc_cases_are_labelled_beside_the_paper_methods() -> None:
     """The beyond and long cases carry method "pismc", which the figures label (the report
     iterates over the methods a case has)."""
     from spacecoop.experiments.cases import case_names
-    from spacecoop.experiments.figures import method_label
+    from spacecoop.experiments.viz.figures import method_label
 
     names = [n for n in case_names("beyond") if "-pismc-" in n]  # not tsismc's
     assert {"A-pismc-none", "B-pismc-linear", "B-pismc-stribeck", "C3-pismc-linear",

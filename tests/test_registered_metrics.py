@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 from _helpers import paper_run, registered_cases
 
-from spacecoop.experiments.metrics import AXES
+from spacecoop.experiments.analysis.metrics import AXES
 
 DATA = Path(__file__).parent / "data" / "metrics_main.csv"
 WARM = Path(__file__).parent / "data" / "metrics_main_warm.csv"

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from spacecoop import __version__
-from spacecoop.experiments.figures import case_figures, method_label, run_figures
-from spacecoop.experiments.metrics import metrics_rows
-from spacecoop.experiments.paper import AXES, TABLES, paper_value, reported_errors, twin_case
-from spacecoop.experiments.report import MARKS, RunRecord, write_report
+from spacecoop.experiments.analysis.metrics import metrics_rows
+from spacecoop.experiments.paper.report import MARKS, RunRecord, write_report
+from spacecoop.experiments.paper.values import AXES, TABLES, paper_value, reported_errors, twin_case
+from spacecoop.experiments.viz.figures import case_figures, method_label, run_figures
 from spacecoop.sim.result import SimulationResult
 
 K = 2001
@@ -86,7 +86,9 @@ def test_packaged_paper_data() -> None:
     assert twin_case("C3N") == "C3" and twin_case("BN") == "B" and twin_case("A") == "A"
     data[0]["x"] = -1.0  # callers get copies
     assert reported_errors()[0]["x"] == 1.08e-5
-    csv_file = Path(__file__).parents[1] / "src/spacecoop/experiments/data/reported_errors.csv"
+    csv_file = (
+        Path(__file__).parents[1] / "src/spacecoop/experiments/paper/data/reported_errors.csv"
+    )
     assert "Sensors 2024, 24, 3718" in csv_file.read_text(encoding="utf-8").splitlines()[0]
 
 

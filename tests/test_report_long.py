@@ -28,10 +28,10 @@ from spacecoop.cli import main
 from spacecoop.dynamics.closure import closure_basis
 from spacecoop.dynamics.compiled import compile_system
 from spacecoop.experiments import cases as cases_module
-from spacecoop.experiments import reproduce as reproduce_module
-from spacecoop.experiments import windows
+from spacecoop.experiments.analysis import windows
 from spacecoop.experiments.cases import case_path, load_case
-from spacecoop.experiments.reproduce import (
+from spacecoop.experiments.paper import reproduce as reproduce_module
+from spacecoop.experiments.paper.reproduce import (
     DEFAULT_GROUPS,
     _resume_command,
     execute_job,

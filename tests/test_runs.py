@@ -30,12 +30,12 @@ import numpy as np
 import pytest
 
 from spacecoop.cli import main
-from spacecoop.experiments import runner
+from spacecoop.experiments.analysis.metrics import metrics_rows
 from spacecoop.experiments.cases import case_names, case_path, load_case, modified_from_paper
-from spacecoop.experiments.metrics import metrics_rows
-from spacecoop.experiments.report import write_report
-from spacecoop.experiments.reproduce import PHI_SWEEP, rebuild_report, select_cases
-from spacecoop.experiments.runfolder import RECORD_FILE, RunFolderError, read_record
+from spacecoop.experiments.paper.report import write_report
+from spacecoop.experiments.paper.reproduce import PHI_SWEEP, rebuild_report, select_cases
+from spacecoop.experiments.run import runner
+from spacecoop.experiments.run.runfolder import RECORD_FILE, RunFolderError, read_record
 from spacecoop.model.io import save_system
 from spacecoop.model.presets import load_preset
 from spacecoop.sim import SimulationResult, simulate
@@ -390,7 +390,7 @@ PEAK = """
 import sys, tracemalloc
 from pathlib import Path
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.runner import warm_up
+from spacecoop.experiments.run.runner import warm_up
 from spacecoop.sim import simulate
 from spacecoop.sim.recorder import ResultWriter
 

@@ -24,18 +24,18 @@ import pytest
 
 from spacecoop.cli import main
 from spacecoop.dynamics import compile_system, jacobians
-from spacecoop.experiments._study_schema import Perturbation
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.perturb import consistent_rate_error, sample_plant
-from spacecoop.experiments.study import (
+from spacecoop.experiments.studies.run import RUNS, run_study
+from spacecoop.experiments.studies.samples import consistent_rate_error, sample_plant
+from spacecoop.experiments.studies.schema import Perturbation
+from spacecoop.experiments.studies.spec import (
     METRICS,
     load_study,
     plan_reference,
     run_spec,
     study_names,
 )
-from spacecoop.experiments.study_run import RUNS, run_study
-from spacecoop.experiments.study_store import RunStore, read_runs
+from spacecoop.experiments.studies.store import RunStore, read_runs
 from spacecoop.planning import initial_state
 
 PD_CASE = """\

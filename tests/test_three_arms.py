@@ -22,8 +22,8 @@ from spacecoop.control import JointPD, ZeroTorque
 from spacecoop.control.afismc import LAMBDA1_PAPER, TDEAFISMC
 from spacecoop.control.internal_force import InternalForcePI
 from spacecoop.control.tde import HBAR_PAPER, K1_PAPER, K2_PAPER, TDE, SlidingSurface
-from spacecoop.experiments.metrics import pose_errors, summary
-from spacecoop.experiments.runner import with_reference
+from spacecoop.experiments.analysis.metrics import pose_errors, summary
+from spacecoop.experiments.run.runner import with_reference
 from spacecoop.model.presets import load_preset
 from spacecoop.model.system import System, rigid_transform
 from spacecoop.planning import initial_state, plan_joint_reference

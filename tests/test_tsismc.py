@@ -19,11 +19,11 @@ import pytest
 from spacecoop.dynamics.closure import grasp_map
 from spacecoop.dynamics.compiled import compile_system
 from spacecoop.dynamics.kinematics import end_effector_poses, gjm, jacobians, target_pose
+from spacecoop.experiments.analysis.metrics import pose_errors, quaternion_error_rotvec
+from spacecoop.experiments.analysis.windows import window_metrics
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.metrics import pose_errors, quaternion_error_rotvec
-from spacecoop.experiments.perturb import perturbed_start
-from spacecoop.experiments.runner import simulate_case
-from spacecoop.experiments.windows import window_metrics
+from spacecoop.experiments.run.runner import simulate_case
+from spacecoop.experiments.studies.samples import perturbed_start
 from spacecoop.sim.kernels import rot_to_quat
 
 DT = 1e-3

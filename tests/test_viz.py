@@ -17,8 +17,8 @@ from PIL import Image
 
 from spacecoop.cli import main
 from spacecoop.experiments.cases import case_names, load_case
-from spacecoop.experiments.figures import dwarfed
-from spacecoop.experiments.runner import simulate_case
+from spacecoop.experiments.run.runner import simulate_case
+from spacecoop.experiments.viz.figures import dwarfed
 from spacecoop.experiments.viz.scene import (
     arrow_segments,
     body_box,
@@ -208,8 +208,8 @@ def test_scene_of_every_registered_case(name: str) -> None:
 def test_dwarfed_methods_get_their_own_panels(tmp_path: Path) -> None:
     from test_report import K, fake_result
 
-    from spacecoop.experiments.figures import case_figures
-    from spacecoop.experiments.viz.html_report import case_plots
+    from spacecoop.experiments.paper.html_report import case_plots
+    from spacecoop.experiments.viz.figures import case_figures
 
     # the sign law chatters at +-40 N, AFISMC at +-0.1 N: overlaid, AFISMC would be a flat line
     results = {"ismc_sign": fake_result(0, 40.0), "afismc": fake_result(1, 0.1)}

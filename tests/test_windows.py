@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from spacecoop.dynamics.compiled import compile_system
+from spacecoop.experiments.analysis.windows import closure_basis, inconsistent_norms, window_metrics
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.runner import with_reference
-from spacecoop.experiments.windows import closure_basis, inconsistent_norms, window_metrics
+from spacecoop.experiments.run.runner import with_reference
 from spacecoop.model.presets import load_preset
 from spacecoop.planning import plan_joint_reference
 from spacecoop.sim.loop import simulate
@@ -61,8 +61,8 @@ def test_per_joint_surface_accumulates_an_inconsistent_part() -> None:
 def test_long_cases_are_registered_apart_and_run_with_windows(tmp_path) -> None:
     """The 300-s cases live in the "long" group (apart from the paper's cases) and
     run_long writes per-window CSVs and a summary (here for 0.05 s of one of them)."""
+    from spacecoop.experiments.analysis.windows import run_long
     from spacecoop.experiments.cases import case_names
-    from spacecoop.experiments.windows import run_long
 
     long = case_names("long")
     methods = ("afismc", "ismc_sat", "ismc_sign", "pismc", "tsismc")

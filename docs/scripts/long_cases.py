@@ -1,6 +1,6 @@
 """Numbers of docs/long_horizon.md, part 3: the registered long-horizon cases (group "long")
-per 10-s window, without writing run folders (``python -m spacecoop.experiments.windows OUT``
-does the same through the runner, with files and figures).
+per 10-s window, without writing run folders (``python -m spacecoop.experiments.analysis.windows
+OUT`` does the same through the runner, with files and figures).
 
 Run: ``.venv/bin/python docs/scripts/long_cases.py [CASE ...]``.
 """
@@ -10,9 +10,9 @@ from __future__ import annotations
 import sys
 import time
 
+from spacecoop.experiments.analysis.windows import window_metrics
 from spacecoop.experiments.cases import case_names, load_case
-from spacecoop.experiments.runner import with_reference
-from spacecoop.experiments.windows import window_metrics
+from spacecoop.experiments.run.runner import with_reference
 from spacecoop.sim.loop import SimulationDiverged, simulate
 
 

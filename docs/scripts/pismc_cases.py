@@ -17,10 +17,10 @@ import tomllib
 import numpy as np
 
 from spacecoop.dynamics.compiled import compile_system
+from spacecoop.experiments.analysis.metrics import pose_errors
+from spacecoop.experiments.analysis.windows import window_metrics
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.metrics import pose_errors
-from spacecoop.experiments.runner import simulate_case
-from spacecoop.experiments.windows import window_metrics
+from spacecoop.experiments.run.runner import simulate_case
 
 
 def _fmt(v: np.ndarray) -> str:

@@ -68,8 +68,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from ._jit import COMPILE_SECONDS, cache_ready
     from .experiments.cases import load_case
-    from .experiments.runfolder import check_out
-    from .experiments.runner import check_budget, run_case, warm_up
+    from .experiments.run.runfolder import check_out
+    from .experiments.run.runner import check_budget, run_case, warm_up
 
     out = check_out(args.out)  # before any work: a bad --out must not cost a simulation
     case = load_case(args.case)
@@ -115,8 +115,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments.reproduce import Interrupted, reproduce
-    from .experiments.runner import ERROR_FILE
+    from .experiments.paper.reproduce import Interrupted, reproduce
+    from .experiments.run.runner import ERROR_FILE
 
     try:
         out = reproduce(
@@ -142,7 +142,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .experiments.reproduce import rebuild_report
+    from .experiments.paper.reproduce import rebuild_report
 
     print(f"report: {rebuild_report(args.dir)}")
     return 0
@@ -198,14 +198,14 @@ def _add_viz_commands(sub: Any) -> None:
 
 
 def _cmd_studies(args: argparse.Namespace) -> int:
-    from .experiments.study import load_study, study_names
+    from .experiments.studies.spec import load_study, study_names
 
     return _listing(study_names(), lambda n: load_study(n).description)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from .experiments.study import load_study
-    from .experiments.study_run import run_study
+    from .experiments.studies.run import run_study
+    from .experiments.studies.spec import load_study
 
     study = load_study(args.spec)
 
@@ -226,7 +226,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_study_report(args: argparse.Namespace) -> int:
-    from .experiments.study_report import write_study_report
+    from .experiments.studies.report import write_study_report
 
     print(f"report: {write_study_report(args.dir)}")
     return 0

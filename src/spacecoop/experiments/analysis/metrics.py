@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..sim.result import READ_CHUNK, SimulationResult, read_chunks
-from .paper import AXES
+from ...sim.result import READ_CHUNK, SimulationResult, read_chunks
+from ..paper.values import AXES
 
 __all__ = [
     "METRIC_COLUMNS",

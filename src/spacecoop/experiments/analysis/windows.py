@@ -21,11 +21,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..dynamics.closure import closure_basis
-from ..dynamics.compiled import CompiledModel, compile_system
-from ..sim.result import SimulationResult
+from ...dynamics.closure import closure_basis
+from ...dynamics.compiled import CompiledModel, compile_system
+from ...sim.result import SimulationResult
+from ..paper.values import AXES
 from .metrics import quaternion_error_rotvec
-from .paper import AXES
 
 __all__ = [
     "S_STRIDE",
@@ -151,7 +151,7 @@ def _in_memory(result: SimulationResult) -> tuple[np.ndarray, str, _Reader, tupl
     for key in ("target_position", "target_quaternion", "internal_force"):
         if key not in result.reference:
             raise ValueError(f"window metrics need the reference signal {key!r} in the result "
-                             "(see spacecoop.experiments.runner.with_reference)")  # fmt: skip
+                             "(see spacecoop.experiments.run.runner.with_reference)")  # fmt: skip
     arrays = {
         "target/position": result.target_position, "target/quaternion": result.target_quaternion,
         "force/internal": result.internal_force, "base/position": result.base_position,
@@ -242,7 +242,7 @@ def window_metrics(
     ----------
     result : SimulationResult or path
         A result with its reference signals (``target_position``, ``target_quaternion``,
-        ``internal_force``, see :func:`~spacecoop.experiments.runner.with_reference`), or the
+        ``internal_force``, see :func:`~spacecoop.experiments.run.runner.with_reference`), or the
         path of a run's ``result.h5``, which is then read window by window (a 300-s run never
         needs its whole arrays in memory).
     model : CompiledModel
@@ -347,8 +347,8 @@ def summarise_runs(
     ``width`` [s] and ``stride`` default to :data:`WINDOW_S` and :data:`S_STRIDE`."""
     width = WINDOW_S if width is None else width
     stride = S_STRIDE if stride is None else stride
-    from .cases import load_case
-    from .runner import CASE_FILE, RESULT_FILE, read_outcome
+    from ..cases import load_case
+    from ..run.runner import CASE_FILE, RESULT_FILE, read_outcome
 
     out: list[LongRun] = []
     for d in map(Path, run_dirs):
@@ -398,8 +398,8 @@ def run_long(
     import csv
     from concurrent.futures import ProcessPoolExecutor
 
-    from .cases import case_names, load_case
-    from .runner import RESULT_FILE, run_case
+    from ..cases import case_names, load_case
+    from ..run.runner import RESULT_FILE, run_case
 
     out = Path(out_dir)
     names = list(case_names("long") if names is None else names)
@@ -448,10 +448,10 @@ def run_long(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m spacecoop.experiments.windows OUT [CASE ...] [--force]``."""
+    """``python -m spacecoop.experiments.analysis.windows OUT [CASE ...] [--force]``."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m spacecoop.experiments.windows",
+    parser = argparse.ArgumentParser(prog="python -m spacecoop.experiments.analysis.windows",
                                      description=run_long.__doc__)  # fmt: skip
     parser.add_argument("out", help="output folder")
     parser.add_argument("cases", nargs="*", help="long-horizon case names (default: all)")

@@ -1,6 +1,6 @@
 """Experiment cases: one validated TOML file per simulation run (data, not scripts).
 
-Registered cases live in ``spacecoop/experiments/cases/<name>.toml`` (a user may copy one,
+Registered cases live in ``spacecoop/experiments/cases/<group>/<name>.toml`` (a user may copy one,
 edit it and run it by path). Tables and keys, defaults in brackets::
 
     name, description [""]
@@ -41,22 +41,22 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from .. import __version__, planning
-from ..control.base import Controller
-from ..control.registry import build_controller
-from ..dynamics import end_effector_poses
-from ..dynamics.closed_chain_kernels import internal_force as _internal_force
-from ..model.io import dumps_system
-from ..model.presets import preset_names
-from ..model.system import System
-from ..planning.trajectories import Trajectory, describe, local_pose
-from ..sim.forces import Friction, SinusoidalDisturbance
-from ..sim.plant import Plant
-from ._case_schema import _NAME, FRICTIONS, _duration, parse_tables
-from ._case_schema import _SCHEMA as _SCHEMA  # re-exported: the tests read the schema
-from ._case_schema import DISTURBANCES as DISTURBANCES
-from ._case_schema import PLAN_ON as PLAN_ON
-from ._trajectory_schema import trajectory_of
+from ... import __version__, planning
+from ...control.base import Controller
+from ...control.registry import build_controller
+from ...dynamics import end_effector_poses
+from ...dynamics.closed_chain_kernels import internal_force as _internal_force
+from ...model.io import dumps_system
+from ...model.presets import preset_names
+from ...model.system import System
+from ...planning.trajectories import Trajectory, describe, local_pose
+from ...sim.forces import Friction, SinusoidalDisturbance
+from ...sim.plant import Plant
+from .schema import _NAME, FRICTIONS, _duration, parse_tables
+from .schema import _SCHEMA as _SCHEMA  # re-exported: the tests read the schema
+from .schema import DISTURBANCES as DISTURBANCES
+from .schema import PLAN_ON as PLAN_ON
+from .trajectory_schema import trajectory_of
 
 __all__ = [
     "Case",
@@ -70,15 +70,14 @@ __all__ = [
 
 
 def _case_dir(group: str = "paper") -> Path:
-    root = Path(str(resources.files(__package__ or "spacecoop.experiments").joinpath("cases")))
-    return root / GROUPS[group] if GROUPS[group] else root
+    return Path(str(resources.files(__package__ or "spacecoop.experiments.cases"))) / GROUPS[group]
 
 
-#: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs, the 300-s
-#: long-horizon runs of issue 12 and "beyond": spacecoop's own controllers on the paper's
-#: 10-s cases (no paper row to compare with). ``reproduce`` runs all three by default
-#: (``--groups`` selects); :func:`spacecoop.experiments.windows.run_long` the long ones alone.
-GROUPS = {"paper": "", "long": "long", "beyond": "beyond"}
+#: Groups of registered cases and their sub-folder of this package: the paper's runs, the
+#: 300-s long-horizon runs and "beyond": spacecoop's own controllers on the paper's 10-s cases
+#: (no paper row to compare with). ``reproduce`` runs all three by default (``--groups``
+#: selects); :func:`spacecoop.experiments.analysis.windows.run_long` the long ones alone.
+GROUPS = {"paper": "paper", "long": "long", "beyond": "beyond"}
 
 
 def case_names(group: str = "paper") -> list[str]:

@@ -18,14 +18,14 @@ from typing import Any
 
 import tomli_w
 
-from ..model.io import load_system, loads_system
-from ..model.presets import load_preset, preset_names
-from ..model.system import System
-from ..sim.forces import LinearFriction, NoFriction, StribeckFriction
-from ..sim.loop import INTEGRATORS
-from ._trajectory_schema import KEYS as _TRAJECTORY_KEYS
-from ._trajectory_schema import KINDS as TRAJECTORIES
-from ._trajectory_schema import trajectory_of
+from ...model.io import load_system, loads_system
+from ...model.presets import load_preset, preset_names
+from ...model.system import System
+from ...sim.forces import LinearFriction, NoFriction, StribeckFriction
+from ...sim.loop import INTEGRATORS
+from .trajectory_schema import KEYS as _TRAJECTORY_KEYS
+from .trajectory_schema import KINDS as TRAJECTORIES
+from .trajectory_schema import trajectory_of
 
 _REQUIRED = object()
 _OPTIONAL = object()  # left out when absent (a trajectory kind's own keys)

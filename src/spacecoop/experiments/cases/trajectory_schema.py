@@ -11,8 +11,8 @@ import numbers
 from collections.abc import Mapping
 from typing import Any
 
-from ..planning.trajectories import FRAMES, FigureEight, Hold, PointToPoint, Trajectory
-from ..planning.trajectory import PaperHelix
+from ...planning.trajectories import FRAMES, FigureEight, Hold, PointToPoint, Trajectory
+from ...planning.trajectory import PaperHelix
 
 #: Trajectory kinds and their own keys with defaults (None: required).
 KINDS: dict[str, dict[str, Any]] = {

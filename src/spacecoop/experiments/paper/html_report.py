@@ -1,10 +1,10 @@
 """``report.html``: the reproduction report as one self-contained page with interactive figures.
 
-The same sections as ``report.md`` (:func:`~spacecoop.experiments.report.report_sections`),
+The same sections as ``report.md`` (:func:`~spacecoop.experiments.paper.report.report_sections`),
 rendered from its Markdown, except the figures: per case the methods' pose errors, internal
 force and torques as plotly figures (zoom, hover values, legend toggles), the case's
 animation GIF and the 3-D trajectory PNG. Where one method dwarfs the others
-(:func:`~spacecoop.experiments.figures.dwarfed`) the figure gets one panel per method, or
+(:func:`~spacecoop.experiments.viz.figures.dwarfed`) the figure gets one panel per method, or
 for the pose errors a log |e| axis. plotly.js is inlined once, so the page needs no network;
 the run figures, GIFs and ``case.toml`` files are linked relative to the report folder.
 """
@@ -25,11 +25,11 @@ from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
 from ...sim.result import SimulationResult
-from ..figures import _envelope, dwarfed, method_label
-from ..metrics import fft_amplitude, pose_errors
-from ..paper import AXES
-from ..report import RunRecord, report_sections
-from ._files import write_atomic
+from ..analysis.metrics import fft_amplitude, pose_errors
+from ..viz._files import write_atomic
+from ..viz.figures import _envelope, dwarfed, method_label
+from .report import RunRecord, report_sections
+from .values import AXES
 
 __all__ = ["HTML_REPORT", "case_plots", "write_html_report"]
 
@@ -270,7 +270,7 @@ def write_html_report(
     out_dir : path-like
         Report folder; figure and case-file paths are relative to it.
     runs : sequence of RunRecord
-        As for :func:`~spacecoop.experiments.report.write_report`.
+        As for :func:`~spacecoop.experiments.paper.report.write_report`.
     results : mapping of case code to mapping of method key to SimulationResult
         The runs of each case to plot (method keys as in the case figures).
     extra_sections : list of str, optional

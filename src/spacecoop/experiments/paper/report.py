@@ -1,7 +1,7 @@
 """The Markdown report of a reproduction run: our errors next to the paper's Tables 4-11.
 
 :func:`write_report` turns a list of :class:`RunRecord` (one per simulation run, with its two
-Eq. 51 metrics rows from :func:`~spacecoop.experiments.metrics.metrics_rows`) into
+Eq. 51 metrics rows from :func:`~spacecoop.experiments.analysis.metrics.metrics_rows`) into
 ``report.md``. Numbers carry 3 significant digits.
 """
 
@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 import spacecoop
 
-from .paper import (
+from .values import (
     AXES,
     CITATION,
     TABLES,
@@ -73,7 +73,7 @@ class RunRecord:
     message : str
         Why the run stopped early (empty if ok).
     rows : list of dict
-        The two rows (mean, rms) of :func:`~spacecoop.experiments.metrics.metrics_rows`;
+        The two rows (mean, rms) of :func:`~spacecoop.experiments.analysis.metrics.metrics_rows`;
         empty if the run produced none.
     wall_time_s : float
         Wall-clock time of the run [s].
@@ -388,7 +388,7 @@ def report_sections(
     """The report as (section key, Markdown) pairs, in order: ``"head"``, ``"runs"``,
     ``"tables"``, ``"n_cases"``, ``"verdicts"``, ``"figures"``, ``"configs"``, then
     ``"extra"`` for each of ``extra_sections``. Empty sections are left out. The HTML report
-    (:mod:`.viz.html_report`) renders the same sections, with interactive figures."""
+    (:mod:`.html_report`) renders the same sections, with interactive figures."""
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     head = [
         "# spacecoop: reproduction of Section 4 of Li et al., Sensors 2024", "",
@@ -435,7 +435,7 @@ def write_report(
     extra_sections : list of str, optional
         Markdown appended verbatim at the end (e.g. the runner's Φ sweep table).
     case_figures : mapping of str to sequence of path, optional
-        Per case code, the figures of :func:`~spacecoop.experiments.figures.case_figures`,
+        Per case code, the figures of :func:`~spacecoop.experiments.viz.figures.case_figures`,
         relative to ``out_dir``; shown before the per-run figures.
 
     Returns
@@ -493,9 +493,9 @@ def long_section(
 
     Parameters
     ----------
-    runs : sequence of :class:`~spacecoop.experiments.windows.LongRun`
+    runs : sequence of :class:`~spacecoop.experiments.analysis.windows.LongRun`
     figures : mapping of case code to path, optional
-        :func:`~spacecoop.experiments.figures.long_figures`, relative to the report folder.
+        :func:`~spacecoop.experiments.viz.figures.long_figures`, relative to the report folder.
     windows_csv : path, optional
         The CSV of every window, relative to the report folder; the section links it.
     """

@@ -4,25 +4,25 @@
 
 ``DIR/<case name>/``
     One run folder per registered case of the groups "paper" (the 27 runs behind Tables
-    4-11) and "beyond" (spacecoop's own controllers on the paper's cases), :mod:`.runner`.
+    4-11) and "beyond" (spacecoop's own controllers on the paper's cases), :mod:`..run.runner`.
 ``DIR/long/<case name>/``, ``DIR/long/windows.csv``, ``DIR/long/figures/<code>_windows.png``
     The long-horizon cases (group "long", 300 s): their run folders, every 10-s window of
-    each (:func:`~spacecoop.experiments.windows.summarise_runs`, ``result.h5`` read window by
-    window) and the per-window RMS curves; a run that diverges is an outcome (status
-    "diverged", its time in the report), not a failure.
+    each (:func:`~spacecoop.experiments.analysis.windows.summarise_runs`, ``result.h5`` read
+    window by window) and the per-window RMS curves; a run that diverges is an outcome
+    (status "diverged", its time in the report), not a failure.
 ``DIR/phi_sweep/<A-ismc_sat-none-phi...>/``
     Case A with the sat law over the boundary layers :data:`PHI_SWEEP` (the paper gives no
     Φ); their RMS errors form an extra section of the report.
 ``DIR/figures/<code>_*.png``
-    :func:`~spacecoop.experiments.figures.case_figures` over the methods of each case code.
+    :func:`~spacecoop.experiments.viz.figures.case_figures` over the methods of each case code.
 ``DIR/metrics.csv``
     Every registered run's two Eq. 51 rows (long runs included, codes "LA", "LB"), columns
     ``case,stat,method,friction,x,...,rz``.
 ``DIR/figures/<code>_animation.gif``
-    The 3-D scene of one run per case (:data:`GIF_METHOD`), :mod:`.viz.animate`.
+    The 3-D scene of one run per case (:data:`GIF_METHOD`), :mod:`..viz.animate`.
 ``DIR/report.md``, ``DIR/report.html``
-    :func:`~spacecoop.experiments.report.write_report` and, the same content with
-    interactive figures, :func:`~spacecoop.experiments.viz.html_report.write_html_report`.
+    :func:`~spacecoop.experiments.paper.report.write_report` and, the same content with
+    interactive figures, :func:`~spacecoop.experiments.paper.html_report.write_html_report`.
 
 Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
 numba kernels from the on-disk cache, which the main process fills first) or on a
@@ -58,13 +58,12 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from .._jit import COMPILE_SECONDS, cache_ready
-from ..sim.plant import Plant
-from ..sim.result import SimulationResult
-from . import figures, metrics, report, windows
-from .cases import Case, case_names, load_case
-from .paper import AXES
-from .runfolder import (
+from ..._jit import COMPILE_SECONDS, cache_ready
+from ...sim.plant import Plant
+from ...sim.result import SimulationResult
+from ..analysis import metrics, windows
+from ..cases import Case, case_names, load_case
+from ..run.runfolder import (
     RECORD_FILE,
     check_out,
     config_sha256,
@@ -72,7 +71,7 @@ from .runfolder import (
     read_record,
     stale_partials,
 )
-from .runner import (
+from ..run.runner import (
     RESULT_FILE,
     RunOutcome,
     check_budget,
@@ -82,6 +81,9 @@ from .runner import (
     warm_up,
     write_failure,
 )
+from ..viz import figures
+from . import report
+from .values import AXES
 
 __all__ = [
     "DEFAULT_GROUPS",
@@ -178,7 +180,7 @@ def _init_worker(queue: Any = None, stop: Any = None) -> None:
     import the stack once (numba kernels then load from the disk cache)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER.update(queue=queue, stop=stop)
-    from . import runner  # noqa: F401
+    from ..run import runner  # noqa: F401
 
 
 class _Display:
@@ -428,8 +430,8 @@ def _case_gifs(
     by_code: Mapping[str, Mapping[str, SimulationResult]], out: Path, console: Console
 ) -> dict[str, Path]:
     """``figures/<code>_animation.gif`` of each case (paths relative to ``out``)."""
-    from .viz.animate import render_animation
-    from .viz.scene import build_scene
+    from ..viz.animate import render_animation
+    from ..viz.scene import build_scene
 
     written: dict[str, Path] = {}
     for code, results in by_code.items():
@@ -515,7 +517,7 @@ def _write_reports(
     by_code: Mapping[str, Mapping[str, SimulationResult]],
 ) -> Path:
     """``report.md`` and ``report.html`` (same sections, the latter with interactive figures)."""
-    from .viz.html_report import write_html_report
+    from .html_report import write_html_report
 
     records = [o.record(out) for o in runs]
     path = report.write_report(out, records, overwrite=True, extra_sections=extra,

@@ -1,6 +1,6 @@
 """The target tracking errors the paper reports (Li et al., Sensors 2024, Tables 4-11).
 
-The data ship with the package as ``experiments/data/reported_errors.csv`` (its comment
+The data ship with the package as ``experiments/paper/data/reported_errors.csv`` (its comment
 header carries the citation). The extracted paper text lost the minus signs, so every value
 is a magnitude: compare ``abs`` of our signed means (Eq. 51a) with them.
 """

@@ -12,9 +12,9 @@ numpy, numba, h5py and Python, the wall times, the host, the time written, the S
 the case file as run (``config_sha256``: resuming compares it) and the files with their
 sizes. :func:`read_record` returns it; a folder without one is not a complete run.
 
-:class:`Transaction` is used by :func:`~spacecoop.experiments.runner.run_case` and
-:func:`~spacecoop.experiments.runner.write_failure`; :func:`check_out` by the command line
-(before any work) and :func:`~spacecoop.experiments.reproduce.reproduce`.
+:class:`Transaction` is used by :func:`~spacecoop.experiments.run.runner.run_case` and
+:func:`~spacecoop.experiments.run.runner.write_failure`; :func:`check_out` by the command line
+(before any work) and :func:`~spacecoop.experiments.paper.reproduce.reproduce`.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def versions() -> dict[str, str]:
     import numba
     import numpy
 
-    from .. import __version__
+    from ... import __version__
 
     return {
         "spacecoop": __version__,

@@ -9,9 +9,9 @@ or absent (:mod:`.runfolder`) and holds
     ``reference/{target_position, target_quaternion, q, qd, internal_force}``. Its
     ``config`` attribute is ``case.toml``'s text.
 ``metrics.csv``
-    The two Eq. 51 rows of :func:`~spacecoop.experiments.metrics.metrics_rows`.
+    The two Eq. 51 rows of :func:`~spacecoop.experiments.analysis.metrics.metrics_rows`.
 ``*.png``
-    :func:`~spacecoop.experiments.figures.run_figures`.
+    :func:`~spacecoop.experiments.viz.figures.run_figures`.
 ``case.toml``
     The case as run (duration included, custom systems embedded): ``spacecoop run
     <folder>/case.toml`` repeats the run bit for bit.
@@ -37,15 +37,16 @@ from typing import Any
 
 import numpy as np
 
-from ..control.simple import JointPD
-from ..planning import JointReference, ReferencePlan
-from ..sim.loop import SimulationDiverged, simulate
-from ..sim.plant import Plant
-from ..sim.recorder import ResultWriter
-from ..sim.result import SimulationResult
-from . import figures, metrics
-from .cases import Case, modified_from_paper
-from .report import RunRecord
+from ...control.simple import JointPD
+from ...planning import JointReference, ReferencePlan
+from ...sim.loop import SimulationDiverged, simulate
+from ...sim.plant import Plant
+from ...sim.recorder import ResultWriter
+from ...sim.result import SimulationResult
+from ..analysis import metrics
+from ..cases import Case, modified_from_paper
+from ..paper.report import RunRecord
+from ..viz import figures
 from .runfolder import Transaction, config_sha256, move_aside, read_record
 
 Built = tuple[Any, Any, Any, Any, dict[str, Any]]
@@ -114,8 +115,8 @@ class RunOutcome:
     phi: float | None
 
     def record(self, report_dir: str | os.PathLike[str]) -> RunRecord:
-        """The report's :class:`~spacecoop.experiments.report.RunRecord`, figure paths relative
-        to ``report_dir``."""
+        """The report's :class:`~spacecoop.experiments.paper.report.RunRecord`, figure paths
+        relative to ``report_dir``."""
         figs: list[str | Path] = [Path(os.path.relpath(p, report_dir)) for p in self.figures]
         case_file = self.directory / CASE_FILE
         linked = Path(os.path.relpath(case_file, report_dir)) if case_file.is_file() else None
@@ -355,7 +356,7 @@ def run_case(
 ) -> RunOutcome:
     """Simulate ``case`` and write its run folder ``out_dir/<case.run_name>/``.
 
-    The folder is written as a :class:`~spacecoop.experiments.runfolder.Transaction`: it
+    The folder is written as a :class:`~spacecoop.experiments.run.runfolder.Transaction`: it
     appears only when the result, metrics, figures and the completion record are all
     written. A run that diverges keeps its partial result (status "diverged", metrics over
     the samples it has). Figures that cannot be drawn (other than for a write error) do not

@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from ._study_schema import MC_PARAMETERS
-from .paper import AXES
-from .study_run import RUNS, SPEC_FILE
-from .study_store import read_runs
+from ..paper.values import AXES
+from .run import RUNS, SPEC_FILE
+from .schema import MC_PARAMETERS
+from .store import read_runs
 
 __all__ = ["HEADLINE", "Runs", "robustness_sentence", "write_study_report"]
 

@@ -6,7 +6,7 @@
     The study file as given and every method's case as resolved; ``--resume`` checks that
     both still match, so a resumed study never mixes two definitions.
 ``DIR/runs.parquet/``
-    One row per run (:mod:`.study_store`), appended every :data:`FLUSH_S` seconds as runs
+    One row per run (:mod:`.store`), appended every :data:`FLUSH_S` seconds as runs
     finish and once more when the study stops for any reason; then merged into one file.
 ``DIR/results/<method>/<index>.h5``
     Only with ``keep_results`` (the folder must then be reachable by every worker).
@@ -34,9 +34,9 @@ from distributed import WorkerPlugin
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from .cases import Case
-from .study import RunSpec, Study, key_row, plan_reference, run_spec
-from .study_store import RunStore
+from ..cases import Case
+from .spec import RunSpec, Study, key_row, plan_reference, run_spec
+from .store import RunStore
 
 __all__ = ["FLUSH_S", "RUNS", "StudyOutcome", "WarmUp", "run_study"]
 
@@ -85,8 +85,8 @@ class StudyOutcome:
 
 def _warm_up() -> None:
     """Load the compiled kernels of a closed-loop run (numba's disk cache) in this process."""
-    from ..sim.loop import simulate
-    from .cases import load_case
+    from ...sim.loop import simulate
+    from ..cases import load_case
 
     case = load_case("A-afismc-none")
     plant, controller, _, _, kwargs = case.build(3 * case.run["control_period_s"])

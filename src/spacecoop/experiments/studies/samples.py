@@ -1,6 +1,6 @@
 """Monte Carlo perturbations of a plant, reproducible from (seed, index).
 
-Every quantity of :data:`~spacecoop.experiments._study_schema.MC_PARAMETERS` draws from its
+Every quantity of :data:`~spacecoop.experiments.studies.schema.MC_PARAMETERS` draws from its
 own random stream, ``SeedSequence(seed, spawn_key=(index, k))`` with ``k`` the quantity's
 position in that table: sample ``index`` is the same whichever worker runs it, whichever
 method it is run with, and whichever other quantities the study perturbs. Perturbed systems
@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import CompiledModel, end_effector_poses, gjm
-from ..dynamics.kinematics import skew
-from ..model.system import Arm, Link, System
-from ..sim.forces import Friction, LinearFriction, SinusoidalDisturbance, StribeckFriction
-from ._study_schema import MC_PARAMETERS, NORMAL_TRUNCATION, Perturbation
+from ...dynamics import CompiledModel, end_effector_poses, gjm
+from ...dynamics.kinematics import skew
+from ...model.system import Arm, Link, System
+from ...sim.forces import Friction, LinearFriction, SinusoidalDisturbance, StribeckFriction
+from .schema import MC_PARAMETERS, NORMAL_TRUNCATION, Perturbation
 
 __all__ = ["PlantSample", "consistent_rate_error", "perturbed_start", "sample_plant"]
 

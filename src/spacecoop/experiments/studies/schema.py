@@ -1,6 +1,6 @@
 """Schema of the study files: keys, defaults and validation (private to ``study``).
 
-A study file is TOML (see :mod:`spacecoop.experiments.study` for the whole format)::
+A study file is TOML (see :mod:`spacecoop.experiments.studies.spec` for the whole format)::
 
     name, description [""], seed [0], duration_s [each case's run.duration_s]
     [methods]      label = case (registered name or .toml path relative to the study file)

@@ -1,6 +1,6 @@
 """Studies: many runs of registered cases, over a grid of case keys or Monte Carlo samples.
 
-A study file (TOML; registered ones in ``spacecoop/experiments/studies/``, or any path)::
+A study file (TOML; registered ones in ``spacecoop/experiments/studies/registered/``, or any path)::
 
     name = "delay"
     description = "TDE delay 1..8 ms, three methods"
@@ -32,12 +32,12 @@ A study file (TOML; registered ones in ``spacecoop/experiments/studies/``, or an
 A named axis's ``keys`` give per method one key, a list of keys, or a table key = factor
 (the key is set to factor x value). A scalar grid value for a key whose case value is a
 list (per-joint gains) is applied to every entry. Monte Carlo quantities are listed in
-:data:`~spacecoop.experiments._study_schema.MC_PARAMETERS`; each is drawn from
-``(seed, index)`` alone (:mod:`.perturb`), so every method sees the same samples and the
+:data:`~spacecoop.experiments.studies.schema.MC_PARAMETERS`; each is drawn from
+``(seed, index)`` alone (:mod:`.samples`), so every method sees the same samples and the
 comparison between methods can be paired.
 
 :func:`run_spec` runs one (method, index) to a row of metrics with no files
-(:func:`run_metrics`); :mod:`.study_run` executes a study on Dask.
+(:func:`run_metrics`); :mod:`.run` executes a study on Dask.
 """
 
 from __future__ import annotations
@@ -54,15 +54,15 @@ from typing import Any
 
 import numpy as np
 
-from ..planning import JointReference
-from ..sim.plant import Plant
-from ..sim.result import SimulationResult
-from . import metrics
-from ._study_schema import GridAxis, Perturbation, parse_study
-from .cases import Case, load_case, planned_reference
-from .paper import AXES
-from .perturb import perturbed_start, sample_plant
-from .runner import simulate_case
+from ...planning import JointReference
+from ...sim.plant import Plant
+from ...sim.result import SimulationResult
+from ..analysis import metrics
+from ..cases import Case, load_case, planned_reference
+from ..paper.values import AXES
+from ..run.runner import simulate_case
+from .samples import perturbed_start, sample_plant
+from .schema import GridAxis, Perturbation, parse_study
 
 __all__ = [
     "METRICS",
@@ -93,7 +93,9 @@ _SYSTEM_PARAMETERS = {"mass", "com", "inertia", "grasp_offset"}
 
 
 def _study_dir() -> Path:
-    return Path(str(resources.files(__package__ or "spacecoop.experiments").joinpath("studies")))
+    return Path(
+        str(resources.files(__package__ or "spacecoop.experiments.studies").joinpath("registered"))
+    )
 
 
 def study_names() -> list[str]:
@@ -359,7 +361,7 @@ def run_metrics(result: SimulationResult, f_Id: np.ndarray) -> dict[str, float]:
     ``rms_attitude`` the RMS of the position [m] and rotation-vector [rad] error norms,
     ``max_*`` their largest values; ``rms_force`` [N] and ``rms_moment`` [N m] the RMS of
     the internal force error components (all arms); ``chattering`` the mean over joints of
-    :func:`~spacecoop.experiments.metrics.chattering_index` [N m per step]; ``max_torque``
+    :func:`~spacecoop.experiments.analysis.metrics.chattering_index` [N m per step]; ``max_torque``
     the largest joint torque [N m].
     """
     K = result.n_samples

@@ -1,1 +1,1 @@
-"""Seeing the motion: the 3-D scene of a run, its interactive viewer, animation, HTML report."""
+"""Pictures of a run: its figures, 3-D scene, interactive viewer and animation."""

@@ -21,9 +21,9 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from ..sim.result import SimulationResult  # noqa: E402
-from .metrics import fft_amplitude, pose_errors  # noqa: E402
-from .paper import AXES, method_order  # noqa: E402
+from ...sim.result import SimulationResult  # noqa: E402
+from ..analysis.metrics import fft_amplitude, pose_errors  # noqa: E402
+from ..paper.values import AXES, method_order  # noqa: E402
 
 __all__ = [
     "DPI", "DWARF_RATIO", "FIGURE_SAMPLES", "case_figures", "dwarfed", "long_figures",
@@ -267,7 +267,7 @@ def case_figures(
     ``<case>_pose_errors.png`` (six axes, methods overlaid; Figures 7, 10, 13, 15),
     ``<case>_internal_force.png`` (x internal force of arm 1 and its error; Figures 8, 11,
     14, 16), ``<case>_internal_force_fft.png`` (log amplitude spectrum of that error, see
-    :func:`~spacecoop.experiments.metrics.fft_amplitude`; Figures 9, 12) and
+    :func:`~spacecoop.experiments.analysis.metrics.fft_amplitude`; Figures 9, 12) and
     ``<case>_torques.png`` (arm 1's joint torques, one panel per method). Runs with no
     samples are left out; figures that need a reference nobody has are skipped. Where one
     method's curve peaks more than :data:`DWARF_RATIO` times above another's (:func:`dwarfed`),
@@ -421,7 +421,7 @@ def long_figures(
 
     Parameters
     ----------
-    runs : sequence of :class:`~spacecoop.experiments.windows.LongRun`
+    runs : sequence of :class:`~spacecoop.experiments.analysis.windows.LongRun`
         Runs without windows (failed) are left out.
     out_dir : path-like
     overwrite : bool, default False

@@ -24,7 +24,7 @@ from ...model.io import load_system
 from ...model.presets import load_preset, preset_names
 from ...model.system import Base, System, Target
 from ...sim.result import SimulationResult
-from ..metrics import pose_errors
+from ..analysis.metrics import pose_errors
 
 __all__ = ["DEFAULT_FRAMES", "Scene", "body_box", "box_corners", "build_scene", "find_system"]
 

@@ -19,9 +19,9 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from ...sim.result import SimulationResult
-from ..figures import _envelope
-from ..paper import AXES
+from ..paper.values import AXES
 from ._files import check_free, write_atomic
+from .figures import _envelope
 from .scene import DEFAULT_FRAMES, Scene, arrow_segments, build_scene, find_system
 
 __all__ = ["VIEW_FILE", "scene_figure", "write_view"]
