@@ -16,9 +16,9 @@ import pytest
 from _helpers import quat_to_rot
 
 from spacecoop.dynamics import end_effector_poses
+from spacecoop.dynamics.closed_chain import internal_part
 from spacecoop.dynamics.compiled import compile_system
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.cases.case import internal_part
 from spacecoop.experiments.run.runner import RESULT_FILE, run_case, simulate_case
 from spacecoop.sim.result import SimulationResult
 

@@ -26,7 +26,7 @@ from spacecoop.cli import main
 from spacecoop.dynamics import compile_system, jacobians
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.studies.run import RUNS, run_study
-from spacecoop.experiments.studies.samples import consistent_rate_error, sample_plant
+from spacecoop.experiments.studies.samples import sample_plant
 from spacecoop.experiments.studies.schema import Perturbation
 from spacecoop.experiments.studies.spec import (
     METRICS,
@@ -36,7 +36,7 @@ from spacecoop.experiments.studies.spec import (
     study_names,
 )
 from spacecoop.experiments.studies.store import RunStore, read_runs
-from spacecoop.planning import initial_state
+from spacecoop.planning import consistent_rate_error, initial_state
 
 PD_CASE = """\
 name = "pd-hold"

@@ -23,7 +23,7 @@ from spacecoop.experiments.analysis.metrics import pose_errors, quaternion_error
 from spacecoop.experiments.analysis.windows import window_metrics
 from spacecoop.experiments.cases import load_case
 from spacecoop.experiments.run.runner import simulate_case
-from spacecoop.experiments.studies.samples import perturbed_start
+from spacecoop.planning import perturbed_start
 from spacecoop.sim.kernels import rot_to_quat
 
 DT = 1e-3

@@ -68,8 +68,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from ._jit import COMPILE_SECONDS, cache_ready
     from .experiments.cases import load_case
+    from .experiments.run.budget import check_budget
     from .experiments.run.runfolder import check_out
-    from .experiments.run.runner import check_budget, run_case, warm_up
+    from .experiments.run.runner import run_case, warm_up
 
     out = check_out(args.out)  # before any work: a bad --out must not cost a simulation
     case = load_case(args.case)

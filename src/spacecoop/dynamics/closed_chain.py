@@ -140,3 +140,11 @@ def closed_chain_inverse_dynamics(
         A[:, j] = closed_chain_dynamics(model, q, v, tau, baumgarte=(0.0, 0.0)).nu_dot[6:] - b
     sol, *_ = np.linalg.lstsq(A, np.asarray(qdd, dtype=float) - b, rcond=1e-10)
     return np.asarray(sol)
+
+
+def internal_part(W: np.ndarray, pe: np.ndarray, pt: np.ndarray) -> np.ndarray:
+    """Internal part (Eq. 17-19) of end-effector wrenches ``W`` (m, 6) at EE origins ``pe``
+    (m, 3) and target origin ``pt`` (3,) [N, N m]."""
+    out = np.zeros_like(W, dtype=float)
+    internal_force(np.ascontiguousarray(W, dtype=float), pe, np.asarray(pt, dtype=float), out)
+    return out

@@ -1,5 +1,6 @@
 """References: the target trajectory of Eq. 50 and the joint references of Eq. 8-9."""
 
+from .initial import consistent_rate_error, perturbed_start
 from .joint_reference import (
     JointReference,
     ReferencePlan,
@@ -14,6 +15,8 @@ __all__ = [
     "PaperHelix",
     "ReferencePlan",
     "SingularReference",
+    "consistent_rate_error",
     "initial_state",
+    "perturbed_start",
     "plan_joint_reference",
 ]

@@ -45,7 +45,7 @@ from ... import __version__, planning
 from ...control.base import Controller
 from ...control.registry import build_controller
 from ...dynamics import end_effector_poses
-from ...dynamics.closed_chain_kernels import internal_force as _internal_force
+from ...dynamics.closed_chain import internal_part
 from ...model.io import dumps_system
 from ...model.presets import preset_names
 from ...model.system import System
@@ -560,14 +560,6 @@ def _disturbance(kind: str, n_arms: int) -> SinusoidalDisturbance:
 
 
 # ----------------------------------------------------------------------------- references
-
-
-def internal_part(W: np.ndarray, pe: np.ndarray, pt: np.ndarray) -> np.ndarray:
-    """Internal part (Eq. 17-19) of end-effector wrenches ``W`` (m, 6) at EE origins ``pe``
-    (m, 3) and target origin ``pt`` (3,) [N, N m]."""
-    out = np.zeros_like(W, dtype=float)
-    _internal_force(np.ascontiguousarray(W, dtype=float), pe, np.asarray(pt, dtype=float), out)
-    return out
 
 
 @functools.lru_cache(maxsize=4)

@@ -17,13 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from ...dynamics import CompiledModel, end_effector_poses, gjm
-from ...dynamics.kinematics import skew
 from ...model.system import Arm, Link, System
 from ...sim.forces import Friction, LinearFriction, SinusoidalDisturbance, StribeckFriction
 from .schema import MC_PARAMETERS, NORMAL_TRUNCATION, Perturbation
 
-__all__ = ["PlantSample", "consistent_rate_error", "perturbed_start", "sample_plant"]
+__all__ = ["PlantSample", "sample_plant"]
 
 _INERTIA_TRIES = 1000
 _STRIBECK = ("fv", "fc", "fcs")
@@ -40,7 +38,7 @@ class PlantSample:
     disturbance : SinusoidalDisturbance
     rate_error : ndarray, shape (n,)
         Initial joint-rate error as drawn [rad/s] (zeros if not perturbed); see
-        :func:`consistent_rate_error` for the part that is applied.
+        :func:`~spacecoop.planning.consistent_rate_error` for the part that is applied.
     params : dict
         Column name -> value of every drawn quantity (the study's ``mc.*`` columns).
     """
@@ -203,46 +201,3 @@ def sample_plant(
         rate = _draw(rngs[p.name], p, (n,))
         params.update({f"mc.joint_rate_error.j{j + 1}": float(v) for j, v in enumerate(rate)})
     return PlantSample(system, friction, disturbance, rate, params)
-
-
-def consistent_rate_error(model: CompiledModel, q: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """The part of a joint-rate error that keeps the grasps closed (least-squares projection).
-
-    With zero momentum the end-effector twists are ``J_g theta_dot`` (Eq. 9). A rigid target
-    held by every arm needs equal angular rates and ``v_a = v_1 + w_1 x (p_a - p_1)`` for
-    each arm a; ``error`` is projected onto the null space of those 6(m - 1) rows, so the
-    perturbed start neither opens the loops nor leaves zero momentum.
-
-    Parameters
-    ----------
-    model : CompiledModel
-        The plant.
-    q : ndarray, shape (nq,)
-        Configuration.
-    error : ndarray, shape (n,)
-        Drawn joint-rate error [rad/s].
-    """
-    Jg = gjm(model, q)["Jg"]
-    p = end_effector_poses(model, q)[:, :3, 3]
-    rows = []
-    J1 = Jg[:6]
-    for a in range(1, model.n_arms):
-        Ja = Jg[6 * a : 6 * a + 6]
-        rows.append(np.vstack([Ja[:3] - J1[:3] + skew(p[a] - p[0]) @ J1[3:], Ja[3:] - J1[3:]]))
-    if not rows:
-        return np.array(error, dtype=float)
-    C = np.vstack(rows)
-    e = np.asarray(error, dtype=float)
-    return e - np.linalg.lstsq(C, C @ e, rcond=None)[0]
-
-
-def perturbed_start(model: CompiledModel, x0: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """A copy of the start state ``x0`` with the joint-rate error ``error`` [rad/s] applied:
-    its :func:`consistent_rate_error` part added to the joint rates and the base twist given
-    the reaction ``J_bm d`` (Eq. 8) that keeps the momentum zero."""
-    nq = model.nq
-    d = consistent_rate_error(model, x0[:nq], error)
-    x = np.array(x0, dtype=float)
-    x[nq : nq + 6] += gjm(model, x0[:nq])["Jbm"] @ d
-    x[nq + 6 :] += d
-    return x

@@ -54,14 +54,14 @@ from typing import Any
 
 import numpy as np
 
-from ...planning import JointReference
+from ...planning import JointReference, perturbed_start
 from ...sim.plant import Plant
 from ...sim.result import SimulationResult
 from ..analysis import metrics
 from ..cases import Case, load_case, planned_reference
 from ..paper.values import AXES
 from ..run.runner import simulate_case
-from .samples import perturbed_start, sample_plant
+from .samples import sample_plant
 from .schema import GridAxis, Perturbation, parse_study
 
 __all__ = [
