@@ -39,18 +39,12 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
-import logging
 import math
-import multiprocessing
 import os
-import queue as queue_mod
 import shlex
 import shutil
-import signal
 import time
-import uuid
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -60,9 +54,9 @@ from rich.table import Table
 
 from ..._jit import COMPILE_SECONDS, cache_ready
 from ...sim.plant import Plant
-from ...sim.result import SimulationResult
-from ..analysis import metrics, windows
+from .. import parallel
 from ..cases import Case, case_names, load_case
+from ..run.budget import check_budget
 from ..run.runfolder import (
     RECORD_FILE,
     check_out,
@@ -72,18 +66,15 @@ from ..run.runfolder import (
     stale_partials,
 )
 from ..run.runner import (
-    RESULT_FILE,
     RunOutcome,
-    check_budget,
     move_aside,
     read_outcome,
     run_case,
     warm_up,
     write_failure,
 )
-from ..viz import figures
-from . import report
-from .values import AXES
+from . import outputs
+from .outputs import FIGURE_DIR, LONG_DIR, PHI_DIR
 
 __all__ = [
     "DEFAULT_GROUPS",
@@ -102,14 +93,14 @@ __all__ = [
 #: Boundary layers Φ [rad/s] of the sat-law sweep, and the case it varies.
 PHI_SWEEP = (0.005, 0.01, 0.05, 0.1)
 PHI_BASE = "A-ismc_sat-none"
-PHI_DIR = "phi_sweep"
-FIGURE_DIR = "figures"
 EXECUTORS = ("local", "dask")
+#: What a local worker imports at start-up: the whole run stack, whose numba kernels then load
+#: from the disk cache before its first run.
+_WORKER_MODULE = "spacecoop.experiments.run.runner"
 #: The case groups :func:`reproduce` runs by default, in report order; the long group's runs
-#: go to ``LONG_DIR`` (they have no row in the paper's tables, and their 300-s results are
-#: only ever read window by window).
+#: go to ``outputs.LONG_DIR`` (they have no row in the paper's tables, and their 300-s
+#: results are only ever read window by window).
 DEFAULT_GROUPS = ("paper", "beyond", "long")
-LONG_DIR = "long"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,36 +127,23 @@ def phi_variants(base: Case) -> list[Case]:
     ]
 
 
-class Stopped(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error of the run
-    """Raised in a worker's progress callback when the reproduction was interrupted."""
-
-
-_WORKER: dict[str, Any] = {}  # the progress queue and stop event of this worker process
-
-
 def execute_job(job: Job, queue: Any = None, stop: Any = None) -> RunOutcome | None:
     """Run one job (in a worker); progress goes to ``queue`` as ``(key, fraction)``.
 
     Returns None if the reproduction was interrupted (``stop``, an event with ``is_set``,
-    is set) before or while it ran (the run then leaves no folder behind).
+    is set) before or while it ran (the run then leaves no folder behind). Without
+    ``queue`` and ``stop`` the worker's own are used
+    (:func:`~spacecoop.experiments.parallel.init_worker`).
     """
     t0 = time.perf_counter()
-    queue = queue if queue is not None else _WORKER.get("queue")
-    stop = stop if stop is not None else _WORKER.get("stop")
+    progress, queue, stop = parallel.progress_callback(job.key, queue, stop)
     if stop is not None and stop.is_set():
         return None
-
-    def progress(fraction: float) -> None:
-        if stop is not None and stop.is_set():
-            raise Stopped
-        if queue is not None:
-            queue.put((job.key, fraction))
-
     try:
         outcome = run_case(
             job.case, job.parent, duration=job.duration, overwrite=True, progress=progress
         )
-    except Stopped:
+    except parallel.Stopped:
         return None
     except Exception as exc:  # any error is this run's failure, never the whole reproduction
         outcome = write_failure(job.case, job.parent, exc, time.perf_counter() - t0, job.duration)
@@ -173,14 +151,6 @@ def execute_job(job: Job, queue: Any = None, stop: Any = None) -> RunOutcome | N
     if queue is not None:
         queue.put((job.key, 1.0))
     return outcome
-
-
-def _init_worker(queue: Any = None, stop: Any = None) -> None:
-    """Worker start-up: ignore Ctrl-C (the main process stops the workers through ``stop``),
-    import the stack once (numba kernels then load from the disk cache)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER.update(queue=queue, stop=stop)
-    from ..run import runner  # noqa: F401
 
 
 class _Display:
@@ -213,244 +183,31 @@ class _Display:
         self.progress.update(self.overall, completed=sum(self.done.values()))
 
 
-def _watch(
-    futures: Mapping[Any, Job],
-    drain: Callable[[], Iterable[Any]],
-    display: _Display,
-    stop: Callable[[], None],
-    cancel: bool = True,
-) -> tuple[dict[str, RunOutcome], bool]:
-    """Poll the futures and the progress queue until every job has an outcome or, after
-    Ctrl-C (``stop`` is then called once and, with ``cancel``, the futures not done are
-    cancelled), every running job has stopped. Returns the outcomes and whether the
-    reproduction was interrupted."""
-    out: dict[str, RunOutcome] = {}
-    finished: set[str] = set()
-    interrupted = False
-    while len(finished) < len(futures):
-        try:
-            for item in drain():
-                key, fraction = item
-                display.update(str(key), float(fraction))
-            for fut, job in futures.items():
-                if job.key in finished or not fut.done():
-                    continue
-                finished.add(job.key)
-                if fut.cancelled():
-                    continue
-                try:
-                    outcome = fut.result()
-                except Stopped:  # stopped by the Ctrl-C: it left no folder
-                    outcome = None
-                except Exception as exc:  # the worker itself died
-                    outcome = write_failure(job.case, job.parent, exc, math.nan, job.duration)
-                if outcome is not None:
-                    out[job.key] = outcome
-                    display.finish(job.key, outcome)
-            time.sleep(0.05)
-        except KeyboardInterrupt:
-            if interrupted:  # a second Ctrl-C: stop waiting for the running runs
-                break
-            interrupted = True
-            for fut in futures if cancel else ():
-                if not fut.done():  # a finished run keeps its outcome
-                    fut.cancel()
-            stop()
-    return out, interrupted
+def _handlers(display: _Display) -> dict[str, Any]:
+    """What :func:`~spacecoop.experiments.parallel.watch` does with progress, outcomes and
+    the job of a worker that died."""
+
+    def failed(job: Job, exc: Exception) -> RunOutcome:
+        return write_failure(job.case, job.parent, exc, math.nan, job.duration)
+
+    return {
+        "on_progress": display.update,
+        "on_result": lambda job, outcome: display.finish(job.key, outcome),
+        "failed": failed,
+    }
 
 
 def _run_local(
     jobs: Sequence[Job], workers: int, display: _Display
 ) -> tuple[dict[str, RunOutcome], bool]:
-    ctx = multiprocessing.get_context("spawn")
-    q, stop = ctx.Queue(), ctx.Event()
-
-    def drain() -> list[Any]:
-        items = []
-        while True:
-            try:
-                items.append(q.get_nowait())
-            except queue_mod.Empty:
-                return items
-
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_init_worker, initargs=(q, stop)
-    ) as pool:
-        futures = {pool.submit(execute_job, job): job for job in jobs}
-        try:
-            return _watch(futures, drain, display, stop.set)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-
-
-#: Loggers of the client's event loop, quiet while a Ctrl-C stops a dask reproduction.
-_DASK_LOGGERS = ("distributed", "tornado", "asyncio")
-
-
-def _stop_dask(stop: Any) -> Callable[[], None]:
-    """Set ``stop`` and quiet the client's event-loop loggers until the returned function
-    restores them: a Ctrl-C that lands inside a call the loop is still serving leaves that
-    call's callback to fail later, and its traceback would be logged; the user asked to
-    stop, and what was stopped is reported by :class:`Interrupted`."""
-    loggers = [logging.getLogger(name) for name in _DASK_LOGGERS]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.CRITICAL + 1)
-    stop.set()
-
-    def restore() -> None:
-        for lg, level in zip(loggers, levels, strict=True):
-            lg.setLevel(level)
-
-    return restore
+    return parallel.run_local(jobs, execute_job, workers, module=_WORKER_MODULE,
+                              **_handlers(display))  # fmt: skip
 
 
 def _run_dask(
     jobs: Sequence[Job], workers: int, scheduler: str | None, display: _Display
 ) -> tuple[dict[str, RunOutcome], bool]:
-    try:
-        from distributed import Client, Event, LocalCluster, Queue
-    except ImportError as exc:
-        raise ValueError(
-            "executor 'dask' needs dask.distributed (pip install 'spacecoop[dask]')"
-        ) from exc
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        # The workers are this process's children, in its process group: a Ctrl-C in the
-        # terminal reaches them too, and each would die with a KeyboardInterrupt traceback.
-        # Spawned with SIGINT ignored they keep it ignored (Python leaves an ignored SIGINT
-        # alone), and closing the cluster stops them. No dashboard; the scheduler's HTTP
-        # routes on a free port (8787 may be taken by another cluster).
-        sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-            )  # fmt: skip
-        finally:
-            signal.signal(signal.SIGINT, sigint)
-        client = Client(cluster)
-    futures: dict[Any, Job] = {}
-    stopping: list[Callable[[], None]] = []
-    try:
-        q = Queue(f"spacecoop-progress-{uuid.uuid4().hex}", client=client)
-        stop = Event(f"spacecoop-stop-{uuid.uuid4().hex}", client=client)
-
-        def drain() -> list[Any]:
-            return list(q.get(batch=True)) if q.qsize() else []
-
-        futures = {client.submit(execute_job, job, q, stop, key=f"{job.key}-{uuid.uuid4().hex}",
-                                 pure=False): job for job in jobs}  # fmt: skip
-        # Ctrl-C sets the stop event, as for the local pool: a running run stops at its next
-        # progress call and leaves no folder, a queued one returns at once. Nothing is
-        # cancelled on a worker (its event loop would log the cancelled task). A second
-        # Ctrl-C stops waiting; closing a LocalCluster then stops its workers (their
-        # unfinished run folders stay partial siblings, removed by the next --resume).
-        return _watch(futures, drain, display, lambda: stopping.append(_stop_dask(stop)),
-                      cancel=False)  # fmt: skip
-    finally:
-        client.cancel(list(futures))  # release the finished tasks' results before closing
-        if cluster is not None:  # scheduler and workers first: the client then has nothing
-            cluster.close()  # left to hear about (no "closed comm" reports)
-        client.close()
-        for restore in stopping:
-            restore()
-
-
-def _rms_section(outcomes: Sequence[RunOutcome], duration: float | None) -> str:
-    head = "| Φ (rad/s) | run | " + " | ".join(
-        f"{a} ({'m' if len(a) == 1 else 'rad'})" for a in AXES
-    )
-    lines = [
-        "## Case A, TDE + ISMC (sat): boundary layer Φ",
-        "",
-        "The paper does not give Φ, the width of sat(s/Φ); the case files use 0.05 rad/s. "
-        f"RMS pose errors (Eq. 51b) of `{PHI_BASE}` over Φ"
-        + ("" if duration is None else f", {duration:g} s runs")
-        + ":",
-        "",
-        head + " |",
-        "|---:|---|" + "---:|" * len(AXES),
-    ]
-    for o in sorted(outcomes, key=lambda o: (o.phi is None, o.phi or 0.0)):
-        rms = next((r for r in o.rows if r.get("stat") == "rms"), None)
-        cells = [f"{float(rms[a]):.2e}" for a in AXES] if rms else ["–"] * len(AXES)
-        mark = report.MARKS.get(o.status, o.status)
-        phi = "?" if o.phi is None else f"{o.phi:g}"
-        run = f"`{o.name}` {mark}".strip()
-        lines.append(f"| {phi} | {run} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _method_key(outcome: RunOutcome) -> str:
-    """Legend key of a run among its case's runs: the method, plus the friction model when it
-    is not the case's usual one ("afismc", "afismc-stribeck")."""
-    if outcome.friction in ("none", "linear"):
-        return outcome.method
-    return f"{outcome.method}-{outcome.friction}"
-
-
-def _case_results(main: Sequence[RunOutcome]) -> dict[str, dict[str, SimulationResult]]:
-    """Per case code, the saved result of each of its runs by method key."""
-    by_code: dict[str, dict[str, SimulationResult]] = {}
-    for o in main:
-        h5 = o.directory / RESULT_FILE
-        if h5.is_file():
-            by_code.setdefault(o.case, {})[_method_key(o)] = SimulationResult.load(
-                h5, max_samples=figures.FIGURE_SAMPLES
-            )
-    return by_code
-
-
-def _case_figures(
-    by_code: Mapping[str, Mapping[str, SimulationResult]], out: Path, console: Console
-) -> dict[str, list[Path]]:
-    written: dict[str, list[Path]] = {}
-    for code, results in by_code.items():
-        try:
-            paths = figures.case_figures(results, out / FIGURE_DIR, case_code=code)
-        except Exception as exc:  # keep the report even if one figure cannot be drawn
-            console.print(f"[red]case {code}: figures failed: {exc!r}")
-            continue
-        written[code] = [Path(os.path.relpath(p, out)) for p in paths]
-    return written
-
-
-#: Method whose run animates each case in the reports (else the case's first run).
-GIF_METHOD = "afismc"
-#: The reports' GIFs: small, without axes, 2.5x real time at 8 frames/s (a 10 s run gives 33
-#: frames), so that seven of them add seconds, not minutes, to a reproduction.
-GIF_FPS, GIF_SPEED, GIF_SIZE = 8, 2.5, (420, 360)
-
-
-def _case_gifs(
-    by_code: Mapping[str, Mapping[str, SimulationResult]], out: Path, console: Console
-) -> dict[str, Path]:
-    """``figures/<code>_animation.gif`` of each case (paths relative to ``out``)."""
-    from ..viz.animate import render_animation
-    from ..viz.scene import build_scene
-
-    written: dict[str, Path] = {}
-    for code, results in by_code.items():
-        key = GIF_METHOD if GIF_METHOD in results else next(iter(results))
-        result = results[key]
-        path = out / FIGURE_DIR / f"{code}_animation.gif"
-        try:
-            if result.n_samples == 0:
-                continue
-            duration = float(result.t[-1] - result.t[0])
-            frames = max(2, int(round(duration / GIF_SPEED * GIF_FPS)) + 1)
-            scene = build_scene(result, frames=frames, name=f"case {code}: {key}")
-            path.parent.mkdir(parents=True, exist_ok=True)
-            render_animation(scene, path, fps=GIF_FPS, size_px=GIF_SIZE, axes=False)
-        except Exception as exc:  # a missing animation must not lose the report
-            console.print(f"[red]case {code}: animation failed: {exc!r}")
-            continue
-        written[code] = Path(os.path.relpath(path, out))
-    return written
+    return parallel.run_dask(jobs, execute_job, workers, scheduler, **_handlers(display))
 
 
 def _summary(outcomes: Sequence[RunOutcome], total: float, console: Console) -> None:
@@ -469,62 +226,6 @@ def _summary(outcomes: Sequence[RunOutcome], total: float, console: Console) -> 
                       f"{o.wall_time_s:.2f}", f"{o.total_time_s:.2f}", o.message[:200])  # fmt: skip
     console.print(table)
     console.print(f"total wall time {total:.1f} s for {len(outcomes)} runs")
-
-
-def _long_section(out: Path, long_runs: Sequence[RunOutcome], console: Console) -> list[str]:
-    """The long-horizon section of the reports (none without long runs); writes
-    ``long/windows.csv`` and the figures ``long/figures/<code>_windows.png``."""
-    if not long_runs:
-        return []
-    try:
-        summaries = windows.summarise_runs([o.directory for o in long_runs])
-        csv_path = windows.write_windows_csv(summaries, out / LONG_DIR / "windows.csv")
-    except Exception as exc:  # the run folders stay; the rest of the report must not be lost
-        console.print(f"[red]long-horizon summary failed: {exc!r}")
-        return [f"## Long horizon: per-window RMS over minutes\n\nThe long runs in "
-                f"`{LONG_DIR}/` could not be summarised: {exc!r}"]  # fmt: skip
-    try:
-        drawn = figures.long_figures(summaries, out / LONG_DIR / FIGURE_DIR, overwrite=True)
-    except Exception as exc:  # keep the section (its table) even if the figure cannot be drawn
-        console.print(f"[red]long-horizon figures failed: {exc!r}")
-        drawn = {}
-    rel = {code: os.path.relpath(p, out) for code, p in drawn.items()}
-    return [report.long_section(summaries, rel, windows_csv=os.path.relpath(csv_path, out))]
-
-
-def _write_outputs(
-    out: Path,
-    main: Sequence[RunOutcome],
-    sweep: Sequence[RunOutcome],
-    long_runs: Sequence[RunOutcome],
-    duration: float | None,
-    case_figs: Mapping[str, Sequence[Path]],
-    by_code: Mapping[str, Mapping[str, SimulationResult]],
-    console: Console,
-) -> Path:
-    rows = [row for o in [*main, *long_runs] for row in o.rows]
-    metrics.write_metrics_csv(rows, out / "metrics.csv", overwrite=True)
-    extra = _long_section(out, long_runs, console)
-    extra += [_rms_section(sweep, duration)] if sweep else []
-    return _write_reports(out, [*main, *long_runs], extra, case_figs, by_code)
-
-
-def _write_reports(
-    out: Path,
-    runs: Sequence[RunOutcome],
-    extra: list[str],
-    case_figs: Mapping[str, Sequence[Path]],
-    by_code: Mapping[str, Mapping[str, SimulationResult]],
-) -> Path:
-    """``report.md`` and ``report.html`` (same sections, the latter with interactive figures)."""
-    from .html_report import write_html_report
-
-    records = [o.record(out) for o in runs]
-    path = report.write_report(out, records, overwrite=True, extra_sections=extra,
-                               case_figures=case_figs)  # fmt: skip
-    write_html_report(out, records, by_code, extra_sections=extra, case_figures=case_figs,
-                      overwrite=True)  # fmt: skip
-    return path
 
 
 class Interrupted(Exception):  # noqa: N818 - the reproduction was stopped, not broken
@@ -703,6 +404,42 @@ def reproduce(
     """
     console = console or Console()
     out = check_out(out_dir)
+    _check_options(jobs, executor, scheduler, force, resume)
+    chosen_groups = parse_groups(groups)
+    runs = _Runs.load(names, cases, chosen_groups, duration)
+    duration = runs.duration
+    runs.check_budget(out, jobs)
+    _prepare_out(out, force, resume, console)
+    root = out.resolve()
+    job_list = runs.jobs(root)
+    kept = _kept(job_list) if resume else {}
+    # longest first (stable): a 300-s run started last would keep one worker busy alone
+    todo = sorted((j for j in job_list if j.key not in kept),
+                  key=lambda j: -(j.duration or j.case.run["duration_s"]))  # fmt: skip
+    if kept:
+        console.print(f"resuming: {len(kept)} complete run(s) kept, {len(todo)} to run")
+    t0 = time.perf_counter()
+    done: dict[str, RunOutcome] = dict(kept)
+    ran, interrupted = _execute(todo, jobs, executor, scheduler, console)
+    done.update(ran)
+    total = time.perf_counter() - t0
+    if interrupted:
+        # a run may have completed its folder after the stop, unseen by the executor
+        complete = {j.key for j in job_list if j.key in done or _done(j) is not None}
+        finished = [j.key for j in job_list if j.key in complete]
+        missing = [j.key for j in job_list if j.key not in complete]
+        command = _resume_command(out, cases or names, duration, jobs, chosen_groups)
+        raise Interrupted(finished, missing, command)
+    ordered = [done[j.key] for j in job_list]
+    _summary(ordered, total, console)
+    path = runs.write_outputs(root, ordered, console)
+    console.print(f"report: {path}")
+    return out
+
+
+def _check_options(
+    jobs: Any, executor: str, scheduler: str | None, force: bool, resume: bool
+) -> None:
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a whole number >= 1; got {jobs!r}")
     if executor not in EXECUTORS:
@@ -711,23 +448,69 @@ def reproduce(
         raise ValueError(f"a scheduler address ({scheduler}) needs executor 'dask'")
     if force and resume:
         raise ValueError("force and resume exclude each other (regenerate, or keep and resume)")
-    chosen_groups = parse_groups(groups)
-    selected = select_cases(cases, chosen_groups)
-    pool = _group_names(chosen_groups) if names is None else list(names)
-    chosen = [n for n in pool if cases is None or n in selected]
-    long_names = set(case_names("long"))
-    case_list = [load_case(n) for n in chosen if n not in long_names]
-    long_list = [load_case(n) for n in chosen if n in long_names]
-    sweep_cases = next((phi_variants(c) for c in case_list if c.name == PHI_BASE), [])
-    if duration is not None:
-        for c in [*case_list, *long_list]:
-            duration = c.check_duration(duration)
-    # the registered runs share one system size: the longest duration of a set bounds it
-    for runs, extra in ((case_list, len(sweep_cases)), (long_list, 0)):
-        if runs:
-            longest = max(runs, key=lambda c: duration or c.run["duration_s"])
-            check_budget(longest, duration, out, runs=len(runs) + extra,
-                         parallel=min(jobs, len(runs)))  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class _Runs:
+    """The cases one :func:`reproduce` runs: the paper and beyond groups' (``main``), the Φ
+    sweep of :data:`PHI_BASE` and the long group's, with the duration that overrides
+    theirs (checked against each case)."""
+
+    main: list[Case]
+    sweep: list[Case]
+    long: list[Case]
+    duration: float | None
+
+    @classmethod
+    def load(
+        cls,
+        names: Sequence[str] | None,
+        cases: str | Sequence[str] | None,
+        groups: Sequence[str],
+        duration: float | None,
+    ) -> _Runs:
+        selected = select_cases(cases, groups)
+        pool = _group_names(groups) if names is None else list(names)
+        chosen = [n for n in pool if cases is None or n in selected]
+        long_names = set(case_names("long"))
+        main = [load_case(n) for n in chosen if n not in long_names]
+        long = [load_case(n) for n in chosen if n in long_names]
+        sweep = next((phi_variants(c) for c in main if c.name == PHI_BASE), [])
+        if duration is not None:
+            for c in [*main, *long]:
+                duration = c.check_duration(duration)
+        return cls(main, sweep, long, duration)
+
+    def check_budget(self, out: Path, jobs: int) -> None:
+        """Refuse runs whose files would not fit on ``out``'s disk or in memory; the
+        registered runs share one system size, so the longest of a set bounds it."""
+        for runs, extra in ((self.main, len(self.sweep)), (self.long, 0)):
+            if runs:
+                longest = max(runs, key=lambda c: self.duration or c.run["duration_s"])
+                check_budget(longest, self.duration, out, runs=len(runs) + extra,
+                             parallel=min(jobs, len(runs)))  # fmt: skip
+
+    def jobs(self, root: Path) -> list[Job]:
+        """The jobs in report order: main runs, the Φ sweep, the long runs."""
+        d = self.duration
+        job_list = [Job(c.name, c, root, d) for c in self.main]
+        job_list += [Job(f"{PHI_DIR}/{c.name}", c, root / PHI_DIR, d) for c in self.sweep]
+        job_list += [Job(f"{LONG_DIR}/{c.name}", c, root / LONG_DIR, d) for c in self.long]
+        return job_list
+
+    def write_outputs(self, root: Path, ordered: Sequence[RunOutcome], console: Console) -> Path:
+        """Figures, GIFs, ``metrics.csv`` and the reports from the outcomes of
+        :meth:`jobs`, in that order; returns the path of ``report.md``."""
+        n_main, n_sweep = len(self.main), len(self.sweep)
+        main, sweep = ordered[:n_main], ordered[n_main : n_main + n_sweep]
+        long_runs = ordered[n_main + n_sweep :]
+        return outputs.write_outputs(root, main, sweep, long_runs, self.duration, PHI_BASE,
+                                     console)  # fmt: skip
+
+
+def _prepare_out(out: Path, force: bool, resume: bool, console: Console) -> None:
+    """Create ``out``: refused if it exists, unless ``resume`` (kept) or ``force`` (its
+    contents moved aside first)."""
     if os.path.lexists(out) and not resume:
         if not force:
             raise FileExistsError(
@@ -739,60 +522,31 @@ def reproduce(
         if moved is not None:
             console.print(f"previous contents of {out} moved to {moved}")
     out.mkdir(parents=True, exist_ok=resume)
-    root = out.resolve()
-    job_list = [Job(c.name, c, root, duration) for c in case_list]
-    job_list += [Job(f"{PHI_DIR}/{c.name}", c, root / PHI_DIR, duration) for c in sweep_cases]
-    job_list += [Job(f"{LONG_DIR}/{c.name}", c, root / LONG_DIR, duration) for c in long_list]
-    kept = {j.key: o for j in job_list if resume and (o := _done(j)) is not None}
-    for parent in {j.parent for j in job_list} if resume else ():
-        for stale in stale_partials(parent):  # left by a killed run: no complete run inside
+
+
+def _kept(job_list: Sequence[Job]) -> dict[str, RunOutcome]:
+    """``--resume``: the outcomes of the jobs whose folders are complete for this case;
+    the partial folders a killed run left (no complete run inside) are removed."""
+    kept = {j.key: o for j in job_list if (o := _done(j)) is not None}
+    for parent in {j.parent for j in job_list}:
+        for stale in stale_partials(parent):
             shutil.rmtree(stale, ignore_errors=True)
-    # longest first (stable): a 300-s run started last would keep one worker busy alone
-    todo = sorted((j for j in job_list if j.key not in kept),
-                  key=lambda j: -(j.duration or j.case.run["duration_s"]))  # fmt: skip
-    if kept:
-        console.print(f"resuming: {len(kept)} complete run(s) kept, {len(todo)} to run")
-    t0 = time.perf_counter()
-    done: dict[str, RunOutcome] = dict(kept)
-    interrupted = False
-    if todo:
-        prepare_kernels(todo[0].case, console)
-        display = _Display(todo, console)
-        with display.progress:
-            if executor == "dask":
-                ran, interrupted = _run_dask(todo, jobs, scheduler, display)
-            else:
-                ran, interrupted = _run_local(todo, jobs, display)
-        done.update(ran)
-    total = time.perf_counter() - t0
-    if interrupted:
-        # a run may have completed its folder after the stop, unseen by the executor
-        complete = {j.key for j in job_list if j.key in done or _done(j) is not None}
-        finished = [j.key for j in job_list if j.key in complete]
-        missing = [j.key for j in job_list if j.key not in complete]
-        command = _resume_command(out, cases or names, duration, jobs, chosen_groups)
-        raise Interrupted(finished, missing, command)
-    ordered = [done[j.key] for j in job_list]
-    _summary(ordered, total, console)
-    n_main, n_sweep = len(case_list), len(sweep_cases)
-    main, sweep = ordered[:n_main], ordered[n_main : n_main + n_sweep]
-    long_runs = ordered[n_main + n_sweep :]
-    by_code = _case_results(main)
-    case_figs = _case_figures(by_code, root, console)
-    for code, gif in _case_gifs(by_code, root, console).items():
-        case_figs.setdefault(code, []).insert(0, gif)
-    path = _write_outputs(root, main, sweep, long_runs, duration, case_figs, by_code, console)
-    console.print(f"report: {path}")
-    return out
+    return kept
 
 
-_FIGURE_ORDER = ("trajectory", "pose_errors", "internal_force", "internal_force_fft", "torques")
-
-
-def _figure_order(path: Path) -> tuple[int, str]:
-    """Case figures in the order ``case_figures`` writes them (others after, by name)."""
-    kind = path.stem.split("_", 1)[-1]
-    return (_FIGURE_ORDER.index(kind) if kind in _FIGURE_ORDER else len(_FIGURE_ORDER), path.name)
+def _execute(
+    todo: Sequence[Job], jobs: int, executor: str, scheduler: str | None, console: Console
+) -> tuple[dict[str, RunOutcome], bool]:
+    """Run ``todo`` on the executor under one progress display, the kernels compiled here
+    first; returns the outcomes and whether Ctrl-C stopped them."""
+    if not todo:
+        return {}, False
+    prepare_kernels(todo[0].case, console)
+    display = _Display(todo, console)
+    with display.progress:
+        if executor == "dask":
+            return _run_dask(todo, jobs, scheduler, display)
+        return _run_local(todo, jobs, display)
 
 
 def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
@@ -827,12 +581,12 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
         )
     case_figs: dict[str, list[Path]] = {}
     for code in sorted({o.case for o in main}):
-        paths = sorted((out / FIGURE_DIR).glob(f"{code}_*.png"), key=_figure_order)
+        paths = sorted((out / FIGURE_DIR).glob(f"{code}_*.png"), key=outputs.figure_order)
         paths = sorted((out / FIGURE_DIR).glob(f"{code}_animation.gif")) + paths
         if paths:
             case_figs[code] = [Path(os.path.relpath(p, out)) for p in paths]
-    extra = _long_section(out, long_runs, Console())
-    extra += [_rms_section(sweep, None)] if sweep else []
+    extra = outputs.long_section(out, long_runs, Console())
+    extra += [outputs.rms_section(sweep, None, PHI_BASE)] if sweep else []
     if incomplete:
         extra.append(
             "## Incomplete run folders\n\nThese folders hold no complete run (no "
@@ -840,4 +594,6 @@ def rebuild_report(out_dir: str | os.PathLike[str]) -> Path:
             "of this report; `spacecoop reproduce --out DIR --resume` runs them again:\n\n"
             + "\n".join(f"- `{n}`" for n in incomplete)
         )
-    return _write_reports(out, [*main, *long_runs], extra, case_figs, _case_results(main))
+    return outputs.write_reports(
+        out, [*main, *long_runs], extra, case_figs, outputs.case_results(main)
+    )

@@ -34,6 +34,7 @@ from distributed import WorkerPlugin
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from .. import parallel
 from ..cases import Case
 from .spec import RunSpec, Study, key_row, plan_reference, run_spec
 from .store import RunStore
@@ -195,22 +196,76 @@ def _failed_row(spec: RunSpec, case: Case, exc: BaseException) -> dict[str, Any]
     return row
 
 
-def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        if workers is not None:
-            raise ValueError(
-                f"--workers sizes the local cluster; the cluster at {scheduler} has its own workers"
+def _submit(
+    client: Any, study: Study, specs: list[RunSpec]
+) -> tuple[list[Any], dict[str, tuple[RunSpec, Case]]]:
+    """Submit every run of ``specs``, each method's shared reference planned once as a task
+    the runs depend on; returns the futures and, by future key, the run and its case."""
+    tag = uuid.uuid4().hex[:8]
+    refs: dict[Any, Any] = {}
+    futures: dict[str, tuple[RunSpec, Case]] = {}
+    submitted = []
+    for spec in specs:
+        case = study.case_for(spec.method, spec.index)
+        ref = None
+        if study.shares_reference(spec.method):
+            rk = (
+                case.planning_system(),
+                case.trajectory,
+                case.run["control_period_s"],
+                case.run["duration_s"],
             )
-        return Client(scheduler), None
-    n = workers if workers is not None else (os.cpu_count() or 1)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"workers must be a whole number >= 1; got {n!r}")
-    cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
-    )
-    return Client(cluster), cluster
+            if rk not in refs:
+                refs[rk] = client.submit(
+                    plan_reference,
+                    case,
+                    study.duration,
+                    key=f"plan-{study.name}-{len(refs)}-{tag}",
+                )
+            ref = refs[rk]
+        key = f"run-{study.name}-{spec.method}-{spec.seed}-{spec.index}-{tag}"
+        submitted.append(client.submit(run_spec, spec, case, ref, key=key, pure=False))
+        futures[key] = (spec, case)
+    return submitted, futures
+
+
+class _Rows:
+    """Finished rows on their way to the store: counted on the bar, handed to ``on_row``,
+    written every ``flush_s`` seconds or :data:`_FLUSH_ROWS` rows, and by :meth:`flush`."""
+
+    def __init__(
+        self, store: RunStore, bar: _Bar, on_row: Callable[[dict[str, Any]], None] | None
+    ) -> None:
+        self.store, self.bar, self.on_row = store, bar, on_row
+        self.buffer: list[dict[str, Any]] = []
+        self.last = time.monotonic()
+        self.flush_s = float(os.environ.get("SPACECOOP_STUDY_FLUSH_S", FLUSH_S))
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.buffer.append(row)
+        self.bar.add(row["status"] == "ok")
+        if self.on_row is not None:
+            self.on_row(row)
+        if len(self.buffer) >= _FLUSH_ROWS or time.monotonic() - self.last >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        self.store.append(self.buffer)
+        self.buffer, self.last = [], time.monotonic()
+
+
+def _collect(submitted: list[Any], futures: dict[str, tuple[RunSpec, Case]], rows: _Rows) -> None:
+    """Every run's row as its future completes (a lost run's row says why it failed)."""
+    from distributed import as_completed
+
+    for fut in as_completed(submitted):
+        spec, case = futures.pop(fut.key)
+        try:
+            row = fut.result()
+        except Exception as exc:  # lost beyond retries (KilledWorker), or cancelled
+            row = _failed_row(spec, case, exc)
+        fut.release()
+        rows.add(row)
 
 
 def run_study(
@@ -268,69 +323,26 @@ def run_study(
     own = client is None
     cluster = None
     if own:
-        client, cluster = _client(scheduler, workers)
+        client, cluster = parallel.dask_client(scheduler, workers, dashboard=True)
     _write_spec(out, study)
     bar = _Bar(total, total - len(specs), console)
-    buffer: list[dict[str, Any]] = []
+    rows = _Rows(store, bar, on_row)
     interrupted = False
     t0 = time.perf_counter()
     try:
-        from distributed import as_completed
-
         client.register_plugin(WarmUp())
         t0 = time.perf_counter()
-        tag = uuid.uuid4().hex[:8]
-        refs: dict[Any, Any] = {}
-        futures: dict[str, tuple[RunSpec, Case]] = {}
-        submitted = []
-        for spec in specs:
-            case = study.case_for(spec.method, spec.index)
-            ref = None
-            if study.shares_reference(spec.method):
-                rk = (
-                    case.planning_system(),
-                    case.trajectory,
-                    case.run["control_period_s"],
-                    case.run["duration_s"],
-                )
-                if rk not in refs:
-                    refs[rk] = client.submit(
-                        plan_reference,
-                        case,
-                        study.duration,
-                        key=f"plan-{study.name}-{len(refs)}-{tag}",
-                    )
-                ref = refs[rk]
-            key = f"run-{study.name}-{spec.method}-{spec.seed}-{spec.index}-{tag}"
-            submitted.append(client.submit(run_spec, spec, case, ref, key=key, pure=False))
-            futures[key] = (spec, case)
-        last = time.monotonic()
-        flush_s = float(os.environ.get("SPACECOOP_STUDY_FLUSH_S", FLUSH_S))
+        submitted, futures = _submit(client, study, specs)
         with bar.progress:
-            for fut in as_completed(submitted):
-                spec, case = futures.pop(fut.key)
-                try:
-                    row = fut.result()
-                except Exception as exc:  # lost beyond retries (KilledWorker), or cancelled
-                    row = _failed_row(spec, case, exc)
-                fut.release()
-                buffer.append(row)
-                bar.add(row["status"] == "ok")
-                if on_row is not None:
-                    on_row(row)
-                if len(buffer) >= _FLUSH_ROWS or time.monotonic() - last >= flush_s:
-                    store.append(buffer)
-                    buffer, last = [], time.monotonic()
+            _collect(submitted, futures, rows)
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        store.append(buffer)  # whatever stops the loop, finished rows are kept
+        rows.flush()  # whatever stops the loop, finished rows are kept
         store.compact()
         wall = time.perf_counter() - t0
         if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            parallel.close_client(client, cluster)
     outcome = StudyOutcome(out, total, total - len(specs), bar.done, bar.failed, interrupted, wall)
     state = "interrupted" if interrupted else "finished"
     console.print(
