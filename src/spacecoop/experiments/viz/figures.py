@@ -6,6 +6,7 @@ Headless (Agg backend), PNG at :data:`DPI`. Existing files are never replaced un
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -292,113 +293,132 @@ def case_figures(
     list of Path
         The files written; a figure skipped for want of a reference is not among them.
     """
-    runs = {k: r for k, r in results.items() if r.n_samples > 0}
-    posed = {k: r for k, r in runs.items() if _has_pose_reference(r)}
-    refs = {k: _internal_reference(r, f_Id) for k, r in runs.items()}
-    forced = {k: f for k, f in refs.items() if f is not None}
+    c = _CaseRuns.of(results, case_code, f_Id)
     code = _slug(case_code)
+    builders: list[tuple[str, _Builder]] = []
+    if c.posed:
+        builders += [(f"{code}_trajectory.png", c.trajectory),
+                     (f"{code}_pose_errors.png", c.pose)]  # fmt: skip
+    if c.runs:
+        builders.append((f"{code}_internal_force.png", c.force))
+    if c.forced:
+        builders.append((f"{code}_internal_force_fft.png", c.fft))
+    if c.runs:
+        builders.append((f"{code}_torques.png", c.torques))
+    return _write_all(out_dir, builders, overwrite)
 
-    def label(key: str) -> str:
-        status = runs[key].status
+
+@dataclasses.dataclass(frozen=True)
+class _CaseRuns:
+    """The runs of one case that :func:`case_figures` draws, one method per figure builder."""
+
+    case_code: str
+    #: method key -> run, the runs with samples
+    runs: Mapping[str, SimulationResult]
+    #: ... those with a target pose reference
+    posed: Mapping[str, SimulationResult]
+    #: method key -> internal-force reference (K, 6m), the runs that have one
+    forced: Mapping[str, NDArray[np.float64]]
+
+    @classmethod
+    def of(cls, results: Mapping[str, SimulationResult], case_code: str, f_Id: Any) -> _CaseRuns:
+        runs = {k: r for k, r in results.items() if r.n_samples > 0}
+        posed = {k: r for k, r in runs.items() if _has_pose_reference(r)}
+        refs = {k: _internal_reference(r, f_Id) for k, r in runs.items()}
+        forced = {k: f for k, f in refs.items() if f is not None}
+        return cls(case_code, runs, posed, forced)
+
+    def label(self, key: str) -> str:
+        status = self.runs[key].status
         return method_label(key) + ("" if status == "ok" else f" ({status})")
 
-    def trajectory() -> Figure:
+    def trajectory(self) -> Figure:
         fig = plt.figure(figsize=(6.4, 5.6))
         ax: Any = fig.add_subplot(projection="3d")
-        for i, (key, r) in enumerate(posed.items()):
+        for i, (key, r) in enumerate(self.posed.items()):
             p = _thin(r.target_position)
-            ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.0, color=_color(key, i), label=label(key))
-        p_d = _thin(next(iter(posed.values())).reference["target_position"])
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.0, color=_color(key, i), label=self.label(key))
+        p_d = _thin(next(iter(self.posed.values())).reference["target_position"])
         ax.plot(p_d[:, 0], p_d[:, 1], p_d[:, 2], "k--", lw=1.0, label="reference")
         ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
         ax.legend(fontsize=7)
-        fig.suptitle(f"case {case_code}: target trajectory")
+        fig.suptitle(f"case {self.case_code}: target trajectory")
         fig.tight_layout()
         return fig
 
-    def pose() -> Figure:
+    def pose(self) -> Figure:
         return _pose_error_figure(
-            {k: r for k, r in posed.items()}, f"case {case_code}: target pose errors (Eq. 51)"
+            dict(self.posed), f"case {self.case_code}: target pose errors (Eq. 51)"
         )
 
-    def force() -> Figure:
+    def force(self) -> Figure:
+        runs, forced = self.runs, self.forced
         errors = {k: forced[k][:, 0] - runs[k].internal_force[:, 0] for k in forced}
         if dwarfed(errors.values()):
-            return force_per_method(errors)
+            return self.force_per_method(errors)
         fig, (ax_f, ax_e) = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True)
         for i, (key, r) in enumerate(runs.items()):
             color = _color(key, i)
-            _line(ax_f, r.t, r.internal_force[:, 0], lw=0.8, color=color, label=label(key))
+            _line(ax_f, r.t, r.internal_force[:, 0], lw=0.8, color=color, label=self.label(key))
             if key in errors:
                 _line(ax_e, r.t, errors[key], lw=0.8, color=color)
         if forced:
             key, ref = next(iter(forced.items()))
             _line(ax_f, runs[key].t, ref[:, 0], "k--", lw=1.0, label="f_Id")
-        ax_f.set(ylabel="f_1I,x (N)", title=f"case {case_code}: internal force x of arm 1")
+        ax_f.set(ylabel="f_1I,x (N)", title=f"case {self.case_code}: internal force x of arm 1")
         ax_e.set(ylabel="f_1Id,x - f_1I,x (N)", xlabel="t (s)")
         ax_f.legend(fontsize=7)
         fig.tight_layout()
         return fig
 
-    def force_per_method(errors: Mapping[str, NDArray[np.float64]]) -> Figure:
+    def force_per_method(self, errors: Mapping[str, NDArray[np.float64]]) -> Figure:
         """One row per method, each with its own y scale: force (with f_Id) and error."""
-        k = len(runs)
+        k = len(self.runs)
         fig, axes = plt.subplots(k, 2, figsize=(11.0, 2.2 * k + 0.8), squeeze=False, sharex=True)
-        for row, (i, (key, r)) in zip(axes, enumerate(runs.items()), strict=True):
+        for row, (i, (key, r)) in zip(axes, enumerate(self.runs.items()), strict=True):
             color = _color(key, i)
             _line(row[0], r.t, r.internal_force[:, 0], lw=0.8, color=color)
-            if key in forced:
-                _line(row[0], r.t, forced[key][:, 0], "k--", lw=1.0)
+            if key in self.forced:
+                _line(row[0], r.t, self.forced[key][:, 0], "k--", lw=1.0)
                 _line(row[1], r.t, errors[key], lw=0.8, color=color)
-            row[0].set(ylabel="f_1I,x (N)", title=f"{label(key)}: f_1I,x (dashed: f_Id)")
-            row[1].set(ylabel="error (N)", title=f"{label(key)}: f_1Id,x - f_1I,x")
+            row[0].set(ylabel="f_1I,x (N)", title=f"{self.label(key)}: f_1I,x (dashed: f_Id)")
+            row[1].set(ylabel="error (N)", title=f"{self.label(key)}: f_1Id,x - f_1I,x")
         for ax in axes[-1]:
             ax.set_xlabel("t (s)")
-        fig.suptitle(f"case {case_code}: internal force x of arm 1, one row per method "
+        fig.suptitle(f"case {self.case_code}: internal force x of arm 1, one row per method "
                      "(scales differ)")  # fmt: skip
         fig.tight_layout()
         return fig
 
-    def fft() -> Figure:
+    def fft(self) -> Figure:
         fig, ax = plt.subplots(figsize=(8.0, 4.0))
-        for i, (key, ref) in enumerate(forced.items()):
-            r = runs[key]
+        for i, (key, ref) in enumerate(self.forced.items()):
+            r = self.runs[key]
             dt = float(np.median(np.diff(r.t)))
             freq, amp = fft_amplitude(ref[:, 0] - r.internal_force[:, 0], dt)
             # DC left out: it is the mean error, not chattering; floor keeps log scale finite
             amp = np.maximum(amp[1:], max(float(amp.max()) * 1e-16, 1e-300))
-            _line(ax, freq[1:], amp, lw=0.7, color=_color(key, i), label=label(key))
+            _line(ax, freq[1:], amp, lw=0.7, color=_color(key, i), label=self.label(key))
         ax.set_yscale("log")
         ax.set(xlabel="frequency (Hz)", ylabel="amplitude (N)")
-        ax.set_title(f"case {case_code}: FFT of the x internal-force error of arm 1")
+        ax.set_title(f"case {self.case_code}: FFT of the x internal-force error of arm 1")
         ax.legend(fontsize=7)
         fig.tight_layout()
         return fig
 
-    def torques() -> Figure:
-        k = len(runs)
+    def torques(self) -> Figure:
+        k = len(self.runs)
         fig, axes = plt.subplots(k, 1, figsize=(8.0, 2.4 * k + 0.6), squeeze=False, sharex=True)
-        for ax, (key, r) in zip(axes[:, 0], runs.items(), strict=True):
+        for ax, (key, r) in zip(axes[:, 0], self.runs.items(), strict=True):
             per_arm = r.n_joints // max(r.n_arms, 1)
             for j in range(per_arm):
                 _line(ax, r.t, r.tau[:, j], lw=0.7, label=f"joint {j + 1}")
-            ax.set(ylabel="τ (N m)", title=label(key))
+            ax.set(ylabel="τ (N m)", title=self.label(key))
         axes[0, 0].legend(fontsize=7, ncols=3)
         axes[-1, 0].set_xlabel("t (s)")
-        fig.suptitle(f"case {case_code}: joint torques of arm 1")
+        fig.suptitle(f"case {self.case_code}: joint torques of arm 1")
         fig.tight_layout()
         return fig
-
-    builders: list[tuple[str, _Builder]] = []
-    if posed:
-        builders += [(f"{code}_trajectory.png", trajectory), (f"{code}_pose_errors.png", pose)]
-    if runs:
-        builders.append((f"{code}_internal_force.png", force))
-    if forced:
-        builders.append((f"{code}_internal_force_fft.png", fft))
-    if runs:
-        builders.append((f"{code}_torques.png", torques))
-    return _write_all(out_dir, builders, overwrite)
 
 
 #: Panels of :func:`long_figures`: title, y label, and the per-window values of a run.

@@ -151,11 +151,41 @@ def _cursor(t: float, yr: list[float]) -> go.Scatter:
 def scene_figure(scene: Scene) -> go.Figure:
     """The viewer's plotly figure with one animation frame per scene frame."""
     panels = _panels(scene)
+    fig = _grid(panels)
+    _add_paths(fig, scene)
+    first = len(fig.data)
+    for tr in _dynamic(scene, 0):
+        fig.add_trace(tr, 1, 1)
+    dynamic = list(range(first, len(fig.data)))
+    yranges = _add_panels(fig, scene, panels)
+    cursor_at = len(fig.data)
+    for r, yr in enumerate(yranges, start=1):
+        fig.add_trace(_cursor(float(scene.t[0]), yr), r, 2)
+    cursors = list(range(cursor_at, len(fig.data)))
+    fig.update_xaxes(title_text="t (s)", row=max(len(panels), 1), col=2)
+    frames = []
+    for f in range(scene.n_frames):
+        t = float(scene.t[f])
+        data = _dynamic(scene, f) + [_cursor(t, yr) for yr in yranges]
+        frames.append(go.Frame(name=str(f), data=data, traces=dynamic + cursors))
+    fig.frames = frames
+    lo, hi = scene.bounds()
+    axes = {
+        k: {"range": [float(lo[i]), float(hi[i])], "title": f"{k[0]} (m)"}
+        for i, k in enumerate(("xaxis", "yaxis", "zaxis"))
+    }
+    fig.update_scenes(aspectmode="cube", camera={"eye": {"x": 1.4, "y": -1.6, "z": 0.9}}, **axes)
+    _add_controls(fig, scene)
+    return fig
+
+
+def _grid(panels: list[tuple[str, np.ndarray, list[str], str]]) -> go.Figure:
+    """The empty figure: the 3-D scene on the left over all rows, one panel per row right."""
     rows = max(len(panels), 1)
     specs: list[list[dict[str, Any] | None]] = [[{"type": "scene", "rowspan": rows}, {}]]
     specs += [[None, {}] for _ in range(rows - 1)]
     titles = [""] + [p[0] for p in panels] if panels else ["", "no reference stored"]
-    fig = make_subplots(
+    return make_subplots(
         rows=rows,
         cols=2,
         column_widths=[0.55, 0.45],
@@ -165,6 +195,10 @@ def scene_figure(scene: Scene) -> go.Figure:
         horizontal_spacing=0.06,
         vertical_spacing=0.07,
     )
+
+
+def _add_paths(fig: go.Figure, scene: Scene) -> None:
+    """The planned (if stored) and the actual target path, and where a failed run stopped."""
     planned = scene.planned_path
     if np.isfinite(planned).any():
         fig.add_trace(
@@ -200,10 +234,12 @@ def scene_figure(scene: Scene) -> go.Figure:
             1,
             1,
         )
-    first = len(fig.data)
-    for tr in _dynamic(scene, 0):
-        fig.add_trace(tr, 1, 1)
-    dynamic = list(range(first, len(fig.data)))
+
+
+def _add_panels(
+    fig: go.Figure, scene: Scene, panels: list[tuple[str, np.ndarray, list[str], str]]
+) -> list[list[float]]:
+    """The error curves of every panel (min/max envelopes); returns each panel's y range."""
     yranges = []
     for r, (_, cols, names, unit) in enumerate(panels, start=1):
         for c, nm in enumerate(names):
@@ -226,23 +262,11 @@ def scene_figure(scene: Scene) -> go.Figure:
         yr = _range(cols)
         yranges.append(yr)
         fig.update_yaxes(title_text=unit, range=yr, exponentformat="e", row=r, col=2)
-    cursor_at = len(fig.data)
-    for r, yr in enumerate(yranges, start=1):
-        fig.add_trace(_cursor(float(scene.t[0]), yr), r, 2)
-    cursors = list(range(cursor_at, len(fig.data)))
-    fig.update_xaxes(title_text="t (s)", row=rows, col=2)
-    frames = []
-    for f in range(scene.n_frames):
-        t = float(scene.t[f])
-        data = _dynamic(scene, f) + [_cursor(t, yr) for yr in yranges]
-        frames.append(go.Frame(name=str(f), data=data, traces=dynamic + cursors))
-    fig.frames = frames
-    lo, hi = scene.bounds()
-    axes = {
-        k: {"range": [float(lo[i]), float(hi[i])], "title": f"{k[0]} (m)"}
-        for i, k in enumerate(("xaxis", "yaxis", "zaxis"))
-    }
-    fig.update_scenes(aspectmode="cube", camera={"eye": {"x": 1.4, "y": -1.6, "z": 0.9}}, **axes)
+    return yranges
+
+
+def _add_controls(fig: go.Figure, scene: Scene) -> None:
+    """Title, legend, the time slider and the play / pause buttons."""
     anim = {
         "mode": "immediate",
         "frame": {"duration": 0, "redraw": True},
@@ -298,7 +322,6 @@ def scene_figure(scene: Scene) -> go.Figure:
             }
         ],
     )
-    return fig
 
 
 def write_view(
