@@ -285,7 +285,8 @@ def windows_rows(name: str, wm: WindowMetrics) -> list[dict[str, float | str]]:
     return rows
 
 
-#: Window width [s] of the long-horizon summaries (the issue's yardstick), and the stride of
+#: Window width [s] of the long-horizon summaries (the paper's runs last 10 s: a window is
+#: one paper run's worth of motion, so its RMS compares with Tables 4-11), and the stride of
 #: the |P s| evaluation: every 50th sample (20 per second at 1 ms) keeps a 300-s run's
 #: summary at 6000 bases (GJM + SVD each, a few seconds) while a window still averages 200.
 WINDOW_S = 10.0
@@ -424,7 +425,8 @@ def run_long(
         h5 = out / case.name / RESULT_FILE
         model = compile_system(case.plant_system)
         wm = window_metrics(h5, model, stride=S_STRIDE)
-        # the window from 1 to 11 s, the yardstick for the last window
+        # the window from 1 to 11 s: the first 10 s past the start transient, the baseline the
+        # last window is compared with (docs/long_horizon.md, part 3)
         early = window_metrics(h5, model, stride=S_STRIDE, offset=1.0)
         rows = windows_rows(case.name, wm)
         with (out / case.name / "windows.csv").open("w", newline="", encoding="utf-8") as fh:
