@@ -19,15 +19,17 @@
     Every registered run's two Eq. 51 rows (long runs included, codes "LA", "LB"), columns
     ``case,stat,method,friction,x,...,rz``.
 ``DIR/figures/<code>_animation.gif``
-    The 3-D scene of one run per case (:data:`GIF_METHOD`), :mod:`..viz.animate`.
+    The 3-D scene of one run per case
+    (:data:`~spacecoop.experiments.paper.outputs.GIF_METHOD`).
 ``DIR/report.md``, ``DIR/report.html``
     :func:`~spacecoop.experiments.paper.report.write_report` and, the same content with
     interactive figures, :func:`~spacecoop.experiments.paper.html_report.write_html_report`.
 
 Runs execute in worker processes (``spawn``: each imports spacecoop once and loads the
 numba kernels from the on-disk cache, which the main process fills first) or on a
-``dask.distributed`` cluster; they report progress through a queue to one rich progress
-display. A failing run never stops the others. ``groups`` selects case groups
+``dask.distributed`` cluster (:mod:`~spacecoop.experiments.parallel`); they report
+progress through a queue to one rich progress display. A failing run never stops the others.
+The files written beside the run folders are :mod:`.outputs`. ``groups`` selects case groups
 (:func:`parse_groups`, all three by default), ``cases`` registered cases by glob
 (:func:`select_cases`); ``resume`` keeps the complete run folders of the same case text and
 runs the others. Ctrl-C sets an event that each local worker checks at its next progress
