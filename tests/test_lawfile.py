@@ -23,7 +23,7 @@ import pytest
 from spacecoop.control import Law
 from spacecoop.control.registry import find_law
 from spacecoop.experiments.cases import load_case
-from spacecoop.experiments.runner import run_case
+from spacecoop.experiments.run.runner import run_case
 from spacecoop.sim.result import SimulationResult
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -159,9 +159,9 @@ def client() -> Any:
 def test_study_on_a_local_cluster_ships_the_code(tmp_path: Path, client: Any) -> None:
     """A study of the example law beside AFISMC on 2 worker processes: the law's text goes
     with the pickled case, so the workers run it after the user's file was deleted."""
-    from spacecoop.experiments.study import load_study
-    from spacecoop.experiments.study_run import run_study
-    from spacecoop.experiments.study_store import RUNS, read_runs
+    from spacecoop.experiments.studies.run import RUNS, run_study
+    from spacecoop.experiments.studies.spec import load_study
+    from spacecoop.experiments.studies.store import read_runs
 
     case = copied(tmp_path)
     study_file = tmp_path / "st_study.toml"

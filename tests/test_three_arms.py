@@ -21,8 +21,8 @@ from test_plant import joint_momentum_scale, momentum_drift, moving_state, state
 from spacecoop.control import JointPD, ZeroTorque
 from spacecoop.control.laws.afismc import AFISMC, LAMBDA1_PAPER
 from spacecoop.control.laws.tde import HBAR_PAPER, K1_PAPER, K2_PAPER
-from spacecoop.experiments.metrics import pose_errors, summary
-from spacecoop.experiments.runner import with_reference
+from spacecoop.experiments.analysis.metrics import pose_errors, summary
+from spacecoop.experiments.run.runner import with_reference
 from spacecoop.model.presets import load_preset
 from spacecoop.model.system import System, rigid_transform
 from spacecoop.planning import initial_state, plan_joint_reference

@@ -9,9 +9,9 @@ or absent (:mod:`.runfolder`) and holds
     ``reference/{target_position, target_quaternion, q, qd, internal_force}``. Its
     ``config`` attribute is ``case.toml``'s text.
 ``metrics.csv``
-    The two Eq. 51 rows of :func:`~spacecoop.experiments.metrics.metrics_rows`.
+    The two Eq. 51 rows of :func:`~spacecoop.experiments.analysis.metrics.metrics_rows`.
 ``*.png``
-    :func:`~spacecoop.experiments.figures.run_figures`.
+    :func:`~spacecoop.experiments.viz.figures.run_figures`.
 ``case.toml``
     The case as run (duration included, custom systems embedded): ``spacecoop run
     <folder>/case.toml`` repeats the run bit for bit.
@@ -27,7 +27,6 @@ import csv
 import dataclasses
 import math
 import os
-import shutil
 import time
 import tomllib
 import traceback
@@ -37,15 +36,17 @@ from typing import Any
 
 import numpy as np
 
-from ..control import JointPD
-from ..planning import JointReference, ReferencePlan
-from ..sim.loop import SimulationDiverged, simulate
-from ..sim.plant import Plant
-from ..sim.recorder import ResultWriter
-from ..sim.result import SimulationResult
-from . import figures, metrics
-from .cases import Case, modified_from_paper
-from .report import RunRecord
+from ...control import JointPD
+from ...planning import JointReference, ReferencePlan
+from ...sim.loop import SimulationDiverged, simulate
+from ...sim.plant import Plant
+from ...sim.recorder import ResultWriter
+from ...sim.result import SimulationResult
+from ..analysis import metrics
+from ..cases import Case, modified_from_paper
+from ..paper.report import RunRecord
+from ..viz import figures
+from .budget import check_budget
 from .runfolder import Transaction, config_sha256, move_aside, read_record
 
 Built = tuple[Any, Any, Any, Any, dict[str, Any]]
@@ -54,7 +55,6 @@ __all__ = [
     "F_ID_LOG",
     "REFERENCE_UNITS",
     "RunOutcome",
-    "check_budget",
     "force_reference",
     "move_aside",
     "read_outcome",
@@ -114,8 +114,8 @@ class RunOutcome:
     phi: float | None
 
     def record(self, report_dir: str | os.PathLike[str]) -> RunRecord:
-        """The report's :class:`~spacecoop.experiments.report.RunRecord`, figure paths relative
-        to ``report_dir``."""
+        """The report's :class:`~spacecoop.experiments.paper.report.RunRecord`, figure paths
+        relative to ``report_dir``."""
         figs: list[str | Path] = [Path(os.path.relpath(p, report_dir)) for p in self.figures]
         case_file = self.directory / CASE_FILE
         linked = Path(os.path.relpath(case_file, report_dir)) if case_file.is_file() else None
@@ -256,84 +256,6 @@ def warm_up(plant: Plant, dt: float) -> float:
     return time.perf_counter() - t0
 
 
-#: Doubles per sample (per joint, per arm, fixed) of a run's ``result.h5``: the fixed
-#: datasets, controller logs of up to 10 values per joint and 12 per arm (e_f and, in a
-#: target-frame run, the internal-force reference it used) and the reference signals.
-_FILE_DOUBLES = (3 + 10 + 2, 12 + 6 + 12, 1 + 13 + 13 + 6 + 1 + 7)
-#: ... and of its memory: the samples stream to the file (one block in memory), the
-#: reference is planned window by window, metrics are read back in chunks and figures from
-#: at most ``figures.FIGURE_SAMPLES`` samples; only the run's time vector (one double per
-#: sample, handed to the controller) grows with the duration.
-_MEMORY_DOUBLES = (0, 0, 1)
-
-
-def _per_sample(doubles: tuple[int, int, int], n: int, m: int) -> int:
-    return 8 * (doubles[0] * n + doubles[1] * m + doubles[2])
-
-
-def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def check_budget(
-    case: Case,
-    duration: float | None,
-    out_dir: str | os.PathLike[str],
-    *,
-    runs: int = 1,
-    parallel: int = 1,
-) -> None:
-    """Refuse a run whose result file would not fit on the disk of ``out_dir``, or whose
-    arrays would not fit in the available memory, before anything is planned.
-
-    The estimates are upper bounds from the sample count and the system's size (the file
-    is compressed, so it is usually smaller); the error gives them with what is free.
-    ``runs`` such runs need ``runs`` times the disk, ``parallel`` of them at once that many
-    times the memory.
-    """
-    dt = case.run["control_period_s"]
-    d = case.run["duration_s"] if duration is None else duration
-    K = int(round(d / dt))
-    n, m = case.plant_system.n_joints, case.plant_system.n_arms
-    file_bytes = K * _per_sample(_FILE_DOUBLES, n, m) * runs
-    probe = Path(out_dir)
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    free = shutil.disk_usage(probe).free
-    if file_bytes > free:
-        raise ValueError(
-            f"duration {d:g} s ({K} samples at {dt:g} s) needs up to {_size(file_bytes)} for "
-            f"result.h5{'' if runs == 1 else f' of {runs} runs'} but {probe} has "
-            f"{_size(free)} free; shorten the run (--duration) or free space"
-        )
-    mem = K * _per_sample(_MEMORY_DOUBLES, n, m) * parallel
-    avail = _available_memory()
-    if avail is not None and mem > avail:
-        raise ValueError(
-            f"duration {d:g} s ({K} samples at {dt:g} s) needs about {_size(mem)} of memory"
-            f"{'' if parallel == 1 else f' for {parallel} runs at once'} but {_size(avail)} is "
-            "available; shorten the run (--duration)"
-        )
-
-
-def _size(nbytes: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if nbytes < 1000 or unit == "TB":
-            return f"{nbytes:.3g} {unit}"
-        nbytes /= 1000
-    return f"{nbytes:.3g} PB"  # pragma: no cover
-
-
 def _check_free(run_dir: Path) -> None:
     if os.path.lexists(run_dir) and not run_dir.is_dir():
         raise FileExistsError(f"{run_dir} exists and is not a folder")
@@ -355,7 +277,7 @@ def run_case(
 ) -> RunOutcome:
     """Simulate ``case`` and write its run folder ``out_dir/<case.run_name>/``.
 
-    The folder is written as a :class:`~spacecoop.experiments.runfolder.Transaction`: it
+    The folder is written as a :class:`~spacecoop.experiments.run.runfolder.Transaction`: it
     appears only when the result, metrics, figures and the completion record are all
     written. A run that diverges keeps its partial result (status "diverged", metrics over
     the samples it has). Figures that cannot be drawn (other than for a write error) do not
