@@ -424,50 +424,9 @@ class Case:
         if duration is not None:
             run["duration_s"] = self.check_duration(duration)
         n_samples = int(round(run["duration_s"] / dt))
-        if plant is None:
-            plant = self.nominal_plant()
-        elif (plant.system.n_joints, plant.system.n_arms) != (
-            self.plant_system.n_joints, self.plant_system.n_arms
-        ):  # fmt: skip
-            raise ValueError(f"{self.source}: the plant given has {plant.system.n_joints} joints "
-                             f"on {plant.system.n_arms} arms, unlike plant.system")  # fmt: skip
-        ref: planning.JointReference | planning.ReferencePlan
-        if reference is not None:
-            if reference.q.shape[0] != n_samples:
-                raise ValueError(
-                    f"{self.source}: the reference given has "
-                    f"{reference.q.shape[0]} samples; the run needs {n_samples}"
-                )
-            ref = first = reference
-        else:
-            on = self.planning_system(plant.system)
-            trajectory = self.trajectory
-
-            def explain(exc: planning.SingularReference) -> str:
-                return f"{self.source}: {_where(trajectory, exc)}"
-
-            try:
-                if stream:
-                    ref = planning.ReferencePlan(on, n_samples, dt, trajectory, explain=explain)
-                    first = ref.rows(0, 1)  # a singular start is refused now, as unstreamed
-                else:
-                    ref = first = planned_reference(on, n_samples, dt, trajectory)
-            except planning.SingularReference as exc:
-                if stream:
-                    raise
-                raise planning.SingularReference(explain(exc)) from None
-        try:
-            controller = self.law.controller(self.controller_system, ref, self.values)
-            if isinstance(ref, planning.ReferencePlan) and not hasattr(controller, "compiled"):
-                ref = ref.whole()  # a Python-path controller indexes the whole reference
-                controller = self.law.controller(self.controller_system, ref, self.values)
-            # what depends on the plant and the period is checked here (before the run,
-            # without packing it); the keys were validated when the case was loaded
-            check = getattr(controller, "check", None)
-            if check is not None:
-                check(plant.model, dt)
-        except ValueError as exc:
-            raise ValueError(f"{self.source}: {exc}") from None
+        plant = self._plant(plant)
+        ref, first = self._reference(plant, reference, n_samples, dt, stream)
+        controller, ref = self._controller(plant, ref, dt)
         self._check_f_Id(plant)
         x0 = planning.initial_state(plant.model, first)
         config = self.to_dict()
@@ -479,6 +438,66 @@ class Case:
             "x0": x0, "config": {"case": config},
         }  # fmt: skip
         return plant, controller, ref, x0, kwargs
+
+    def _plant(self, plant: Plant | None) -> Plant:
+        """The case's plant, or ``plant`` if it has the case system's joints and arms."""
+        if plant is None:
+            return self.nominal_plant()
+        ps = self.plant_system
+        if (plant.system.n_joints, plant.system.n_arms) != (ps.n_joints, ps.n_arms):
+            raise ValueError(f"{self.source}: the plant given has {plant.system.n_joints} joints "
+                             f"on {plant.system.n_arms} arms, unlike plant.system")  # fmt: skip
+        return plant
+
+    def _reference(
+        self,
+        plant: Plant,
+        reference: planning.JointReference | None,
+        n_samples: int,
+        dt: float,
+        stream: bool,
+    ) -> tuple[planning.JointReference | planning.ReferencePlan, planning.JointReference]:
+        """The run's reference (given, planned, or a plan planned window by window) and its
+        first rows, from which the start state is made."""  # fmt: skip
+        if reference is not None:
+            if reference.q.shape[0] != n_samples:
+                raise ValueError(
+                    f"{self.source}: the reference given has "
+                    f"{reference.q.shape[0]} samples; the run needs {n_samples}"
+                )
+            return reference, reference
+        on = self.planning_system(plant.system)
+        trajectory = self.trajectory
+
+        def explain(exc: planning.SingularReference) -> str:
+            return f"{self.source}: {_where(trajectory, exc)}"
+
+        try:
+            if stream:
+                plan = planning.ReferencePlan(on, n_samples, dt, trajectory, explain=explain)
+                return plan, plan.rows(0, 1)  # a singular start is refused now, as unstreamed
+            whole = planned_reference(on, n_samples, dt, trajectory)
+            return whole, whole
+        except planning.SingularReference as exc:
+            if stream:
+                raise
+            raise planning.SingularReference(explain(exc)) from None
+
+    def _controller(self, plant: Plant, ref: Any, dt: float) -> tuple[Controller, Any]:
+        """The case's law on ``controller.model`` tracking ``ref``, checked against the plant
+        and the period (the keys were validated when the case was loaded); a Python-path
+        controller gets the whole reference instead of a plan."""
+        try:
+            controller = self.law.controller(self.controller_system, ref, self.values)
+            if isinstance(ref, planning.ReferencePlan) and not hasattr(controller, "compiled"):
+                ref = ref.whole()  # a Python-path controller indexes the whole reference
+                controller = self.law.controller(self.controller_system, ref, self.values)
+            check = getattr(controller, "check", None)
+            if check is not None:
+                check(plant.model, dt)
+        except ValueError as exc:
+            raise ValueError(f"{self.source}: {exc}") from None
+        return controller, ref
 
 
 def modified_from_paper(case_text: str) -> str:
