@@ -23,6 +23,13 @@ exactly the torques that move nothing, so ``tau_p`` carries no internal force an
 has nothing to integrate along them (the growth mechanism of ``docs/long_horizon.md``,
 part 1, stage 2).
 
+Optional slow outer loop (``pose_loop``, :mod:`.pose_loop`; off by default): the measured
+target error of Eq. 51 shifts the reference, ``theta_d + dtheta`` and ``theta_dot_d +
+dtheta_dot`` in place of ``theta_d``, ``theta_dot_d`` above, ``dtheta_dot = J_g^-1 J_te K_x
+e_x``; the shifted errors are projected like the planned ones. It removes the drift of the
+target that the free base's geometric phase causes and that no joint-space error shows
+(``docs/long_horizon.md``, part 7).
+
 Internal force: the closed loop's PI of Eq. 39 (:mod:`.internal_force`), in the "algebraic"
 mode of the paper's cases (Table 3's K_p = 10, K_i = 100): ``tau = tau_p + J_g^T u`` with
 ``u`` solved against the internal force ``tau_p`` produces at this instant. With ``tau_p``
@@ -58,18 +65,30 @@ import numpy as np
 
 from .._jit import exact
 from ..dynamics.closure import closure_basis_into, project_out
+from ..dynamics.compiled import CompiledModel
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.layout import joint_angle, joint_rate, nq_of
 from .afismc import TDEAFISMC, AFISMCParams, AFISMCState, fuzzy_term
+from .base import CompiledLaw
 from .closed_loop import SINGULAR_GJM, register_law
+from .pose_loop import (
+    PoseLoop,
+    PoseLoopParams,
+    PoseLoopState,
+    pose_loop_bundles,
+    pose_shift,
+    with_pose_rows,
+)
 from .tde import tde_joint, tde_sample, tde_store, tde_store_applied
 
 
 class PISMCParams(NamedTuple):
     """Compiled parameters of TDE + projected AFISMC: those of AFISMC (gains, fuzzy sets,
-    TDE), under their own type so that the closed loop finds :func:`pismc_law`."""
+    TDE), under their own type so that the closed loop finds :func:`pismc_law`, and the
+    outer loop's."""
 
     base: AFISMCParams
+    pose: PoseLoopParams
 
 
 class PISMCState(NamedTuple):
@@ -88,6 +107,7 @@ class PISMCState(NamedTuple):
     s: np.ndarray  # (n,) scratch: projected s
     w: np.ndarray  # (n,) scratch: tau_p before its projection
     nhat: np.ndarray  # (n,) scratch: N_hat
+    pose: PoseLoopState  # the outer loop's shift of the reference (empty when it is off)
 
 
 @exact
@@ -109,9 +129,18 @@ def pismc_law(c, k, kg, x, ref, tau, log):
     if not closure_basis_into(mf, mi, c.vw, c.Jg, B, st.pe):
         return SINGULAR_GJM
     tde_sample(ab.tde, kg, x)
-    for j in range(n):
-        e[j] = ref.q[k, j] - joint_angle(x, j)
-        ed[j] = ref.qd[k, j] - joint_rate(x, n, j)
+    pp = c.params.pose
+    if pp.on:
+        ps = st.pose
+        if not pose_shift(pp, ps, mf, mi, c.vw, c.Jg, ref, k, kg, dt, log):
+            return SINGULAR_GJM
+        for j in range(n):
+            e[j] = (ref.q[k, j] + ps.dq[j]) - joint_angle(x, j)
+            ed[j] = (ref.qd[k, j] + ps.dqd[j]) - joint_rate(x, n, j)
+    else:
+        for j in range(n):
+            e[j] = ref.q[k, j] - joint_angle(x, j)
+            ed[j] = ref.qd[k, j] - joint_rate(x, n, j)
     project_out(B, e, y)
     project_out(B, ed, y)
     if kg == 0:
@@ -156,12 +185,36 @@ class TDEPISMC(TDEAFISMC):
     gains, fuzzy sets and TDE (Eq. 25, 29, 34-38) with ``e``, ``int e``, ``s`` and
     ``tau_p`` projected onto the loop-consistent joint motions; plus the PI internal-force
     loop (Eq. 39), ``tau = tau_p + tau_I``. Logs as :class:`~.afismc.TDEAFISMC` (``s`` is
-    the projected one)."""
+    the projected one), plus ``dtheta`` (n,) [rad] with the outer loop on.
+
+    Parameters
+    ----------
+    pose_loop : PoseLoop, optional
+        The slow outer loop on the measured target pose (:mod:`.pose_loop`); None (default):
+        off, the law of the module docstring without it.
+    """
+
+    pose_loop: PoseLoop | None = None
 
     def _bundles(self, n: int, m: int) -> tuple[Any, Any, int]:
         params, state, warm = super()._bundles(n, m)
         r = 6 * (m - 1)
         z = [np.zeros(n) for _ in range(8)]
-        return PISMCParams(params), PISMCState(
-            state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((m, 3)), np.zeros(r), *z[3:]
+        log_dq = self._logs(n, m)["dtheta"][0] if self.pose_loop is not None else -1
+        pp, ps = pose_loop_bundles(self.pose_loop, n, m, log_dq)
+        return PISMCParams(params, pp), PISMCState(
+            state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((m, 3)), np.zeros(r), z[3], z[4],
+            z[5], z[6], z[7], ps,
         ), warm  # fmt: skip
+
+    def _logs(self, n: int, m: int) -> dict[str, tuple[int, tuple[int, ...], str]]:
+        logs = super()._logs(n, m)
+        if self.pose_loop is None:
+            return logs
+        end = max(o + int(np.prod(s)) for o, s, _ in logs.values())
+        return {**logs, "dtheta": (end, (n,), "rad")}
+
+    def compiled(self, plant: CompiledModel, dt: float, t: np.ndarray) -> CompiledLaw:
+        """The law, with the target pose rows of the reference when the outer loop is on."""
+        law = super().compiled(plant, dt, t)
+        return law if self.pose_loop is None else with_pose_rows(law, self.reference)
