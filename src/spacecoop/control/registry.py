@@ -93,7 +93,7 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
     _check_keys(
         spec,
         {"kind", "model", "delay_steps", "estimator", "gains", "fuzzy", "internal_force",
-         "torque_limit", "tde_torque"},
+         "torque_limit", "tde_torque", "pose_loop"},
         "controller",
     )  # fmt: skip
     gains = dict(spec.get("gains", {}))
@@ -117,6 +117,22 @@ def _tde_torque(spec: Mapping[str, Any]) -> dict[str, Any]:
     return {"tde_torque": str(v)}
 
 
+def _pose_loop(spec: Mapping[str, Any], kind: str) -> Any:
+    """The outer loop of a ``[controller.pose_loop]`` table (:mod:`.pose_loop`), None when the
+    table is absent (off); only pismc takes it."""
+    from .pose_loop import PoseLoop
+
+    if "pose_loop" not in spec:
+        return None
+    if kind != "pismc":
+        raise ValueError(f"controller: key 'pose_loop' applies to kind 'pismc' only; got {kind!r}")
+    table = spec["pose_loop"]
+    if not isinstance(table, Mapping):
+        raise ValueError(f"controller.pose_loop must be a table; got {table!r}")
+    _check_keys(table, {"Kx"}, "controller.pose_loop")
+    return PoseLoop(**_renamed(table, {"Kx": "kx"}))
+
+
 def _internal(spec: Mapping[str, Any]) -> Any:
     """The PI internal-force loop of a ``[controller.internal_force]`` table (Eq. 39)."""
     from .internal_force import InternalForcePI
@@ -135,6 +151,7 @@ def _ismc(switching: str) -> Builder:
             raise ValueError(f"controller ismc_{switching} needs a reference")
         if "fuzzy" in spec:
             raise ValueError("controller: key 'fuzzy' applies to kinds 'afismc' and 'pismc' only")
+        _pose_loop(spec, f"ismc_{switching}")
         extra = {"G", "Phi"} if switching == "sat" else {"G"}
         tde, surface, internal, gains, tmax = _common(spec, extra)
         return TDEISMC(
@@ -163,10 +180,13 @@ def _fuzzy_law(kind: str) -> Builder:
         fz = dict(spec.get("fuzzy", {}))
         _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
         cls = TDEPISMC if kind == "pismc" else TDEAFISMC
+        outer = _pose_loop(spec, kind)
+        pose = {"pose_loop": outer} if kind == "pismc" else {}
         return cls(
             model=model, reference=ref, internal=internal, tde=tde, surface=surface,
             fuzzy=FuzzySets(**fz), tau_max=tmax,
             **_renamed(gains, {"Lambda1": "lambda1", "Lambda2": "lambda2"}), **_tde_torque(spec),
+            **pose,
         )  # fmt: skip
 
     return build
