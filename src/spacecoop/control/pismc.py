@@ -132,7 +132,7 @@ def pismc_law(c, k, kg, x, ref, tau, log):
     pp = c.params.pose
     if pp.on:
         ps = st.pose
-        if not pose_shift(pp, ps, mf, mi, c.vw, c.Jg, ref, k, kg, dt, log):
+        if not pose_shift(pp, ps, c, ref, k, kg, log):
             return SINGULAR_GJM
         for j in range(n):
             e[j] = (ref.q[k, j] + ps.dq[j]) - joint_angle(x, j)

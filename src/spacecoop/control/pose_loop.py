@@ -128,11 +128,13 @@ def pose_loop_bundles(
 
 
 @exact
-def pose_shift(p, st, mf, mi, vw, Jg, ref, k, kg, dt, log):
+def pose_shift(p, st, c, ref, k, kg, log):
     """``dtheta`` and ``dtheta_dot`` of sample ``k`` (run sample ``kg``) into ``st.dq`` and
-    ``st.dqd`` (module docstring); ``dtheta`` into the log row. ``vw`` holds the controller
-    model's kinematics at the measured state and ``Jg`` its GJM there. False if ``J_g`` is
-    singular."""
+    ``st.dqd`` (module docstring); ``dtheta`` into the log row. ``c`` is the law's
+    :class:`~.closed_loop.Ctl` bundle, whose ``vw`` holds the controller model's kinematics
+    at the measured state and ``Jg`` its GJM there. False if ``J_g`` is singular."""
+    mf, mi, _ = c.model
+    vw, Jg, dt = c.vw, c.Jg, c.dt
     n = st.dq.shape[0]
     na = st.pe.shape[0]
     pt, pe, ex, w, lu = st.pt, st.pe, st.ex, st.w, st.lu
