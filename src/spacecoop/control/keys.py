@@ -49,6 +49,9 @@ class Key:
         The allowed values of a ``choice`` key.
     doc : str
         What the key means (one line; cite the equation).
+    in_table : object
+        The value when the key's own table is given without it (an option switched on by
+        its table, e.g. ``[controller.pose_loop]``); None: ``default`` as well.
     """
 
     size: str
@@ -58,6 +61,7 @@ class Key:
     strict: bool = True
     choices: tuple[str, ...] = ()
     doc: str = ""
+    in_table: Any = None
 
     def __post_init__(self) -> None:
         if self.size not in SIZES:
@@ -158,9 +162,9 @@ def PerJoint(unit: str, default: Any, *, low: float | None = 0.0, strict: bool =
 
 
 def PerAxis(unit: str, default: Any, *, low: float | None = 0.0, strict: bool = True,
-            doc: str = "") -> Key:  # fmt: skip
+            doc: str = "", in_table: Any = None) -> Key:  # fmt: skip
     """A gain with one value per task axis x, y, z, rx, ry, rz, ``> 0`` unless told."""
-    return Key("axis", unit, default, low, strict, (), doc)
+    return Key("axis", unit, default, low, strict, (), doc, in_table)
 
 
 def PerWrench(unit: str, default: Any, *, low: float | None = None, strict: bool = True,
@@ -259,6 +263,8 @@ def validate(
     out: dict[str, Any] = {}
     for name, key in keys.items():
         value = flat.get(name, _ABSENT)
+        if value is _ABSENT and key.in_table is not None and name.split(".", 1)[0] in table:
+            value = key.in_table
         if value is _ABSENT:
             value = key.default_for(n, m)
             if value is None:

@@ -114,8 +114,9 @@ class Law:
         presence adds the ``tde_torque`` key.
     fills_gjm : bool
         The law leaves the GJM at the measured state in ``c.Jg`` (:func:`.loop.register_law`).
-    reference : str
-        What it tracks, one of :data:`REFERENCES`.
+    reference : str or callable
+        What it tracks, one of :data:`REFERENCES`, or ``reference(values)`` giving one (a
+        law whose options decide it).
     internal_force : bool
         Whether the PI of Eq. 39 runs around it (adds :data:`FORCE_KEYS`).
     refuse : callable, optional
@@ -138,7 +139,7 @@ class Law:
     logs: Callable[[Values], LogLayout]
     applied: Any = None
     fills_gjm: bool = False
-    reference: str = "joint"
+    reference: str | Callable[[Values], str] = "joint"
     internal_force: bool = True
     refuse: Callable[[int, int], str] | None = None
     factory: Callable[..., Any] | None = None
@@ -150,7 +151,7 @@ class Law:
         return f"Law({self.name!r}{where})"
 
     def __post_init__(self) -> None:
-        if self.reference not in REFERENCES:
+        if not callable(self.reference) and self.reference not in REFERENCES:
             raise ValueError(f"Law {self.name!r}: reference must be one of {REFERENCES}")
         module = getattr(self.params_type, "__module__", "")
         if not module.startswith(("spacecoop.", LAW_MODULE_PREFIX)):
@@ -176,6 +177,10 @@ class Law:
             out.update(FORCE_KEYS)
         return out
 
+    def reference_of(self, values: Values) -> str:
+        """What the law tracks with ``values`` (one of :data:`REFERENCES`)."""
+        return self.reference(values) if callable(self.reference) else self.reference
+
     def validate(self, table: Mapping[str, Any], n: int, m: int) -> Values:
         """The values of a ``[controller]`` table for ``n`` joints on ``m`` arms (ValueError
         naming the key, ``controller.gains.K1: ...``)."""
@@ -198,7 +203,7 @@ class Law:
         rest)."""
         if values is None:
             values = self.validate(table, model.n_joints, model.n_arms)
-        if self.reference in ("joint", "task") and reference is None:
+        if self.reference_of(values) in ("joint", "task") and reference is None:
             raise ValueError(f"controller {self.name} needs a reference")
         if self.factory is not None:
             return self.factory(self, model, reference, values)
@@ -371,7 +376,7 @@ class LawController:
         c = control_data(self._params, state, self._force(plant, cm, dt), cm, dt)
         plan = self.reference
         assert plan is not None  # Law.controller refuses a tracking law without one
-        task = self.law.reference == "task"
+        task = self.law.reference_of(self.values) == "task"
         if isinstance(plan, ReferencePlan):  # planned window by window as the run asks
             if t.size > plan.n_samples or (t.size and abs(t[-1] - (t.size - 1) * plan.dt) > 1e-9):
                 raise ValueError("the reference must be sampled at the run's control samples")

@@ -18,6 +18,13 @@ projector onto ``null(C)`` at the measured configuration (``B`` the orthonormal 
 with AFISMC's keys (:mod:`.afismc`) and the PI of Eq. 39 around it. Why the torque is
 projected too, and the Lyapunov argument that replaces the paper's Eq. 40-48:
 ``docs/laws/pismc.md``.
+
+Optional slow outer loop (``[controller.pose_loop]``, :mod:`.pose_loop`; off by default): the
+measured target error of Eq. 51 shifts the reference, ``theta_d + dtheta`` and
+``theta_dot_d + dtheta_dot`` in place of ``theta_d``, ``theta_dot_d`` above, ``dtheta_dot =
+J_g^-1 J_te K_x e_x``; the shifted errors are projected like the planned ones. It removes the
+drift of the target that the free base's geometric phase causes and that no joint-space
+error shows (``docs/long_horizon.md``, part 7).
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from ...dynamics.entry import gjm_into, prepare_views
 from ...dynamics.layout import joint_angle, joint_rate, nq_of
 from ...sim.kernels import SINGULAR_GJM
 from ..keys import Values
-from ..law import Law
+from ..law import Law, LogLayout
 from .afismc import (
     AFISMC_KEYS,
     AFISMCParams,
@@ -42,14 +49,17 @@ from .afismc import (
     afismc_state,
     fuzzy_term,
 )
+from .pose_loop import POSE_LOOP_KEYS, PoseLoopParams, PoseLoopState, pose_loop_bundles, pose_shift
 from .tde import tde_joint, tde_sample, tde_store, tde_store_applied
 
 
 class PISMCParams(NamedTuple):
     """Compiled parameters of TDE + projected AFISMC: those of AFISMC (gains, fuzzy sets,
-    TDE), under their own type so that the closed loop finds :func:`pismc_law`."""
+    TDE), under their own type so that the closed loop finds :func:`pismc_law`, and the
+    outer loop's."""
 
     base: AFISMCParams
+    pose: PoseLoopParams
 
 
 class PISMCState(NamedTuple):
@@ -68,6 +78,7 @@ class PISMCState(NamedTuple):
     s: np.ndarray  # (n,) scratch: projected s
     w: np.ndarray  # (n,) scratch: tau_p before its projection
     nhat: np.ndarray  # (n,) scratch: N_hat
+    pose: PoseLoopState  # the outer loop's shift of the reference (empty when it is off)
 
 
 @exact
@@ -89,9 +100,18 @@ def pismc_law(c, k, kg, x, ref, tau, log):
     if not closure_basis_into(mf, mi, c.kin, c.Jg, B, st.pe):
         return SINGULAR_GJM
     tde_sample(ab.tde, kg, x)
-    for j in range(n):
-        e[j] = ref.q[k, j] - joint_angle(x, j)
-        ed[j] = ref.qd[k, j] - joint_rate(x, n, j)
+    pp = c.params.pose
+    if pp.on:
+        ps = st.pose
+        if not pose_shift(pp, ps, c, ref, k, kg, log):
+            return SINGULAR_GJM
+        for j in range(n):
+            e[j] = (ref.q[k, j] + ps.dq[j]) - joint_angle(x, j)
+            ed[j] = (ref.qd[k, j] + ps.dqd[j]) - joint_rate(x, n, j)
+    else:
+        for j in range(n):
+            e[j] = ref.q[k, j] - joint_angle(x, j)
+            ed[j] = ref.qd[k, j] - joint_rate(x, n, j)
     project_out(B, e, y)
     project_out(B, ed, y)
     if kg == 0:
@@ -127,22 +147,44 @@ def pismc_applied(c, kg, tau):
     tde_store_applied(c.state.base.tde, kg, tau)
 
 
+def pismc_logs(v: Values) -> LogLayout:
+    """AFISMC's logs (``s`` is the projected one), and ``dtheta`` (n,) [rad] after them with
+    the outer loop on."""
+    logs = afismc_logs(v)
+    if v["pose_loop.Kx"] is None:
+        return logs
+    end = max(o + int(np.prod(s)) for o, s, _ in logs.values())
+    return {**logs, "dtheta": (end, (v.n,), "rad")}
+
+
+def pismc_params(v: Values) -> PISMCParams:
+    """AFISMC's parameters and the outer loop's (off without ``pose_loop.Kx``)."""
+    logs = pismc_logs(v)
+    log_dq = logs["dtheta"][0] if "dtheta" in logs else -1
+    pp, _ = pose_loop_bundles(v["pose_loop.Kx"], v.n, v.m, log_dq)
+    return PISMCParams(afismc_params(v), pp)
+
+
 def pismc_state(v: Values) -> tuple[PISMCState, int]:
-    """AFISMC's state, the projected integral and the fixed-size scratch."""
+    """AFISMC's state, the projected integral, the fixed-size scratch and the outer loop's."""
     state, warm = afismc_state(v)
     n, r = v.n, 6 * (v.m - 1)
     z = [np.zeros(n) for _ in range(8)]
+    _, ps = pose_loop_bundles(v["pose_loop.Kx"], n, v.m, -1)
     return PISMCState(
-        state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((v.m, 3)), np.zeros(r), *z[3:]
+        state, z[0], z[1], z[2], np.zeros((r, n)), np.zeros((v.m, 3)), np.zeros(r), z[3], z[4],
+        z[5], z[6], z[7], ps,
     ), warm  # fmt: skip
 
 
 #: TDE + projected adaptive fuzzy integral sliding mode (module docstring): AFISMC's gains,
 #: fuzzy sets and TDE with ``e``, ``int e``, ``s`` and ``tau_p`` projected onto the
-#: loop-consistent joint motions; logs as AFISMC (``s`` is the projected one).
+#: loop-consistent joint motions; logs as AFISMC (``s`` is the projected one), plus
+#: ``dtheta`` with the outer loop on, which tracks the target pose rows of the reference.
 PISMC = Law(
-    name="pismc", function=pismc_law, params_type=PISMCParams, keys=AFISMC_KEYS,
-    params=lambda v: PISMCParams(afismc_params(v)), state=pismc_state, logs=afismc_logs,
-    applied=pismc_applied, fills_gjm=True,
+    name="pismc", function=pismc_law, params_type=PISMCParams,
+    keys={**AFISMC_KEYS, **POSE_LOOP_KEYS}, params=pismc_params, state=pismc_state,
+    logs=pismc_logs, applied=pismc_applied, fills_gjm=True,
+    reference=lambda v: "joint" if v["pose_loop.Kx"] is None else "task",
     doc="TDE + AFISMC projected onto the loop-consistent motions (docs/laws/pismc.md)",
 )  # fmt: skip
