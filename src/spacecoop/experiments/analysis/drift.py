@@ -374,7 +374,8 @@ def format_split(name: str, early: DriftSplit, windows: DriftSplit, every: int =
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m spacecoop.experiments.analysis.drift RUN_DIR [...] [--stride N] [--csv PATH]``."""
+    """``python -m spacecoop.experiments.analysis.drift RUN_DIR [...] [--stride N]
+    [--csv PATH]``."""
     import argparse
     import csv
 
