@@ -41,7 +41,7 @@ from ...dynamics.closed_chain_kernels import target_rotation
 from ...dynamics.dense import lu_factor, lu_solve
 from ...dynamics.kernels import ee_origin, target_origin
 from ..keys import Key, PerAxis
-from .tsismc import attitude_error_into
+from .tsismc import attitude_error_into, rigid_twist_rates
 
 #: K_x [1/s] on every task axis: 13x below the joint surface's slowest root (1.34 1/s for
 #: K1 = 20, K2 = 25), so the outer loop leaves the fast joint loop alone; the drift it
@@ -124,16 +124,7 @@ def pose_shift(p, st, c, ref, k, kg, log):
     attitude_error_into(ref.x_r[k].reshape((3, 3)), st.rt, ex)
     for i in range(6):
         ex[i] *= p.kx[i]
-    # J_te (K_x e_x): the end-effector twists of a rigid target moving with that twist
-    for b in range(na):
-        rx, ry, rz = pe[b, 0] - pt[0], pe[b, 1] - pt[1], pe[b, 2] - pt[2]
-        r0 = 6 * b
-        w[r0] = ex[0] + ex[4] * rz - ex[5] * ry
-        w[r0 + 1] = ex[1] + ex[5] * rx - ex[3] * rz
-        w[r0 + 2] = ex[2] + ex[3] * ry - ex[4] * rx
-        w[r0 + 3] = ex[3]
-        w[r0 + 4] = ex[4]
-        w[r0 + 5] = ex[5]
+    rigid_twist_rates(ex, pe, pt, w)  # J_te (K_x e_x)
     for i in range(n):
         for j in range(n):
             lu[i, j] = Jg[i, j]

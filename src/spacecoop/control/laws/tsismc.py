@@ -210,10 +210,10 @@ def _task_acceleration(p, st, k, kg, h, ref, log, o_s, o_e):
 
 
 @inlined
-def _rigid_twist_rates(st):
-    """``J_te a`` into ``st.w``: the end-effector twist rates of a rigid target moving with
-    the task acceleration ``st.a``."""
-    a, pe, pt, w = st.a, st.pe, st.pt, st.w
+def rigid_twist_rates(a, pe, pt, w):
+    """``J_te a`` into ``w`` (6m,): the end-effector twists (rates) of a rigid target moving
+    with the twist (acceleration) ``a`` (6,) about its origin ``pt``, the end effectors at
+    ``pe`` (m, 3) (grasp map, Eq. 16)."""
     for b in range(pe.shape[0]):
         rx, ry, rz = pe[b, 0] - pt[0], pe[b, 1] - pt[1], pe[b, 2] - pt[2]
         r0 = 6 * b
@@ -299,7 +299,7 @@ def tsismc_law(c, k, kg, x, ref, tau, log):
         st.hqd[slot, j] = joint_rate(x, n, j)
     o_s, o_e, o_f, o_n, o_t, _, _ = _log_columns(n)
     _task_acceleration(p, st, k, kg, h, ref, log, o_s, o_e)
-    _rigid_twist_rates(st)
+    rigid_twist_rates(st.a, st.pe, st.pt, st.w)
     lu_solve(st.lu, st.piv, st.w, False)  # J_g^-1 J_te a
     _tde_torque(p, st, k, kg, h, ref, log, o_n, n)
     # the end-effector wrench of tau*, reduced to the net wrench on the target (J_te^T)
