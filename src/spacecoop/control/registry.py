@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -87,7 +88,26 @@ def _renamed(table: Mapping[str, Any], names: Mapping[str, str]) -> dict[str, An
     return {names[k]: _tuple(v) for k, v in table.items() if k in names}
 
 
-def _common(spec: Mapping[str, Any], extra_gains: set[str]):
+def _torque_limit(spec: Mapping[str, Any], model: System) -> Any:
+    """``controller.torque_limit``: as given, or ``"urdf"`` for the effort limits of the
+    controller's model (one per joint; every joint must have one)."""
+    value = spec.get("torque_limit")
+    if value != "urdf":
+        return _tuple(value)
+    out = []
+    for arm in model.arms:
+        for k, joint in enumerate(arm.joints):
+            if not math.isfinite(joint.effort):
+                name = joint.name or f"joint {k + 1}"
+                raise ValueError(
+                    f"controller.torque_limit = 'urdf': {name!r} of arm {arm.name!r} in "
+                    f"{model.name!r} has no effort limit; give the limits as a list instead"
+                )
+            out.append(joint.effort)
+    return tuple(out)
+
+
+def _common(spec: Mapping[str, Any], extra_gains: set[str], model: System):
     from .tde import TDE, SlidingSurface
 
     _check_keys(
@@ -101,7 +121,7 @@ def _common(spec: Mapping[str, Any], extra_gains: set[str]):
     tde = TDE(**_renamed({**spec, **gains}, {"Hbar": "hbar", "delay_steps": "delay_steps",
                                               "estimator": "estimator"}))  # fmt: skip
     surface = SlidingSurface(**_renamed(gains, {"K1": "k1", "K2": "k2"}))
-    return tde, surface, _internal(spec), gains, _tuple(spec.get("torque_limit"))
+    return tde, surface, _internal(spec), gains, _torque_limit(spec, model)
 
 
 def _tde_torque(spec: Mapping[str, Any]) -> dict[str, Any]:
@@ -136,7 +156,7 @@ def _ismc(switching: str) -> Builder:
         if "fuzzy" in spec:
             raise ValueError("controller: key 'fuzzy' applies to kinds 'afismc' and 'pismc' only")
         extra = {"G", "Phi"} if switching == "sat" else {"G"}
-        tde, surface, internal, gains, tmax = _common(spec, extra)
+        tde, surface, internal, gains, tmax = _common(spec, extra, model)
         return TDEISMC(
             model=model, reference=ref, internal=internal, tde=tde, surface=surface,
             switching=switching, tau_max=tmax, **_renamed(gains, {"G": "g", "Phi": "phi"}),
@@ -159,7 +179,7 @@ def _fuzzy_law(kind: str) -> Builder:
 
         if ref is None:
             raise ValueError(f"controller {kind} needs a reference")
-        tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"})
+        tde, surface, internal, gains, tmax = _common(spec, {"Lambda1", "Lambda2"}, model)
         fz = dict(spec.get("fuzzy", {}))
         _check_keys(fz, {"sets", "spacing", "width", "r0"}, "controller.fuzzy")
         cls = TDEPISMC if kind == "pismc" else TDEAFISMC
@@ -186,6 +206,13 @@ def _tsismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
         spec, {"kind", "model", "delay_steps", "estimator", "gains", "internal_force",
                "torque_limit"}, "controller",
     )  # fmt: skip
+    wide = [a for a in model.arms if a.n_joints != 6]
+    if wide:
+        raise ValueError(
+            f"controller tsismc needs 6 joints per arm (it inverts the square GJM); arm "
+            f"{wide[0].name!r} of {model.name!r} has {wide[0].n_joints}: use a joint-space law "
+            "(afismc, pismc, ismc_*) for it"
+        )
     if spec.get("estimator", "velocity") != "velocity":
         raise ValueError(
             "controller.estimator: tsismc offers only 'velocity' (theta_ddot(t - delta) from "
@@ -197,7 +224,7 @@ def _tsismc(spec: Mapping[str, Any], model: System, ref: JointReference | None) 
              "delay_steps": "delay_steps"}  # fmt: skip
     kw = _renamed({**spec, **gains}, names)
     return TDETSISMC(model=model, reference=ref, internal=_internal(spec),
-                     tau_max=_tuple(spec.get("torque_limit")), **kw)  # fmt: skip
+                     tau_max=_torque_limit(spec, model), **kw)  # fmt: skip
 
 
 def _baseline(cls_name: str) -> Builder:
