@@ -1,6 +1,7 @@
 """References: the target trajectory of Eq. 50 and the joint references of Eq. 8-9."""
 
 from .joint_reference import (
+    JointLimitError,
     JointReference,
     ReferencePlan,
     SingularReference,
@@ -10,6 +11,7 @@ from .joint_reference import (
 from .trajectory import PaperHelix
 
 __all__ = [
+    "JointLimitError",
     "JointReference",
     "PaperHelix",
     "ReferencePlan",
