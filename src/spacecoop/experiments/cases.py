@@ -76,13 +76,15 @@ def _case_dir(group: str = "paper") -> Path:
 
 #: Groups of registered cases and their sub-folder of ``cases/``: the paper's runs, the 300-s
 #: long-horizon runs of issue 12 and "beyond": spacecoop's own controllers on the paper's
-#: 10-s cases (no paper row to compare with). ``reproduce`` runs all three by default
+#: 10-s cases (no paper row to compare with), "robots": the shipped example robots (presets
+#: paper3, ur5_pair, panda_pair) on the paper's helix. ``reproduce`` runs them all by default
 #: (``--groups`` selects); :func:`spacecoop.experiments.windows.run_long` the long ones alone.
-GROUPS = {"paper": "", "long": "long", "beyond": "beyond"}
+GROUPS = {"paper": "", "long": "long", "beyond": "beyond", "robots": "robots"}
 
 
 def case_names(group: str = "paper") -> list[str]:
-    """Names of the registered cases of ``group`` ("paper", "long", "beyond" or "all"), sorted.
+    """Names of the registered cases of ``group`` ("paper", "long", "beyond", "robots" or
+    "all"), sorted.
 
     Returns
     -------

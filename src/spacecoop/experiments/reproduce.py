@@ -106,7 +106,7 @@ EXECUTORS = ("local", "dask")
 #: The case groups :func:`reproduce` runs by default, in report order; the long group's runs
 #: go to ``LONG_DIR`` (they have no row in the paper's tables, and their 300-s results are
 #: only ever read window by window).
-DEFAULT_GROUPS = ("paper", "beyond", "long")
+DEFAULT_GROUPS = ("paper", "beyond", "robots", "long")
 LONG_DIR = "long"
 
 
