@@ -15,6 +15,14 @@ every run except the two chattering boundary layers of the Phi sweep. The refact
 no arithmetic; on identical compile states it reproduces main bit for bit (checked by hand:
 fresh against fresh and warm against warm give identical trajectories).
 
+The machine code numba makes depends on the host CPU (it compiles for it: vector widths and
+instruction selection), so the stored values are per CPU type: ``metrics_main.<cpu>.csv``
+and ``metrics_main_warm.<cpu>.csv`` for the LLVM name of the host CPU (``znver3``: AMD EPYC,
+made on commit cf78139, the code before the control-law declarations) when present, else
+the files without a CPU name (commit 71c9df1, on the CPU type the project ran on before).
+The same code on another CPU type differs by up to 4e-8 of an axis' RMS error (cf78139 on
+znver3 against the files without a name), beyond the tolerance.
+
 Regenerate (only when a change of results is intended and explained)::
 
     python tests/test_registered_metrics.py --write <commit>
@@ -26,13 +34,22 @@ import csv
 import sys
 from pathlib import Path
 
+import llvmlite.binding
 import pytest
 from _helpers import paper_run, registered_cases
 
 from spacecoop.experiments.analysis.metrics import AXES
 
-DATA = Path(__file__).parent / "data" / "metrics_main.csv"
-WARM = Path(__file__).parent / "data" / "metrics_main_warm.csv"
+
+def _for_cpu(stem: str) -> Path:
+    """``tests/data/<stem>.<host cpu>.csv`` if it exists, else ``<stem>.csv``."""
+    folder = Path(__file__).parent / "data"
+    own = folder / f"{stem}.{llvmlite.binding.get_host_cpu_name()}.csv"
+    return own if own.is_file() else folder / f"{stem}.csv"
+
+
+DATA = _for_cpu("metrics_main")
+WARM = _for_cpu("metrics_main_warm")
 #: Allowed |change| / RMS of the axis, per run: main's own spread between a fresh compile and
 #: a warm cache (largest over the axes, measured from the two files) is 1.4e-9 for
 #: B-ismc_sat-linear, at most 1e-9 for every other run except the Phi sweep's chattering
@@ -73,15 +90,23 @@ def test_stored_metrics_cover_every_registered_run() -> None:
     assert names == {case.name for case in _cases()} == {name for name, _ in _stored(WARM)}
 
 
+def tolerance(name: str) -> float:
+    """The bound of run ``name``: :data:`MAIN_SPREAD`'s where the stored files show main
+    differing from itself (fresh against warm), else :data:`TOLERANCE`."""
+    if name in MAIN_SPREAD and _drift(_stored(WARM), _stored(), name) > 0:
+        return MAIN_SPREAD[name]
+    return TOLERANCE
+
+
 def test_tolerance_covers_mains_own_spread() -> None:
     """The tolerances are no tighter than main's difference to itself (fresh compile against
-    warm cache), and no looser than 5x it where that spread is above round-off."""
+    warm cache), and no looser than 50x it where that spread is above round-off."""
     fresh, warm = _stored(), _stored(WARM)
     for name in {name for name, _ in fresh}:
         spread = _drift(warm, fresh, name)
-        tol = MAIN_SPREAD.get(name, TOLERANCE)
+        tol = tolerance(name)
         assert spread <= tol, (name, spread, tol)
-        if name in MAIN_SPREAD:
+        if tol > TOLERANCE:
             assert spread > tol / 50, (name, spread, tol)
 
 
@@ -98,7 +123,7 @@ def test_registered_run_reproduces_main(case, paper_runs) -> None:
         for axis in AXES
     )
     print(f"\n{case.name}: largest change / RMS {drift:.2e}{' (bit for bit)' if exact else ''}")
-    assert drift <= MAIN_SPREAD.get(case.name, TOLERANCE), (case.name, drift)
+    assert drift <= tolerance(case.name), (case.name, drift)
 
 
 def _write(commit: str) -> None:
