@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import socket
 import subprocess
@@ -122,11 +123,14 @@ def test_diverged_run_keeps_partial_result_and_metrics(
 
 def test_worker_records_failures_and_divergence_without_raising(tmp_path: Path) -> None:
     stiff = load_case(pd_case(tmp_path, "pd-stiff", kp=1e7, kd=0.0))
-    bad = load_case(pd_case(tmp_path, "pd-bad")).derive({"controller.gains.Kx": 1.0})
+    # a case that loads but cannot run (keys are checked on loading: only a run table
+    # changed behind the loader's back gets this far)
+    good = load_case(pd_case(tmp_path, "pd-bad"))
+    bad = dataclasses.replace(good, run={**good.run, "integrator": "euler"})
     diverged = execute_job(Job("a", stiff, tmp_path / "out", None))
     failed = execute_job(Job("b", bad, tmp_path / "out", None))
     assert diverged.status == "diverged" and len(diverged.rows) == 2
-    assert failed.status == "failed" and "Kx" in failed.message and failed.rows == []
+    assert failed.status == "failed" and "integrator" in failed.message and failed.rows == []
     error = (tmp_path / "out" / "pd-bad" / "error.txt").read_text()
     assert error.startswith("ValueError") and "Traceback" in error
     assert (tmp_path / "out" / "pd-bad" / "case.toml").is_file()

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -279,9 +280,10 @@ def test_run_spec_rows_ok_diverged_failed(tmp_path: Path) -> None:
     assert rows[3]["status"] == "diverged" and rows[3]["message"]
     assert 0 < rows[3]["samples"] < 30
     assert rows[3]["controller.gains.Kp"] == 1e7
-    bad = study.case_for("pd", 0).derive({"controller.gains.Kx": 1.0})
+    good = study.case_for("pd", 0)  # loads, then its run table is broken behind the loader
+    bad = dataclasses.replace(good, run={**good.run, "integrator": "euler"})
     row = run_spec(study.specs()[0], bad)
-    assert row["status"] == "failed" and "Kx" in row["message"]
+    assert row["status"] == "failed" and "integrator" in row["message"]
 
 
 # ----------------------------------------------------------------------------- on Dask
