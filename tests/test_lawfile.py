@@ -178,3 +178,28 @@ def test_study_on_a_local_cluster_ships_the_code(tmp_path: Path, client: Any) ->
     rows = read_runs(tmp_path / "out" / RUNS).to_pylist()
     assert sorted(r["method"] for r in rows) == ["afismc", "afismc", "st", "st"]
     assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows]
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (EXAMPLE / "cases").glob("*.toml")))
+def test_example_cases_run_short(name: str, tmp_path: Path) -> None:
+    """Each of the example's cases (A, B-linear, B-stribeck, C3, C5) runs 0.1 s from a copy
+    and tracks to the paper's order."""
+    case = load_case(copied(tmp_path, name))
+    out = run_case(case, tmp_path / "runs", duration=0.1)
+    assert out.status == "ok", out.message
+    rms = next(r for r in out.rows if r["stat"] == "rms")
+    assert max(rms[a] for a in ("x", "y", "z")) < 1e-4, rms
+
+
+def test_reproduce_beyond_folder_registers_the_example(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``reproduce --beyond examples/laws/cases`` (``make reproduce``): the example's cases
+    join group "beyond" as registered cases, keep the paper case's code (their rows go into
+    the paper's tables, marked as spacecoop's own) and their method is the law's name."""
+    from spacecoop.experiments.cases import BEYOND_ENV, case_names
+
+    assert "A-super_twisting-none" not in case_names("beyond")
+    monkeypatch.setenv(BEYOND_ENV, str(EXAMPLE / "cases"))
+    names = [n for n in case_names("beyond") if "super_twisting" in n]
+    assert len(names) == 5
+    case = load_case("C5-super_twisting-linear")
+    assert case.registered and case.code == "C5" and case.method == "super_twisting"
