@@ -229,8 +229,8 @@ def test_a_registered_case_with_another_duration_is_kept_out_of_the_comparison(
 @pytest.mark.parametrize(
     ("edit", "key"),
     [
-        ("Lambda1 = [", "controller.gains.Lambda1 must be > 0"),
-        ("Kp = [", "controller.internal_force.Kp must be >= 0"),
+        ("Lambda1 = [", "controller.gains.Lambda1: got -1; want a finite number > 0"),
+        ("Kp = [", "controller.internal_force.Kp: got -1; want a finite number >= 0"),
     ],
 )
 def test_controller_errors_name_file_and_key(tmp_path: Path, edit: str, key: str) -> None:
