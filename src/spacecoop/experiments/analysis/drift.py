@@ -130,12 +130,12 @@ def split_errors(
 
 @dataclass(frozen=True)
 class DriftSplit:
-    """The error split of one run per window (``[t0, t0 + width)``; the last may be short).
+    """The error split of one run, window by window (the last window may be short).
 
     Attributes
     ----------
     t0 : (W,) s
-        Window starts.
+        Start of each window ``[t0, t0 + width)``.
     rms : (3, W, 6)
         RMS per window and axis (x, y, z [m], rx, ry, rz [rad]) of the parts of
         :data:`PARTS`: total, base-relative, base part.
