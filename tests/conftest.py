@@ -104,6 +104,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 @pytest.fixture(scope="module")
+def client() -> Any:
+    """A Dask client on a LocalCluster of 2 worker processes (one per module that uses it)."""
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+    )
+    cl = distributed.Client(cluster)
+    yield cl
+    cl.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
 def system() -> System:
     """The paper's nominal system (Tables 1-2)."""
     return load_preset("paper")

@@ -144,18 +144,6 @@ def test_installed_law_by_entry_point(tmp_path: Path, monkeypatch: pytest.Monkey
         find_law("stt")
 
 
-@pytest.fixture(scope="module")
-def client() -> Any:
-    distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-    )
-    cl = distributed.Client(cluster)
-    yield cl
-    cl.close()
-    cluster.close()
-
-
 def test_study_on_a_local_cluster_ships_the_code(tmp_path: Path, client: Any) -> None:
     """A study of the example law beside AFISMC on 2 worker processes: the law's text goes
     with the pickled case, so the workers run it after the user's file was deleted."""

@@ -289,18 +289,6 @@ def test_run_spec_rows_ok_diverged_failed(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------------- on Dask
 
 
-@pytest.fixture(scope="module")
-def client() -> Any:
-    distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-    )
-    cl = distributed.Client(cluster)
-    yield cl
-    cl.close()
-    cluster.close()
-
-
 def _rows(folder: Path) -> list[dict[str, Any]]:
     return sorted(read_runs(folder / RUNS).to_pylist(), key=lambda r: (r["method"], r["index"]))
 
