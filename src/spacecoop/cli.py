@@ -269,8 +269,9 @@ def _cmd_study_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``spacecoop`` command."""
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of the ``spacecoop`` command (the site's command-line reference is
+    generated from it)."""
     parser = argparse.ArgumentParser(prog="spacecoop", description=__doc__)
     parser.add_argument("--version", action="version", version=f"spacecoop {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -351,7 +352,23 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("study-report", help="write DIR/study.md and figures of a study")
     p.add_argument("dir", metavar="DIR", help="a folder written by spacecoop study")
     p.set_defaults(func=_cmd_study_report)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``spacecoop`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the command's name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for an error the message explains, 130 after Ctrl-C.
+    """
+    args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except KeyboardInterrupt:

@@ -131,7 +131,20 @@ def load_law(path: str | os.PathLike[str], name: str) -> Law:
     """The law ``name`` of the Python file ``path``, loaded as a case's ``controller.kind =
     "path.py:name"`` loads it (from the law store, named after its SHA-256): the Python API
     for a law of the user's own, e.g. ``load_law("laws/my_law.py", "my_law").controller(
-    system, reference, gains={...})``."""
+    system, reference, gains={...})``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The law's Python file.
+    name : str
+        The name of its :class:`~spacecoop.control.Law` declaration.
+
+    Returns
+    -------
+    Law
+        The law, its source recorded (a run folder keeps a copy).
+    """
     p = Path(path)
     return load(source_of(f"{p.name}:{name}", p.parent))
 

@@ -69,6 +69,9 @@ def _merge_inertia(m1, c1, I1, m2, c2, I2):
 class CompiledModel:
     """A system packed for the kernels (see :mod:`.layout`).
 
+    The model is constant: it holds no scratch (see :func:`scratch` and
+    :meth:`new_workspace`), so one model serves any number of threads.
+
     Attributes
     ----------
     system : System
@@ -76,8 +79,10 @@ class CompiledModel:
     with_target : bool
         True if the target is merged into arm 1's last body (momentum, dynamics and GJM
         then include it).
-    mf, mi : ndarray
-        Packed float and int data.
+    mf : ndarray
+        Packed float data.
+    mi : ndarray
+        Packed int data.
     grasps : ndarray, shape (m, 4, 4)
         Target frame in each end-effector frame (constant; identity rows when no target).
     target_pose0 : ndarray, shape (4, 4)
@@ -87,9 +92,6 @@ class CompiledModel:
         (rotation row-major, translation), read by the closed-chain kernels.
     arrays : layout.Model
         ``(mf, mi, clf)`` as the kernels take them.
-
-    The model is constant: it holds no scratch (see :func:`scratch` and
-    :meth:`new_workspace`), so one model serves any number of threads.
     """
 
     system: System

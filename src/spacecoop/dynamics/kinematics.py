@@ -51,7 +51,15 @@ def base_pose(q: np.ndarray) -> np.ndarray:
 
 
 def link_poses(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """DH frame of every link in the inertial frame, shape (n, 4, 4), arm 1 first."""
+    """DH frame of every link in the inertial frame, shape (n, 4, 4), arm 1 first.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     Rw, pw, _ = _kernel_state(model, q)
     out = np.empty((model.n_joints, 4, 4))
     for k in range(model.n_joints):
@@ -70,13 +78,29 @@ def _ee_from(model: CompiledModel, Rw: np.ndarray, pw: np.ndarray) -> np.ndarray
 
 
 def end_effector_poses(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """End-effector frames in the inertial frame, shape (m, 4, 4)."""
+    """End-effector frames in the inertial frame, shape (m, 4, 4).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     Rw, pw, _ = _kernel_state(model, q)
     return _ee_from(model, Rw, pw)
 
 
 def target_pose(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """Target frame in the inertial frame from arm 1's grasp (4x4)."""
+    """Target frame in the inertial frame from arm 1's grasp (4x4).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     return end_effector_poses(model, q)[0] @ model.grasps[0]
 
 
@@ -84,6 +108,13 @@ def jacobians(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """Per-arm end-effector Jacobians ``J_o`` (m, 6, 6) and ``J_m`` (m, 6, n).
 
     The end-effector twist of arm a is ``V_e = J_o[a] nu_b + J_m[a] theta_dot`` (Eq. 8).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
     """
     Rw, pw, S = _kernel_state(model, q)
     ee = _ee_from(model, Rw, pw)
@@ -102,7 +133,17 @@ def jacobians(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def momentum(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Total momentum ``[P; L_O]``: linear, then angular about the inertial origin."""
+    """Total momentum ``[P; L_O]``: linear, then angular about the inertial origin.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    """
     out = np.empty(6)
     entry.momentum_entry(
         model.mf,
@@ -117,6 +158,13 @@ def momentum(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def gjm(model: CompiledModel, q: np.ndarray) -> dict[str, np.ndarray]:
     """Momentum matrices and generalized Jacobian, Eq. 1-9, in one compiled call.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
 
     Returns
     -------
@@ -133,11 +181,27 @@ def gjm(model: CompiledModel, q: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def momentum_matrices(model: CompiledModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``H1`` (6x6) and ``H2`` (6xn) with momentum ``= H1 nu_b + H2 theta_dot`` (Eq. 7)."""
+    """``H1`` (6x6) and ``H2`` (6xn) with momentum ``= H1 nu_b + H2 theta_dot`` (Eq. 7).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     out = gjm(model, q)
     return out["H1"], out["H2"]
 
 
 def generalized_jacobian(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """GJM ``J_g`` (6m x n), Eq. 9: end-effector twists ``= J_g theta_dot`` at zero momentum."""
+    """GJM ``J_g`` (6m x n), Eq. 9: end-effector twists ``= J_g theta_dot`` at zero momentum.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     return gjm(model, q)["Jg"]

@@ -55,7 +55,13 @@ _DEBUG = os.environ.get("SPACECOOP_DEBUG", "") not in ("", "0")
 
 
 def set_debug(on: bool) -> None:
-    """With ``on``, every per-call function runs :func:`validate` on its arguments first."""
+    """With ``on``, every per-call function runs :func:`validate` on its arguments first.
+
+    Parameters
+    ----------
+    on : bool
+        Validate on every call (also set by ``SPACECOOP_DEBUG=1``).
+    """
     global _DEBUG
     _DEBUG = bool(on)
 
@@ -108,7 +114,18 @@ class DynamicsData:
 
 
 def create_data(model: CompiledModel) -> DynamicsData:
-    """Fresh :class:`DynamicsData` for ``model`` (one per thread: calls write into it)."""
+    """Fresh :class:`DynamicsData` for ``model`` (one per thread: calls write into it).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+
+    Returns
+    -------
+    DynamicsData
+        Its buffer holds every output and all scratch of the per-call functions.
+    """
     return DynamicsData(model)
 
 
@@ -119,7 +136,18 @@ THREAD_DATA_MODELS = 32
 
 def thread_data(model: CompiledModel) -> DynamicsData:
     """This thread's :class:`DynamicsData` for ``model``, made on first use: the scratch of
-    the allocating wrappers (:mod:`.tree`, :mod:`.kinematics`)."""
+    the allocating wrappers (:mod:`.tree`, :mod:`.kinematics`).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+
+    Returns
+    -------
+    DynamicsData
+        The calling thread's data for ``model``.
+    """
     cache = _local.__dict__.setdefault("data", {})
     d = cache.get(id(model))
     if d is None or d.model is not model:
@@ -287,7 +315,23 @@ def validate(
 ) -> None:
     """Full checks of a per-call function's arguments; raises ValueError naming the first
     bad one: ``data`` made for ``model``, ``q`` (nq), ``v`` and ``tau`` (nv) float64
-    one-dimensional and finite, the base quaternion ``q[3:7]`` nonzero."""
+    one-dimensional and finite, the base quaternion ``q[3:7]`` nonzero.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The model the call is for.
+    data : DynamicsData
+        Must have been made for ``model``.
+    q : ndarray, shape (nq,)
+        Configuration.
+    v : ndarray, shape (nv,), optional
+        Velocity.
+    tau : ndarray, shape (nv,), optional
+        Generalized forces (or accelerations).
+    where : str
+        The function named in the error.
+    """
     if not isinstance(model, CompiledModel):
         raise ValueError(f"{where}: model must be a CompiledModel; got {type(model).__name__}")
     if not isinstance(data, DynamicsData) or data.model is not model:
@@ -305,7 +349,26 @@ def forward_dynamics(
     model: CompiledModel, data: DynamicsData, q: np.ndarray, v: np.ndarray, tau: np.ndarray
 ) -> np.ndarray:
     """``nu_dot`` of the open tree under generalized forces ``tau`` (Eq. 14 before the base
-    is eliminated; articulated-body algorithm, :mod:`.aba`) into ``data.ddq``."""
+    is eliminated; articulated-body algorithm, :mod:`.aba`) into ``data.ddq``.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data` (one per thread).
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    tau : ndarray, shape (nv,)
+        Generalized forces: base wrench (zero for a free base), then joint torques [N m].
+
+    Returns
+    -------
+    ndarray, shape (nv,)
+        ``data.ddq``, overwritten by the next call: copy what you keep.
+    """
     if _DEBUG:
         validate(model, data, q, v, tau, where="forward_dynamics")
     if s := _fd(q, v, tau, data.buf):
@@ -314,7 +377,22 @@ def forward_dynamics(
 
 
 def mass_matrix(model: CompiledModel, data: DynamicsData, q: np.ndarray) -> np.ndarray:
-    """Joint-space mass matrix ``M(q)`` (CRBA) into ``data.M``."""
+    """Joint-space mass matrix ``M(q)`` (CRBA) into ``data.M``.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data` (one per thread).
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+
+    Returns
+    -------
+    ndarray, shape (nv, nv)
+        ``data.M``.
+    """
     if _DEBUG:
         validate(model, data, q, where="mass_matrix")
     if s := _mass(q, data.buf):
@@ -324,7 +402,24 @@ def mass_matrix(model: CompiledModel, data: DynamicsData, q: np.ndarray) -> np.n
 
 def bias(model: CompiledModel, data: DynamicsData, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Coriolis and centrifugal forces ``C(q, nu)`` (RNEA at zero acceleration) into
-    ``data.C``."""
+    ``data.C``.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data` (one per thread).
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+
+    Returns
+    -------
+    ndarray, shape (nv,)
+        ``data.C``.
+    """
     if _DEBUG:
         validate(model, data, q, v, where="bias")
     if s := _rnea(q, v, v, data.buf, True):
@@ -335,7 +430,26 @@ def bias(model: CompiledModel, data: DynamicsData, q: np.ndarray, v: np.ndarray)
 def inverse_dynamics(
     model: CompiledModel, data: DynamicsData, q: np.ndarray, v: np.ndarray, a: np.ndarray
 ) -> np.ndarray:
-    """Generalized forces ``M a + C`` (RNEA) into ``data.tau``; ``a`` has length nv."""
+    """Generalized forces ``M a + C`` (RNEA) into ``data.tau``; ``a`` has length nv.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data` (one per thread).
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    a : ndarray, shape (nv,)
+        Generalized acceleration.
+
+    Returns
+    -------
+    ndarray, shape (nv,)
+        ``data.tau``.
+    """
     if _DEBUG:
         validate(model, data, q, v, a, where="inverse_dynamics")
     if s := _rnea(q, v, a, data.buf, False):
@@ -345,7 +459,22 @@ def inverse_dynamics(
 
 def gjm(model: CompiledModel, data: DynamicsData, q: np.ndarray) -> np.ndarray:
     """GJM ``J_g = J_m - J_o H1^-1 H2`` (Eq. 9) into ``data.Jg``; also fills ``data.H1``,
-    ``data.H2`` (Eq. 7) and ``data.Jbm = -H1^-1 H2`` (Eq. 8)."""
+    ``data.H2`` (Eq. 7) and ``data.Jbm = -H1^-1 H2`` (Eq. 8).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data` (one per thread).
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+
+    Returns
+    -------
+    ndarray, shape (6m, n)
+        ``data.Jg``.
+    """
     if _DEBUG:
         validate(model, data, q, where="gjm")
     if s := _gjm(q, data.buf):
@@ -366,7 +495,30 @@ def closed_chain_acceleration(
     ``data.ddq``; also the loop forces, grasp wrenches and internal force (Eq. 17-19) into
     ``data.lam``, ``data.W``, ``data.WI`` (see :func:`.closed_chain.closed_chain_dynamics`;
     ``alpha``, ``beta`` its Baumgarte gains [1/s], default
-    :data:`.closed_chain.BAUMGARTE`)."""
+    :data:`.closed_chain.BAUMGARTE`).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`, with its target.
+    data : DynamicsData
+        Outputs and scratch made for ``model`` by :func:`create_data`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]``.
+    tau : ndarray, shape (nv,)
+        Generalized forces [N m].
+    alpha : float
+        Baumgarte velocity gain [1/s].
+    beta : float
+        Baumgarte position gain [1/s].
+
+    Returns
+    -------
+    ndarray, shape (nv,)
+        ``data.ddq``.
+    """
     if _DEBUG:
         validate(model, data, q, v, tau, where="closed_chain_acceleration")
     if s := _closed(q, v, tau, float(alpha), float(beta), data.buf):

@@ -21,13 +21,31 @@ from .compiled import CompiledModel, as_vector
 
 
 def mass_matrix(model: CompiledModel, q: np.ndarray) -> np.ndarray:
-    """Joint-space mass matrix ``M(q)`` (nv x nv), by the composite-rigid-body algorithm."""
+    """Joint-space mass matrix ``M(q)`` (nv x nv), by the composite-rigid-body algorithm.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    """
     d = percall.thread_data(model)
     return percall.mass_matrix(model, d, as_vector(q, model.nq, "q")).copy()
 
 
 def bias_forces(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Coriolis and centrifugal forces ``C(q, nu)`` (recursive Newton-Euler, zero accel.)."""
+    """Coriolis and centrifugal forces ``C(q, nu)`` (recursive Newton-Euler, zero accel.).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    """
     d = percall.thread_data(model)
     q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
     return percall.bias(model, d, q, v).copy()
@@ -36,7 +54,19 @@ def bias_forces(model: CompiledModel, q: np.ndarray, v: np.ndarray) -> np.ndarra
 def inverse_dynamics(
     model: CompiledModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
 ) -> np.ndarray:
-    """Generalized forces ``M a + C`` that produce acceleration ``a`` (RNEA)."""
+    """Generalized forces ``M a + C`` that produce acceleration ``a`` (RNEA).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    a : ndarray, shape (nv,)
+        Generalized acceleration.
+    """
     d = percall.thread_data(model)
     q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
     return percall.inverse_dynamics(model, d, q, v, as_vector(a, model.nv, "a")).copy()
@@ -47,6 +77,17 @@ def forward_dynamics(
 ) -> np.ndarray:
     """Accelerations ``nu_dot`` of the open tree under ``tau`` (articulated-body algorithm,
     :mod:`.aba`; :func:`.entry.forward_dynamics_entry` is the mass-matrix route).
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The system packed by :func:`~spacecoop.dynamics.compile_system`.
+    q : ndarray, shape (nq,)
+        Configuration ``[p_base, quat_base (w, x, y, z), theta]``.
+    v : ndarray, shape (nv,)
+        Velocity ``[v_base, w_base, theta_dot]`` (inertial frame).
+    tau : ndarray, shape (nv,)
+        Generalized forces: base wrench (zero for a free base), then joint torques [N m].
 
     Raises
     ------

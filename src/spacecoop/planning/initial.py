@@ -51,7 +51,17 @@ def consistent_rate_error(model: CompiledModel, q: np.ndarray, error: np.ndarray
 def perturbed_start(model: CompiledModel, x0: np.ndarray, error: np.ndarray) -> np.ndarray:
     """A copy of the start state ``x0`` with the joint-rate error ``error`` [rad/s] applied:
     its :func:`consistent_rate_error` part added to the joint rates and the base twist given
-    the reaction ``J_bm d`` (Eq. 8) that keeps the momentum zero."""
+    the reaction ``J_bm d`` (Eq. 8) that keeps the momentum zero.
+
+    Parameters
+    ----------
+    model : CompiledModel
+        The plant's model.
+    x0 : ndarray, shape (nq + nv,)
+        The start state ``[q; nu]`` on the reference.
+    error : ndarray, shape (n,)
+        The joint-rate error to apply [rad/s].
+    """
     nq = model.nq
     d = consistent_rate_error(model, x0[:nq], error)
     x = np.array(x0, dtype=float)

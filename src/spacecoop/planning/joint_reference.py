@@ -100,6 +100,19 @@ def plan_joint_reference(
     of +-1e-6 s (error ~1e-9 rad/s^2, checked against a finer grid in the tests).
     :class:`ReferencePlan` plans the same motion window by window (bit for bit).
 
+    Parameters
+    ----------
+    system : System or CompiledModel
+        The model the references are planned on (the plant's or the controller's).
+    t : ndarray, shape (K,)
+        Increasing sample times [s].
+    trajectory : Trajectory, optional
+        The target's desired motion; default the paper's helix (Eq. 50).
+    clik_gain : float
+        Gain of the end-effector pose correction [1/s].
+    substeps : int
+        RK4 steps per sample interval.
+
     Raises
     ------
     SingularReference
@@ -355,6 +368,13 @@ def initial_state(plant: CompiledModel, ref: JointReference) -> np.ndarray:
     The joints start at ``ref.q[0]`` with rates ``ref.qd[0]``; the base twist is the plant's
     own ``J_bm theta_dot`` (the physical base reacts with the plant's inertias, whatever
     model the reference was planned on).
+
+    Parameters
+    ----------
+    plant : CompiledModel
+        The plant's model (its J_bm gives the base twist).
+    ref : JointReference
+        The planned reference.
     """
     q = ref.configuration(0)
     Jbm = gjm(plant, q)["Jbm"]

@@ -313,8 +313,11 @@ class SimulationResult:
             has ``meta["loaded_every"]`` set to that stride; without it (or when K fits)
             every sample is read.
 
-        Raises ValueError if the file's ``format`` attribute is not ``"spacecoop-result"``, its
-        ``format_version`` is not 1 or a dataset is missing.
+        Raises
+        ------
+        ValueError
+            The file's ``format`` attribute is not ``"spacecoop-result"``, its
+            ``format_version`` is not 1 or a dataset is missing.
         """
         path = Path(path)
         with _open_result(path) as f:

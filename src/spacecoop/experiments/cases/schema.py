@@ -41,6 +41,35 @@ _SCHEMA: dict[str, dict[str, Any]] = {
     "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
             "integrator_step_s": None},
 }  # fmt: skip
+#: What each key of :data:`_SCHEMA` means: dotted key -> (unit, meaning). The case-file
+#: reference of the documentation site is generated from it (a key without an entry fails
+#: the site's build); ``[controller]`` keys come from the laws (:class:`~spacecoop.control.Key`)
+#: and the trajectory keys of ``[reference]`` from :data:`.trajectory_schema.KEY_DOCS`.
+KEY_DOCS: dict[str, tuple[str, str]] = {
+    "name": ("", "the run's name: its folder, its metrics rows (letters, digits, _ . + -)"),
+    "description": ("", "one line shown by `spacecoop cases`"),
+    "paper": ("", "labels of the paper's tables (Tables 4-11) the run's rows belong to"),
+    "plant": ("", "the simulated robot: system, friction, disturbance"),
+    "controller": ("", "the control law (`kind`), the controller's model and the law's keys"),
+    "reference": ("", "the target's desired motion and the model its joint references are "
+                  "planned on (Eq. 8-9, 50)"),
+    "run": ("", "duration, control period and integrator"),
+    "paper.case": ("", "case label of the paper's tables (A, B, C3, C5; default: `name`)"),
+    "paper.method": ("", "method label (default: the law's name, `controller.kind`)"),
+    "paper.friction": ("", "friction label: none, linear, stribeck (default: `plant.friction`)"),
+    "plant.system": ("", "a preset name, a system .toml path relative to the case file, or an "
+                     "embedded system table"),
+    "plant.friction": ("", "joint friction: none, linear (Eq. 52a), stribeck (Eq. 52b)"),
+    "plant.disturbance": ("", "external joint disturbance: none, paper (Eq. 53)"),
+    "reference.trajectory": ("", "paper_helix (Eq. 50), figure_eight, point_to_point, hold"),
+    "reference.plan_on": ("", "the model the joint references are planned on: plant (the "
+                          "paper's cases) or controller (its nominal model)"),
+    "run.duration_s": ("s", "simulated time, a whole number (>= 3) of control periods"),
+    "run.control_period_s": ("s", "control period h (zero-order hold)"),
+    "run.integrator": ("", "rk4 (classic Runge-Kutta) or heun (RK2)"),
+    "run.integrator_step_s": ("s", "integrator step, the control period divided by a whole "
+                              "number (default: the control period)"),
+}  # fmt: skip
 FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
 DISTURBANCES = ("none", "paper")
 PLAN_ON = ("plant", "controller")

@@ -22,6 +22,19 @@ KINDS: dict[str, dict[str, Any]] = {
                        "duration_s": None},
     "hold": {},
 }  # fmt: skip
+#: What each trajectory key means: key -> (unit, meaning), for the documentation site's
+#: case-file reference (generated; a key without an entry fails the site's build).
+KEY_DOCS: dict[str, tuple[str, str]] = {
+    "amplitude": ("m", "radius of the helix (Eq. 50) or half-width of the figure-eight"),
+    "omega": ("rad/s", "angular rate along the curve"),
+    "rate": ("m/s", "rise of the helix along its axis (Eq. 50; 0 gives a circle)"),
+    "displacement": ("m", "point_to_point: the move of the target origin, 3 components"),
+    "rotation": ("rad", "point_to_point: the attitude change as a rotation vector, "
+                 "R_end = Exp(rotation) R_0"),
+    "duration_s": ("s", "point_to_point: the move time (quintic, rest to rest)"),
+    "frame": ("", "inertial (Eq. 50 as printed) or base (the curve drawn relative to the "
+              "free base)"),
+}  # fmt: skip
 #: Every trajectory key any kind accepts (the schema of [reference] lists them as optional).
 KEYS = sorted({k for keys in KINDS.values() for k in keys} | {"frame"})
 

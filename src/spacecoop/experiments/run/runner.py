@@ -53,6 +53,7 @@ Built = tuple[Any, Any, Any, Any, dict[str, Any]]
 
 __all__ = [
     "F_ID_LOG",
+    "REFERENCE_DOCS",
     "REFERENCE_UNITS",
     "RunOutcome",
     "force_reference",
@@ -71,6 +72,17 @@ ERROR_FILE = "error.txt"
 #: Units of the reference signals stored with every result.
 REFERENCE_UNITS = {"target_position": "m", "target_quaternion": "1", "q": "rad",
                    "qd": "rad/s", "internal_force": "N, N m"}  # fmt: skip
+#: What each reference signal of a result file holds (the documentation site's result-file
+#: reference is generated from it and :data:`REFERENCE_UNITS`).
+REFERENCE_DOCS = {
+    "target_position": "the planned target position (Eq. 50 from the start pose)",
+    "target_quaternion": "the planned target attitude (w, x, y, z)",
+    "q": "the planned joint angles (Eq. 8-9)",
+    "qd": "the planned joint rates",
+    "internal_force": "the internal-force reference of each sample: f_Id repeated, or with "
+    "frame = 'target' the turned reference the controller used (its log controller/f_Id); "
+    "metrics, windows and figures measure the error against it",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,6 +248,15 @@ def simulate_case(
     ``built`` is what :meth:`Case.build` returned, for a caller that adjusts it first (a
     study's initial-state error); by default the case is built for ``duration``. A run that
     diverges is returned as its partial result (``status = "diverged"``), not raised.
+
+    Parameters
+    ----------
+    case : Case
+        A loaded case (:func:`~spacecoop.experiments.cases.load_case`).
+    duration : float, optional
+        Simulated time [s] instead of the case's ``run.duration_s``.
+    built : tuple, optional
+        What :meth:`Case.build` returned.
     """
     plant, controller, reference, _, kwargs = built or case.build(duration)
     try:
@@ -250,7 +271,15 @@ def simulate_case(
 def warm_up(plant: Plant, dt: float) -> float:
     """Compile the run kernels (or load them from the disk cache) with three control periods
     of a zero-gain joint PD on ``plant``, so that a run's reported simulation time excludes
-    compilation. Returns the wall time taken [s]."""
+    compilation. Returns the wall time taken [s].
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to compile for.
+    dt : float
+        Control period [s].
+    """
     t0 = time.perf_counter()
     simulate(plant, JointPD(kp=0.0, kd=0.0), duration=3 * dt, dt_control=dt)
     return time.perf_counter() - t0

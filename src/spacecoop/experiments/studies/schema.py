@@ -35,6 +35,34 @@ _TOP = {
     "report",
 }
 _REPORT = {"heatmap", "metric"}
+#: What each key of a study file means: dotted key -> (unit, meaning), for the
+#: documentation site's study-file reference (generated; a key of :data:`_TOP` or
+#: :data:`_REPORT` without an entry fails the site's build).
+KEY_DOCS: dict[str, tuple[str, str]] = {
+    "name": ("", "the study's name (letters, digits, _ . + -)"),
+    "description": ("", "one line shown by `spacecoop studies`"),
+    "seed": ("", "Monte Carlo seed (and the seed column of a grid's rows); default 0"),
+    "duration_s": ("s", "every run's duration instead of each case's `run.duration_s`"),
+    "methods": ("", "label = registered case name or case .toml path (relative to the "
+                "study file)"),
+    "set": ("", "dotted case key = value, applied to every method's case"),
+    "grid": ("", "dotted case key = [values], or a named axis {values = [...], keys = "
+             "{label = key, [keys] or {key = factor}}}: every combination runs for every "
+             "method"),
+    "monte_carlo": ("", "instead of [grid]: `samples` and one table per perturbed quantity "
+                    "(below)"),
+    "report": ("", "what `spacecoop study-report` draws"),
+    "report.heatmap": ("", "two grid axes of the heat maps"),
+    "report.metric": ("", "the headline metric (a row column; default rms_position)"),
+    "monte_carlo.samples": ("", "number of plant samples (each run for every method)"),
+    "monte_carlo.<quantity>.spread": ("", "half-width of a uniform draw, or the standard "
+                                      "deviation of a normal one (a number alone is the "
+                                      "spread)"),
+    "monte_carlo.<quantity>.mode": ("", "relative (scale by 1 + e) or absolute (add e); the "
+                                    "first mode listed is the default"),
+    "monte_carlo.<quantity>.distribution": ("", "uniform (default) or normal, truncated at "
+                                            "NORMAL_TRUNCATION sigma"),
+}  # fmt: skip
 
 #: Monte Carlo quantities: allowed modes (the first is the default) and what they perturb.
 #: Relative spreads scale the nominal value by ``1 + e``; absolute ones add ``e``.
