@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test reproduce lint typecheck bench clean
+.PHONY: test reproduce docs lint typecheck bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -15,8 +15,8 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks docs/_gen docs/tutorials
+	$(BIN)/ruff format --check src tests benchmarks docs/_gen docs/tutorials
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
@@ -26,6 +26,12 @@ typecheck: $(STAMP)
 TEST_WORKERS ?= 2
 test: lint typecheck
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+
+# the documentation site into site/ (open site/index.html), strict: a warning fails the
+# build; the reference pages are generated and the tutorials run (docs/_gen/hooks.py).
+# make test builds it too (tests/test_docs.py).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 # group "beyond" also runs the example law of examples/laws/ (a law file of the user's own)
 reproduce: $(STAMP)
@@ -38,4 +44,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_study.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build site *.egg-info
