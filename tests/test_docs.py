@@ -10,6 +10,7 @@ registered metrics.
 from __future__ import annotations
 
 import csv
+import math
 import os
 import re
 import subprocess
@@ -24,7 +25,6 @@ SHIPPED = ROOT / "docs" / "reproduction" / "metrics.csv"
 REGISTERED = ROOT / "tests" / "data" / "metrics_main.znver3.csv"
 README_LINES = 150
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
-AXES = ("x", "y", "z", "rx", "ry", "rz")
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,15 @@ def test_shipped_metrics_are_the_registered() -> None:
     assert _rows(SHIPPED) == _rows(REGISTERED)
 
 
+def _rounds_to(cell: float, value: float) -> bool:
+    """``cell`` (two significant figures) is ``value`` rounded."""
+    half = 0.5 * 10 ** (math.floor(math.log10(abs(cell))) - 1)
+    return abs(cell - value) <= half * (1 + 1e-9)
+
+
 def test_readme_table_is_the_shipped_metrics() -> None:
+    from spacecoop.experiments.paper.values import AXES, paper_value
+
     rms = {r["name"]: r for r in _rows(SHIPPED) if r["stat"] == "rms"}
     section = README.read_text(encoding="utf-8").split("## What the reproduction shows", 1)[1]
     seen = 0
@@ -92,8 +100,13 @@ def test_readme_table_is_the_shipped_metrics() -> None:
         if m is None:
             continue
         name = f"{m.group(1)}-{m.group(2) or 'none'}"
-        cells = [c.split("/")[0].strip() for c in m.group(3).split("|")]
-        for axis, cell in zip(("x", "z", "rx"), cells, strict=True):
-            assert float(cell) == float(f"{float(rms[name][axis]):.1e}"), (name, axis, cell)
+        cells = [c.split("/") for c in m.group(3).split("|")]
+        row = rms[name]
+        paper = paper_value(row["case"], "rms", row["method"], row["friction"])
+        assert paper is not None, name
+        for axis, (ours, theirs) in zip(("x", "z", "rx"), cells, strict=True):
+            assert _rounds_to(float(ours), float(row[axis])), (name, axis, ours, row[axis])
+            theirs_value = float(paper[AXES.index(axis)])
+            assert _rounds_to(float(theirs), theirs_value), (name, axis, theirs, theirs_value)
         seen += 1
     assert seen == 6

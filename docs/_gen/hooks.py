@@ -67,7 +67,7 @@ API_MODULES: tuple[tuple[str, str], ...] = (
     ("spacecoop.sim.result", "SimulationResult and its HDF5 file"),
     ("spacecoop.control", "laws, their keys, controllers"),
     ("spacecoop.control.keys", "case keys of a law"),
-    ("spacecoop.experiments.cases", "case files"),
+    ("spacecoop.experiments.cases.case", "case files: Case, load_case, the registry"),
     ("spacecoop.experiments.run.runner", "one run into a folder"),
     ("spacecoop.experiments.analysis.metrics", "Eq. 51 metrics"),
     ("spacecoop.experiments.analysis.windows", "long-horizon windows"),
