@@ -20,6 +20,7 @@ not_in_nav: |
 
 theme:
   name: material
+  font: false  # the system fonts: the site opens with no network
   features:
     - navigation.sections
     - navigation.indexes

@@ -90,10 +90,6 @@ def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _code(text: str) -> str:
-    return f"`{text}`" if text else ""
-
-
 def _value(v: Any) -> str:
     if v is None:
         return ""
@@ -333,8 +329,15 @@ def result_file_page() -> str:
     return (
         "# Result file and run folder\n\n"
         "`SimulationResult.save(path)` writes one HDF5 file per run, `result.h5` in a run "
-        "folder (`SimulationResult.load` reads it back exactly). K samples at the control "
-        "period, n joints, m arms; every dataset carries a `units` attribute.\n\n"
+        "folder (`SimulationResult.load` reads it back exactly; `load(path, max_samples=N)` "
+        "reads every k-th sample; an existing file is never overwritten unless "
+        "`overwrite=True`). K samples at the control period, n joints, m arms; every dataset "
+        "carries a `units` attribute. For a run of a case, `config` is the case file as run "
+        "and `meta_resolved_config` the resolved plant and controller parameters `simulate` "
+        "recorded; for `simulate` called directly, `config` is that resolved configuration. "
+        "A run that diverges (non-finite torque, blow-up, a loop opening, singular "
+        "constraints) raises `SimulationDiverged`, whose `.result` holds every sample up to "
+        "the last good one.\n\n"
         "*Generated from `sim/result.py` (the fixed datasets), `experiments/run/runner.py` "
         "(the reference signals) and each law's log layout.*\n\n"
         f"Root attributes: `format` (`{result.FORMAT}`), `format_version` "
@@ -448,7 +451,7 @@ def reproduction_page() -> str:
             ours = [float(r[a]) for a in AXES]
             paper = paper_value(case, "rms", r["method"], r["friction"])
             cells = [
-                f"{_sig(o)} / {_sig(float(p))}" if paper is not None else f"{_sig(o)} / -"
+                f"{_sig(o)} / {float(p):.2e}" if paper is not None else f"{_sig(o)} / -"
                 for o, p in zip(ours, paper if paper is not None else ours, strict=True)
             ]
             body.append((f"`{r['name']}`", *cells))
