@@ -147,6 +147,13 @@ def metrics_rows(
 ) -> list[dict[str, Any]]:
     """The two rows (``stat`` = "mean", "rms") of Tables 4-11 for one run.
 
+    Parameters
+    ----------
+    result : SimulationResult
+        A run with its reference signals.
+    case, method, friction : str
+        The labels of the rows.
+
     Returns
     -------
     list of dict

@@ -97,6 +97,11 @@ def _case_dirs(group: str) -> list[Path]:
 def case_names(group: str = "paper") -> list[str]:
     """Names of the registered cases of ``group`` ("paper", "long", "beyond" or "all"), sorted.
 
+    Parameters
+    ----------
+    group : str
+        "paper", "long", "beyond" or "all".
+
     Returns
     -------
     list of str
@@ -110,7 +115,13 @@ def case_names(group: str = "paper") -> list[str]:
 
 
 def case_path(name: str) -> Path:
-    """File of the registered case ``name``, any group (ValueError listing the names)."""
+    """File of the registered case ``name``, any group (ValueError listing the names).
+
+    Parameters
+    ----------
+    name : str
+        A registered case name.
+    """
     for group in GROUPS:
         for folder in _case_dirs(group):
             if (folder / f"{name}.toml").is_file():
@@ -505,7 +516,13 @@ def modified_from_paper(case_text: str) -> str:
     case file as run (``case.toml``): ``"duration 3 s"`` for another duration than the
     registered case's (the only setting a run may change and keep the registered name, see
     :attr:`Case.run_name`); ``""`` if none, or if the run is not of a registered paper case
-    (an edited copy is renamed, so its name is not registered)."""
+    (an edited copy is renamed, so its name is not registered).
+
+    Parameters
+    ----------
+    case_text : str
+        The text of a run's ``case.toml``.
+    """
     try:
         data = tomllib.loads(case_text)
     except tomllib.TOMLDecodeError:
@@ -529,7 +546,15 @@ PAPER_CODES = (*PAPER_CASES, *(f"{c}N" for c in PAPER_CASES))
 def case_code(paper_case: str, plan_on: str) -> str:
     """``paper_case``, plus "N" when a paper case's references are planned on the
     controller's (nominal) model: the code of metrics rows and figures ("B", "controller" ->
-    "BN"). Codes other than the paper's are returned unchanged."""
+    "BN"). Codes other than the paper's are returned unchanged.
+
+    Parameters
+    ----------
+    paper_case : str
+        The case's ``paper.case`` label.
+    plan_on : str
+        Its ``reference.plan_on``.
+    """
     return f"{paper_case}N" if plan_on == "controller" and paper_case in PAPER_CASES else paper_case
 
 
@@ -596,6 +621,17 @@ def planned_reference(
     Planned once per process for each (system, trajectory, samples, period): the cache is
     keyed by the system itself (hashed and compared by content, name included). Every call
     returns fresh copies of the arrays, so a caller may modify its reference.
+
+    Parameters
+    ----------
+    system : System
+        The model the references are planned on.
+    n_samples : int
+        Number of samples.
+    dt : float
+        Sample period [s].
+    trajectory : Trajectory or str
+        The target's motion, or a kind's name.
     """
     if isinstance(trajectory, str):
         trajectory = trajectory_of({"trajectory": trajectory}, "planned_reference")

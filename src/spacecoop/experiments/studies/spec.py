@@ -260,6 +260,11 @@ def load_study(name_or_path: str | os.PathLike[str]) -> Study:
     once, and the first Monte Carlo sample is drawn, so that a bad key or value fails here
     (naming the study file and the key) rather than in a worker.
 
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A registered study's name or a study .toml file.
+
     Raises
     ------
     ValueError
@@ -347,7 +352,15 @@ def _check(study: Study, src: str) -> None:
 
 
 def plan_reference(case: Case, duration: float | None) -> JointReference:
-    """The reference of ``case`` planned on its planning system (shared by a study's runs)."""
+    """The reference of ``case`` planned on its planning system (shared by a study's runs).
+
+    Parameters
+    ----------
+    case : Case
+        One method's case.
+    duration : float, optional
+        Simulated time [s]; default the case's.
+    """
     run = case.run
     d = run["duration_s"] if duration is None else case.check_duration(duration)
     n = int(round(d / run["control_period_s"]))
@@ -363,6 +376,13 @@ def run_metrics(result: SimulationResult, f_Id: np.ndarray) -> dict[str, float]:
     the internal force error components (all arms); ``chattering`` the mean over joints of
     :func:`~spacecoop.experiments.analysis.metrics.chattering_index` [N m per step]; ``max_torque``
     the largest joint torque [N m].
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run, with its reference signals.
+    f_Id : ndarray, shape (6m,)
+        The internal-force reference.
     """
     K = result.n_samples
     out: dict[str, float] = {}
@@ -391,7 +411,15 @@ def run_metrics(result: SimulationResult, f_Id: np.ndarray) -> dict[str, float]:
 
 
 def key_row(spec: RunSpec, case: Case) -> dict[str, Any]:
-    """The columns of a row that do not depend on how the run went: keys and parameters."""
+    """The columns of a row that do not depend on how the run went: keys and parameters.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run.
+    case : Case
+        Its case, as resolved for the run.
+    """
     row: dict[str, Any] = {"study": spec.study, "method": spec.method, "seed": spec.seed,
                            "index": spec.index, "case": case.name}  # fmt: skip
     row.update(dict(spec.params))
@@ -404,6 +432,15 @@ def run_spec(spec: RunSpec, case: Case, reference: JointReference | None = None)
     Any error becomes a row with status "failed" and the message; a run that diverges keeps
     status "diverged" with the metrics of the samples it has. Nothing is written unless
     ``spec.keep_dir`` is set.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run.
+    case : Case
+        Its case, as resolved for the run.
+    reference : JointReference, optional
+        The reference planned once for the study; default planned here.
     """
     t0 = time.perf_counter()
     row = key_row(spec, case)
