@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import spacecoop.sim.result as result_module
-from spacecoop.sim.result import FORMAT, UNITS, SimulationResult
+from spacecoop.sim.result import COMPRESSIONS, FORMAT, UNITS, SimulationResult
 
 FIXED = [name for name, *_ in result_module._FIXED]
 CONFIG = {
@@ -113,13 +113,23 @@ def test_save_load_round_trip_is_exact(
     assert (back.n_samples, back.n_joints, back.n_arms) == (K, n, m)
 
 
-def test_round_trip_large_compressed_and_empty_dicts(tmp_path: Path) -> None:
+# h5py's filter pipelines of COMPRESSIONS: Blosc is HDF5 filter 32001 (hdf5plugin), whose
+# options end in (clevel, shuffle, compressor code); LZ4 is code 1
+_FILTERS = {"lz4": ["32001"], "gzip": ["shuffle", "gzip"], "none": []}
+
+
+@pytest.mark.parametrize("compression", COMPRESSIONS)
+def test_round_trip_large_compressed_and_empty_dicts(tmp_path: Path, compression: str) -> None:
     res = random_result(1, 3000, 14, 2)
     assert res.reference == {} and res.controller == {} and res.units == {}
-    back = SimulationResult.load(res.save(tmp_path / "big.h5"))
+    back = SimulationResult.load(res.save(tmp_path / "big.h5", compression=compression))
     assert_same(res, back)
     with h5py.File(tmp_path / "big.h5") as f:
-        assert f["joints/q"].compression == "gzip" and f["joints/q"].compression_opts == 4
+        assert f.attrs["compression"] == compression
+        filters = f["joints/q"]._filters
+        assert list(filters) == _FILTERS[compression]
+        assert filters.get("32001", (5, 1, 1))[-3:] == (5, 1, 1)
+        assert filters.get("gzip", 1) == 1
         assert list(f["reference"]) == [] and list(f["controller"]) == []
     small = random_result(2, 10, 7, 2, {"s": (7,)})
     small.save(tmp_path / "small.h5")

@@ -386,6 +386,55 @@ def test_streamed_blocks_equal_the_in_memory_run(tmp_path: Path) -> None:
     assert siblings(tmp_path) == ["pd-hold.toml", "r.h5"]  # no temporary file left
 
 
+@pytest.mark.parametrize("every", [3, 16, 50, 64])
+def test_record_every_keeps_every_nth_sample_and_the_observer_sees_all(
+    tmp_path: Path, every: int
+) -> None:
+    # the stride crosses the block edges (blocks of 16) unless it divides 16
+    case = load_case(pd_case(tmp_path))
+    plant, controller, _, _, kw = case.build()
+    whole = simulate(plant, controller, **kw)
+    seen: list[np.ndarray] = []
+    path = tmp_path / f"r{every}.h5"
+    with ResultWriter(path, 12, 2, block=16, record_every=every,
+                      observe=lambda block, rows: seen.append(block.t.copy())) as sink:  # fmt: skip
+        end = simulate(plant, controller, sink=sink, **kw)
+        assert sink.samples == 50 and sink.stored == len(range(0, 50, every))
+        sink.finish(config=end.config, status=end.status, message="", meta={})
+    np.testing.assert_array_equal(np.concatenate(seen), whole.t)
+    back = SimulationResult.load(path)
+    assert back.meta == {"record_every": every}
+    for name in ("t", "q", "tau", "target_quaternion", "ee_wrench", "loop_closure"):
+        want = getattr(whole, name)[::every]
+        np.testing.assert_array_equal(getattr(back, name), want, err_msg=name)
+    for key, value in whole.controller.items():
+        np.testing.assert_array_equal(back.controller[key], value[::every], err_msg=key)
+
+
+def test_a_thinned_run_keeps_the_full_rate_metrics(tmp_path: Path) -> None:
+    # run.record_every thins result.h5 only: metrics.csv is that of every sample
+    case = load_case(pd_case(tmp_path))
+    full = runner.run_case(case, tmp_path / "full")
+    thin = runner.run_case(case.with_run(record_every=7), tmp_path / "thin")
+    assert (thin.directory / "metrics.csv").read_text() == (
+        full.directory / "metrics.csv"
+    ).read_text()
+    record = tomllib.loads((thin.directory / "complete.toml").read_text())
+    assert record["record_every"] == 7 and record["samples"] == 50
+    back = SimulationResult.load(thin.directory / "result.h5")
+    assert back.n_samples == len(range(0, 50, 7)) and back.meta["record_every"] == 7
+    assert "record_every = 7" in (thin.directory / "case.toml").read_text()
+
+
+def test_record_every_errors_name_the_key(tmp_path: Path) -> None:
+    case = load_case(pd_case(tmp_path))
+    for bad in (0, -2, 1.5, "3", True):
+        with pytest.raises(ValueError, match=r"run\.record_every must be a whole number >= 1"):
+            case.with_run(record_every=bad)
+    with pytest.raises(ValueError, match=r"run\.compression must be one of 'lz4', 'gzip'"):
+        case.with_run(compression="zip")
+
+
 PEAK = """
 import sys, tracemalloc
 from pathlib import Path

@@ -98,12 +98,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from ._jit import COMPILE_SECONDS, cache_ready
     from .experiments.cases import load_case
+    from .experiments.cases.schema import record_every
     from .experiments.run.budget import check_budget
     from .experiments.run.runfolder import check_out
     from .experiments.run.runner import run_case, warm_up
 
     out = check_out(args.out)  # before any work: a bad --out must not cost a simulation
     case = load_case(args.case)
+    if args.record_every is not None:
+        case = case.with_run(record_every=record_every(args.record_every, "", "--record-every"))
     duration = None if args.duration is None else case.check_duration(args.duration)
     run_dir = out / case.run_name
     if os.path.lexists(run_dir) and not (run_dir.is_dir() and not any(run_dir.iterdir())):
@@ -289,6 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("case", metavar="CASE_OR_TOML", help="registered case name or a case .toml")
     p.add_argument("--out", required=True, help="parent folder of the run folder")
     p.add_argument("--duration", type=float, help="simulated time [s] instead of the case's")
+    p.add_argument(
+        "--record-every",
+        type=int,
+        metavar="N",
+        help="store every N-th sample in result.h5 (run.record_every; metrics see every sample)",
+    )
     p.add_argument(
         "--force",
         action="store_true",

@@ -4,9 +4,12 @@ the duration.
 :class:`ResultWriter` writes the layout of :meth:`SimulationResult.save
 <spacecoop.sim.result.SimulationResult.save>` (``SimulationResult.load`` reads it back)
 with every time series an appendable dataset (``maxshape = (None, ...)``), chunked along
-time (:data:`CHUNK_SAMPLES` samples per HDF5 chunk) and gzip-compressed. ``simulate(...,
-sink=writer)`` hands it each finished block of samples; the root attributes (config,
-status, message, meta) are written by :meth:`ResultWriter.finish`. The file is written
+time (:data:`CHUNK_SAMPLES` samples per HDF5 chunk) and compressed (``compression``, as
+``SimulationResult.save``). ``simulate(..., sink=writer)`` hands it each finished block of
+samples; with ``record_every = N`` only every N-th sample (``k % N == 0``) is stored, while
+an ``observe`` callback sees every sample (e.g. to accumulate metrics at the full rate).
+The root attributes (config, status, message, meta) are written by
+:meth:`ResultWriter.finish`. The file is written
 under a temporary name and renamed to its path by ``finish``, so an interrupted run never
 leaves a file that passes for a result.
 """
@@ -15,22 +18,32 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import h5py
 import numpy as np
 
-from .result import _FIXED, _GROUPS, FORMAT, FORMAT_VERSION, STATUSES, SimulationResult
+from .result import (
+    _FIXED,
+    _GROUPS,
+    DEFAULT_COMPRESSION,
+    FORMAT,
+    FORMAT_VERSION,
+    STATUSES,
+    SimulationResult,
+    compression_filter,
+)
 
 __all__ = ["CHUNK_SAMPLES", "ReferenceRows", "ResultWriter"]
 
 #: Samples per HDF5 chunk along time (and the default block size of a streamed run): 4096
 #: samples of a (K, 12) dataset are 384 kB uncompressed, within HDF5's recommended 10 kB -
-#: 1 MB and large enough for gzip.
+#: 1 MB and large enough for the compressors.
 CHUNK_SAMPLES = 4096
-_GZIP = {"compression": "gzip", "compression_opts": 4}  # as SimulationResult.save
+#: ``observe(block, reference_rows)`` of :class:`ResultWriter`.
+Observer = Callable[[SimulationResult, Mapping[str, np.ndarray]], None]
 
 
 @runtime_checkable
@@ -70,11 +83,21 @@ class ResultWriter:
         reference that the controller turns with the target at every sample.
     block : int, default CHUNK_SAMPLES
         Samples per block that ``simulate(..., sink=...)`` keeps in memory.
+    compression : {"lz4", "gzip", "none"}, default "lz4"
+        Filter of the time series (:data:`~spacecoop.sim.result.COMPRESSIONS`).
+    record_every : int, default 1
+        Store only the run samples ``k`` with ``k % record_every == 0`` (every sample by
+        default); the file's ``meta_record_every`` says which.
+    observe : callable, optional
+        ``observe(block, reference_rows)`` with every block at the full rate and the
+        reference rows of its samples (name -> (k, ...)), before it is thinned.
 
     Attributes
     ----------
     samples : int
-        Samples written so far.
+        Run samples handed to :meth:`append` so far (stored or not).
+    stored : int
+        Samples stored in the file so far.
     """
 
     def __init__(
@@ -87,8 +110,17 @@ class ResultWriter:
         units: Mapping[str, str] | None = None,
         logged_reference: Mapping[str, str] | None = None,
         block: int = CHUNK_SAMPLES,
+        compression: str = DEFAULT_COMPRESSION,
+        record_every: int = 1,
+        observe: Observer | None = None,
     ) -> None:
         self.path = Path(path)
+        self._filters = compression_filter(compression)
+        self.compression = compression
+        if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+            raise ValueError(f"record_every must be a whole number >= 1; got {record_every!r}")
+        self.record_every = int(record_every)
+        self._observe = observe
         if os.path.lexists(self.path):
             raise FileExistsError(f"{self.path} already exists")
         self.n, self.m = int(n), int(m)
@@ -110,6 +142,7 @@ class ResultWriter:
             raise ValueError(f"reference {clash[0]!r} given both as a signal and from a log")
         self.block = int(block)
         self.samples = 0
+        self.stored = 0
         self._tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.tmp")
         self._file: Any = None
 
@@ -145,11 +178,10 @@ class ResultWriter:
                 unit = self.units.get(f"{group}/{key}", "")
                 self._create(g, key, tuple(tail), unit, f"{what} {key}")
 
-    @staticmethod
-    def _create(parent: Any, name: str, tail: tuple[int, ...], unit: str, desc: str) -> None:
+    def _create(self, parent: Any, name: str, tail: tuple[int, ...], unit: str, desc: str) -> None:
         ds = parent.create_dataset(
             name, shape=(0, *tail), maxshape=(None, *tail), dtype=np.float64,
-            chunks=(CHUNK_SAMPLES, *tail), **_GZIP,
+            chunks=(CHUNK_SAMPLES, *tail), **self._filters,
         )  # fmt: skip
         ds.attrs["units"] = unit
         ds.attrs["description"] = desc
@@ -163,17 +195,23 @@ class ResultWriter:
         if k == 0:
             return
         k0 = self.samples
-        for name, dpath, *_ in _FIXED:
-            _extend(f[dpath], getattr(block, name), k0, k)
-        for key in self.shapes["controller"]:
-            _extend(f["controller"][key], block.controller[key], k0, k)
-        rows = self._reference_rows(k0, k)
-        for key in self.shapes["reference"]:
-            if key not in self.logged_reference:
-                _extend(f["reference"][key], rows[key], k0, k)
+        rows = dict(self._reference_rows(k0, k))
         for key, name in self.logged_reference.items():
-            _extend(f["reference"][key], block.controller[name], k0, k)
+            rows[key] = block.controller[name]
+        if self._observe is not None:
+            self._observe(block, rows)
         self.samples = k0 + k
+        pick: Any = slice(None)
+        if self.record_every > 1:  # the run samples k0 .. k0 + k with k % N == 0
+            pick = slice(-k0 % self.record_every, k, self.record_every)
+        s0 = self.stored
+        for name, dpath, *_ in _FIXED:
+            _extend(f[dpath], getattr(block, name)[:k][pick], s0)
+        for key in self.shapes["controller"]:
+            _extend(f["controller"][key], block.controller[key][:k][pick], s0)
+        for key in self.shapes["reference"]:
+            _extend(f["reference"][key], rows[key][:k][pick], s0)
+        self.stored = s0 + len(range(k)[pick])
 
     def finish(self, *, config: str, status: str, message: str, meta: Mapping[str, Any]) -> Path:
         """Write the root attributes, close the file and rename it to :attr:`path`."""
@@ -183,8 +221,10 @@ class ResultWriter:
             self._open()
         f = self._file
         f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, config=config)
-        f.attrs.update(status=status, message=message)
+        f.attrs.update(status=status, message=message, compression=self.compression)
         f.attrs.update({f"meta_{key}": item for key, item in meta.items()})
+        if self.record_every > 1:
+            f.attrs["meta_record_every"] = self.record_every
         self.close()
         if os.path.lexists(self.path):
             raise FileExistsError(f"{self.path} already exists")
@@ -212,6 +252,9 @@ class ResultWriter:
             self.discard()
 
 
-def _extend(ds: Any, data: np.ndarray, k0: int, k: int) -> None:
-    ds.resize(k0 + k, axis=0)
-    ds[k0 : k0 + k] = data[:k]
+def _extend(ds: Any, data: np.ndarray, k0: int) -> None:
+    """Write the rows ``data`` from row ``k0`` on."""
+    k = data.shape[0]
+    if k:
+        ds.resize(k0 + k, axis=0)
+        ds[k0 : k0 + k] = data

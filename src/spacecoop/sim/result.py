@@ -6,7 +6,10 @@ One run is one HDF5 file (:meth:`SimulationResult.save`): root attributes ``form
 ``target/{position,quaternion,twist}``, ``ee/wrench``, ``force/internal``,
 ``invariants/{momentum,loop_closure}``, ``reference/<name>`` and ``controller/<name>``, each
 with string attributes ``units`` (:data:`UNITS` for the fixed ones) and ``description``.
-Arrays of more than 1000 elements are gzip-compressed (level 4).
+Arrays of more than 1000 elements are compressed with the filter named by
+:data:`COMPRESSIONS` (default ``"lz4"``: Blosc's LZ4 with byte shuffle, HDF5 filter 32001,
+which h5py reads once :mod:`hdf5plugin` is imported; ``"gzip"`` is readable by any HDF5
+build). The file's root attribute ``compression`` names the one used.
 """
 
 from __future__ import annotations
@@ -22,15 +25,25 @@ from pathlib import Path
 from typing import Any
 
 import h5py
+import hdf5plugin
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "STATUSES", "UNITS", "SimulationResult", "read_chunks"]
+__all__ = ["COMPRESSIONS", "FORMAT", "FORMAT_VERSION", "STATUSES", "UNITS", "SimulationResult",
+           "compression_filter", "read_chunks"]  # fmt: skip
 
 FORMAT = "spacecoop-result"
 FORMAT_VERSION = 1
 STATUSES = ("ok", "diverged", "failed")
-_GZIP_ABOVE = 1000  # arrays with more elements than this are compressed
+_COMPRESS_ABOVE = 1000  # arrays with more elements than this are compressed
+#: Filters of the time series by name, measured on a 10-s TDE + tsismc run (1720 bytes of
+#: float64 per sample, 2 cores; ``benchmarks/bench_result.py``): ``"lz4"`` (Blosc LZ4, level
+#: 5, byte shuffle) writes in ~1/15 of gzip-4's time at ~0.92 of its size; ``"gzip"``
+#: (shuffle + deflate level 1) is the portable choice, ~10x slower to write than lz4 and
+#: ~0.9 of its size; ``"none"`` writes fastest and is ~1.6x lz4's size. The mantissas of
+#: float64 signals are mostly noise, so no lossless filter gets far below ~1.2 kB/sample.
+COMPRESSIONS = ("lz4", "gzip", "none")
+DEFAULT_COMPRESSION = "lz4"
 _EXISTS = "{} already exists; pass overwrite=True to replace it"
 _CSV_FIELDS = ("t", "base_position", "base_quaternion", "q", "qd", "tau", "target_position",
                "target_quaternion", "internal_force")  # fmt: skip
@@ -267,7 +280,13 @@ class SimulationResult:
         """``config`` parsed with :mod:`tomllib`."""
         return tomllib.loads(self.config)
 
-    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+    def save(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        overwrite: bool = False,
+        compression: str = DEFAULT_COMPRESSION,
+    ) -> Path:
         """Write the result to one HDF5 file (layout in the module docstring).
 
         The file is written under a temporary name in the same folder and renamed into place,
@@ -279,21 +298,24 @@ class SimulationResult:
             Destination file; returned as a :class:`pathlib.Path`.
         overwrite : bool, default False
             Replace an existing file; otherwise raise FileExistsError and leave it untouched.
+        compression : {"lz4", "gzip", "none"}, default "lz4"
+            Filter of the arrays of more than 1000 elements (:data:`COMPRESSIONS`).
         """
         self.validate()
+        filters = compression_filter(compression)
 
         def write(tmp: Path) -> None:
             with h5py.File(tmp, "x", track_order=True) as f:
                 f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, config=self.config)
-                f.attrs.update(status=self.status, message=self.message)
+                f.attrs.update(status=self.status, message=self.message, compression=compression)
                 f.attrs.update({f"meta_{key}": item for key, item in self.meta.items()})
                 for name, dpath, _, unit, description in _FIXED:
-                    _write_dataset(f, dpath, getattr(self, name), unit, description)
+                    _write_dataset(f, dpath, getattr(self, name), unit, description, filters)
                 for group, what in _GROUPS.items():
                     g = f.create_group(group, track_order=True)
                     for key, a in getattr(self, group).items():
                         unit = self.units.get(f"{group}/{key}", "")
-                        _write_dataset(g, key, a, unit, f"{what} {key}")
+                        _write_dataset(g, key, a, unit, f"{what} {key}", filters)
 
         return _atomic_write(Path(path), write, overwrite)
 
@@ -416,9 +438,24 @@ def _check_array(label: str, a: Any, *, float64: bool) -> NDArray[Any]:
     return a
 
 
-def _write_dataset(parent: Any, name: str, a: NDArray[Any], unit: str, description: str) -> None:
-    gzip: dict[str, Any] = {"compression": "gzip", "compression_opts": 4}
-    ds = parent.create_dataset(name, data=a, **(gzip if a.size > _GZIP_ABOVE else {}))
+def compression_filter(name: str) -> dict[str, Any]:
+    """The h5py ``create_dataset`` keywords of the filter ``name`` (:data:`COMPRESSIONS`).
+
+    Raises ValueError naming the allowed values for any other name.
+    """
+    if name == "lz4":
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+    if name == "gzip":
+        return {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+    if name == "none":
+        return {}
+    raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}; got {name!r}")
+
+
+def _write_dataset(
+    parent: Any, name: str, a: NDArray[Any], unit: str, description: str, filters: dict[str, Any]
+) -> None:
+    ds = parent.create_dataset(name, data=a, **(filters if a.size > _COMPRESS_ABOVE else {}))
     ds.attrs["units"] = unit
     ds.attrs["description"] = description
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ from ..paper.values import AXES
 
 __all__ = [
     "METRIC_COLUMNS",
+    "PoseErrorSums",
     "chattering_index",
     "fft_amplitude",
     "file_metrics_rows",
@@ -171,6 +173,66 @@ _POSE_DATASETS = ("reference/target_position", "reference/target_quaternion",
                   "target/position", "target/quaternion")  # fmt: skip
 
 
+class PoseErrorSums:
+    """Eq. 51's sums over the samples of a run handed over block by block (a streamed run
+    at the full rate, or a result file read in chunks), in bounded memory.
+
+    Rows are held until ``chunk`` of them are there, then reduced together: the sums are
+    those of :func:`file_metrics_rows` over the same samples, whatever the block sizes,
+    bit for bit (the same arrays reduced the same way).
+    """
+
+    def __init__(self, chunk: int = READ_CHUNK) -> None:
+        self.chunk = int(chunk)
+        self.total = np.zeros(6)
+        self.squares = np.zeros(6)
+        self.count = 0
+        self._held: list[tuple[_FloatArray, ...]] = []
+        self._rows = 0
+
+    def add(self, p_d: ArrayLike, q_d: ArrayLike, p: ArrayLike, q: ArrayLike) -> None:
+        """Samples of the desired and actual target position (k, 3) and quaternion (k, 4)."""
+        arrays = [np.asarray(a, dtype=np.float64) for a in (p_d, q_d, p, q)]
+        k, i = arrays[0].shape[0], 0
+        while i < k:
+            take = min(self.chunk - self._rows, k - i)
+            self._held.append(tuple(a[i : i + take] for a in arrays))
+            self._rows += take
+            i += take
+            if self._rows == self.chunk:
+                self._reduce()
+
+    def observe(self, block: SimulationResult, reference: Mapping[str, Any]) -> None:
+        """:meth:`add` for a :class:`~spacecoop.sim.recorder.ResultWriter`'s ``observe``."""
+        k = block.n_samples
+        self.add(reference["target_position"][:k], reference["target_quaternion"][:k],
+                 block.target_position[:k], block.target_quaternion[:k])  # fmt: skip
+
+    def _reduce(self) -> None:
+        if not self._held:
+            return
+        parts = self._held
+        joined = (
+            parts[0]
+            if len(parts) == 1
+            else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+        )
+        e = _pose_errors(*joined)
+        self.total += e.sum(axis=0)
+        self.squares += (e * e).sum(axis=0)
+        self.count += e.shape[0]
+        self._held, self._rows = [], 0
+
+    def rows(self, *, case: str, method: str, friction: str) -> list[dict[str, Any]]:
+        """The two rows of :func:`metrics_rows` over every sample added."""
+        self._reduce()
+        if self.count:
+            stats = {"mean": self.total / self.count, "rms": np.sqrt(self.squares / self.count)}
+        else:
+            stats = summary(np.zeros((0, 6)))
+        return _rows(stats, case, method, friction)
+
+
 def file_metrics_rows(
     path: str | os.PathLike[str],
     *,
@@ -182,23 +244,15 @@ def file_metrics_rows(
     """:func:`metrics_rows` of a result file, read ``chunk`` samples at a time, so that a
     long run's metrics need bounded memory.
 
-    Sums of the errors and of their squares are accumulated chunk by chunk; a run of at
-    most ``chunk`` samples gives exactly the values of :func:`metrics_rows` on the loaded
-    result (the same sums, divided the same way).
+    Sums of the errors and of their squares are accumulated chunk by chunk
+    (:class:`PoseErrorSums`); a run of at most ``chunk`` samples gives exactly the values of
+    :func:`metrics_rows` on the loaded result (the same sums, divided the same way). A file
+    stored with ``record_every > 1`` gives the metrics of its stored samples only.
     """
-    total = np.zeros(6)
-    squares = np.zeros(6)
-    count = 0
+    sums = PoseErrorSums(chunk)
     for block in read_chunks(path, _POSE_DATASETS, chunk):
-        e = _pose_errors(*(np.asarray(block[d], dtype=np.float64) for d in _POSE_DATASETS))
-        total += e.sum(axis=0)
-        squares += (e * e).sum(axis=0)
-        count += e.shape[0]
-    if count:
-        stats = {"mean": total / count, "rms": np.sqrt(squares / count)}
-    else:
-        stats = summary(np.zeros((0, 6)))
-    return _rows(stats, case, method, friction)
+        sums.add(*(block[d] for d in _POSE_DATASETS))
+    return sums.rows(case=case, method=method, friction=friction)
 
 
 def write_metrics_csv(

@@ -19,7 +19,9 @@ edit it and run it by path). Tables and keys, defaults in brackets::
                  ["controller"]: plant | controller (the controller's model by default: what a
                  real robot can plan on)
     [run]        duration_s, control_period_s [0.001], integrator ["rk4"]: rk4 | heun,
-                 integrator_step_s [control_period_s]
+                 integrator_step_s [control_period_s], record_every [1] (store every N-th
+                 sample in result.h5; the metrics see every sample), compression ["lz4"]:
+                 lz4 | gzip | none (see spacecoop.sim.result.COMPRESSIONS)
 
 Every error names the file, the key, the expected form and the value given.
 """
@@ -197,7 +199,8 @@ class Case:
         mine, theirs = self.to_dict(), reg.to_dict()
         for d in (mine, theirs):
             d.pop("description")
-            d["run"].pop("duration_s")
+            for key in ("duration_s", "record_every", "compression"):  # not the physics
+                d["run"].pop(key)
             d["plant"].pop("system")
             d["controller"].pop("model")
         return (
@@ -271,6 +274,13 @@ class Case:
         table = self.controller.get("internal_force", {})
         frame = table.get("frame") if isinstance(table, Mapping) else None
         return "inertial" if frame is None else str(frame)
+
+    def with_run(self, **changes: Any) -> Case:
+        """This case with the ``run`` keys ``changes`` (e.g. ``record_every=10``), validated
+        as in a case file."""
+        data = self.to_dict()
+        data["run"].update(changes)
+        return _parse(data, str(self.source), self.law.source)
 
     def to_dict(self, *, absolute_paths: bool = False) -> dict[str, Any]:
         """The case as plain nested dicts and lists (what the file would hold).

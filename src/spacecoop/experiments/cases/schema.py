@@ -24,6 +24,7 @@ from ...model.presets import load_preset, preset_names
 from ...model.system import System
 from ...sim.forces import LinearFriction, NoFriction, StribeckFriction
 from ...sim.loop import INTEGRATORS
+from ...sim.result import COMPRESSIONS, DEFAULT_COMPRESSION
 from .trajectory_schema import KEYS as _TRAJECTORY_KEYS
 from .trajectory_schema import KINDS as TRAJECTORIES
 from .trajectory_schema import trajectory_of
@@ -39,7 +40,7 @@ _SCHEMA: dict[str, dict[str, Any]] = {
     "reference": {"trajectory": "paper_helix", "plan_on": "controller",
                   **{k: _OPTIONAL for k in _TRAJECTORY_KEYS}},
     "run": {"duration_s": _REQUIRED, "control_period_s": 0.001, "integrator": "rk4",
-            "integrator_step_s": None},
+            "integrator_step_s": None, "record_every": 1, "compression": DEFAULT_COMPRESSION},
 }  # fmt: skip
 FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
 DISTURBANCES = ("none", "paper")
@@ -88,6 +89,14 @@ def _string(src: str, key: str, value: Any) -> str:
     if not isinstance(value, str) or not value:
         raise _bad(src, key, "a non-empty string", value)
     return value
+
+
+def record_every(value: Any, src: str, key: str = "run.record_every") -> int:
+    """``value`` as the stride of the stored samples (a whole number >= 1)."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value == int(value) and 1 <= value <= 2**31):
+        raise _bad(src, key, "a whole number >= 1 (store every N-th sample)", value)
+    return int(value)
 
 
 def _seconds(src: str, key: str, value: Any) -> float:
@@ -193,6 +202,8 @@ def parse_tables(data: Mapping[str, Any], source: str, law_source: Any = None) -
         raise _bad(src, "run.integrator_step_s", f"run.control_period_s ({dt} s) divided by a "
                    "whole number", h)  # fmt: skip
     _choice(src, "run.integrator", run["integrator"], tuple(INTEGRATORS))
+    run["record_every"] = record_every(run["record_every"], src)
+    _choice(src, "run.compression", run["compression"], COMPRESSIONS)
     paper = _table(top["paper"], "paper", src)
     for key, default in (("case", name), ("method", law.name), ("friction", plant["friction"])):
         paper[key] = _string(src, f"paper.{key}", default if paper[key] is None else paper[key])

@@ -67,7 +67,8 @@ def check_budget(
     d = case.run["duration_s"] if duration is None else duration
     K = int(round(d / dt))
     n, m = case.plant_system.n_joints, case.plant_system.n_arms
-    file_bytes = K * _per_sample(_FILE_DOUBLES, n, m) * runs
+    stored = -(-K // case.run["record_every"])
+    file_bytes = stored * _per_sample(_FILE_DOUBLES, n, m) * runs
     probe = Path(out_dir)
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent

@@ -327,8 +327,13 @@ def run_case(
         if case.f_Id_frame == "target":  # the reference the controller turned, per sample
             logged, f_Id = {"internal_force": F_ID_LOG}, None
         signals = reference_signals(reference, f_Id, K)
+        every = case.run["record_every"]
+        # the metrics see every sample as it is made, whatever the file keeps
+        sums = metrics.PoseErrorSums()
         with ResultWriter(tx.path / RESULT_FILE, n, m, reference=signals,
-                          units=_REFERENCE_PATHS, logged_reference=logged) as writer:  # fmt: skip
+                          units=_REFERENCE_PATHS, logged_reference=logged,
+                          compression=case.run["compression"], record_every=every,
+                          observe=sums.observe) as writer:  # fmt: skip
             try:
                 end = simulate(plant, controller, progress=progress, sink=writer, **kwargs)
             except SimulationDiverged as exc:
@@ -339,11 +344,9 @@ def run_case(
             }  # fmt: skip
             writer.finish(config=text, status=end.status, message=end.message, meta=meta)
             samples = writer.samples
-        # metrics from the file chunk by chunk, figures from a decimated read: the memory
-        # does not grow with the duration
+        # figures from a decimated read: the memory does not grow with the duration
         h5 = tx.path / RESULT_FILE
-        rows = metrics.file_metrics_rows(h5, case=case.code, method=case.method,
-                                         friction=case.friction)  # fmt: skip
+        rows = sums.rows(case=case.code, method=case.method, friction=case.friction)
         metrics.write_metrics_csv(rows, tx.path / METRICS_FILE)
         message = end.message
         try:
@@ -359,7 +362,7 @@ def run_case(
         tx.commit({
             "status": end.status, "message": message, "case": case.run_name,
             "code": case.code, "registered": case.registered, "source": str(case.source),
-            "config_sha256": config_sha256(text), "samples": samples,
+            "config_sha256": config_sha256(text), "samples": samples, "record_every": every,
             "simulation_time_s": wall, "total_time_s": total, **law_record,
         })  # fmt: skip
     return RunOutcome(
