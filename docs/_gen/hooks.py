@@ -349,8 +349,16 @@ def result_file_page() -> str:
         + _table(("dataset", "shape", "units", "content"), rows)
         + "\nA run of a case streams its samples into the file "
         "(`simulate(..., sink=ResultWriter(...))`, `sim/recorder.py`): appendable datasets, "
-        "chunked along time and gzip-compressed. A run that diverges keeps every sample up "
-        "to the last good one and has status `diverged`.\n\n"
+        "chunked along time and compressed (`[run] compression`: "
+        + ", ".join(f"`{c}`" for c in result.COMPRESSIONS)
+        + f"; default `{result.DEFAULT_COMPRESSION}`, the root attribute `compression` names "
+        "it). The default, Blosc LZ4 with byte shuffle, is HDF5 filter 32001: h5py reads it "
+        "once `import hdf5plugin` has run (`SimulationResult.load` does it; other HDF5 tools "
+        "need the HDF5 plugin path of `hdf5plugin` or a Blosc plugin); `gzip` is readable by "
+        "any HDF5 build. With `[run] record_every = N` (or `spacecoop run --record-every N`) "
+        "the file keeps the samples k with k % N == 0 and `meta_record_every` = N, while "
+        "`metrics.csv` is computed from every sample. A run that diverges keeps every sample "
+        "up to the last good one and has status `diverged`.\n\n"
         "## Controller logs (paper system, default keys)\n\n"
         + _table(("law", "dataset", "shape", "units"), logs)
         + "\n## The run folder\n\n"

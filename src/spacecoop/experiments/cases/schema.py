@@ -54,7 +54,7 @@ KEY_DOCS: dict[str, tuple[str, str]] = {
     "controller": ("", "the control law (`kind`), the controller's model and the law's keys"),
     "reference": ("", "the target's desired motion and the model its joint references are "
                   "planned on (Eq. 8-9, 50)"),
-    "run": ("", "duration, control period and integrator"),
+    "run": ("", "duration, control period, integrator and what result.h5 stores"),
     "paper.case": ("", "case label of the paper's tables (A, B, C3, C5; default: `name`)"),
     "paper.method": ("", "method label (default: the law's name, `controller.kind`)"),
     "paper.friction": ("", "friction label: none, linear, stribeck (default: `plant.friction`)"),
@@ -70,6 +70,10 @@ KEY_DOCS: dict[str, tuple[str, str]] = {
     "run.integrator": ("", "rk4 (classic Runge-Kutta) or heun (RK2)"),
     "run.integrator_step_s": ("s", "integrator step, the control period divided by a whole "
                               "number (default: the control period)"),
+    "run.record_every": ("", "store every N-th sample in result.h5 (k % N == 0); the metrics "
+                         "are computed from every sample"),
+    "run.compression": ("", "result.h5's filter: lz4 (Blosc, needs `import hdf5plugin` to "
+                        "read), gzip (any HDF5) or none"),
 }  # fmt: skip
 FRICTIONS = {"none": NoFriction, "linear": LinearFriction, "stribeck": StribeckFriction}
 DISTURBANCES = ("none", "paper")
