@@ -269,6 +269,31 @@ def _cmd_study_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tunings(args: argparse.Namespace) -> int:
+    from .experiments.tuning import load_tuning, tuning_names
+
+    return _listing(tuning_names(), lambda n: load_tuning(n).description)
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .experiments.tuning import load_tuning
+    from .experiments.tuning.run import LostSample, run_tuning
+
+    tuning = load_tuning(args.tuning)
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt  # told trials are in the journal; open ones resume
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        outcome = run_tuning(tuning, args.out, scheduler=args.scheduler, workers=args.workers,
+                             resume=args.resume, validate=not args.no_validation)  # fmt: skip
+    except LostSample as exc:
+        print(f"spacecoop: error: {exc}", file=sys.stderr)
+        return 1
+    return 130 if outcome.interrupted else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spacecoop`` command."""
     parser = argparse.ArgumentParser(prog="spacecoop", description=__doc__)
@@ -351,6 +376,21 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("study-report", help="write DIR/study.md and figures of a study")
     p.add_argument("dir", metavar="DIR", help="a folder written by spacecoop study")
     p.set_defaults(func=_cmd_study_report)
+    sub.add_parser("tunings", help="list the shipped tunings").set_defaults(func=_cmd_tunings)
+    p = sub.add_parser(
+        "tune", help="tune a case's gains on Monte Carlo plants with Optuna, on Dask, into DIR"
+    )
+    p.add_argument("tuning", metavar="TUNING_OR_TOML", help="shipped tuning name or a .toml")
+    p.add_argument("--out", required=True, metavar="DIR", help="tuning folder (new or empty)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running dask scheduler")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument(
+        "--resume", action="store_true", help="continue a tuning in DIR (open trials run again)"
+    )
+    p.add_argument(
+        "--no-validation", action="store_true", help="stop after the trials (no best.toml)"
+    )
+    p.set_defaults(func=_cmd_tune)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
