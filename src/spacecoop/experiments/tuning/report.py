@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -144,6 +145,11 @@ def _markdown(folder: Path, tuning: Tuning, study: Any) -> tuple[str, str]:
 
 
 def _figures(study: Any, tuning: Tuning) -> list[Any]:
+    with warnings.catch_warnings():
+        return _plots(study, tuning)
+
+
+def _plots(study: Any, tuning: Tuning) -> list[Any]:
     from optuna import visualization as vis
 
     trials = _trials(study, tuning)
@@ -155,6 +161,7 @@ def _figures(study: Any, tuning: Tuning) -> list[Any]:
 
     name = f"{tuning.metric} q{tuning.quantile:g} (inf drawn at {cap:.3g})"
     figs = []
+    warnings.simplefilter("ignore")  # the importance evaluator's note on minimising
     for plot in (vis.plot_optimization_history, vis.plot_param_importances,
                  vis.plot_parallel_coordinate):  # fmt: skip
         try:

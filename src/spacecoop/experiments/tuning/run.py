@@ -445,9 +445,10 @@ def run_tuning(
         bar.progress.stop()
         if scorer is not None:
             scorer.flush()
+            scorer.ref = None  # the shared reference's future: no longer needed
         store.compact()
         wall = time.perf_counter() - t0
-        if own and client is not None:
+        if own and client is not None and (interrupted or not validate):
             parallel.close_client(client, cluster)
     number, value = _best(study, tuning.trials)
     complete = sum(1 for t in trial_list(study) if t[1] == "COMPLETE")
@@ -462,9 +463,13 @@ def run_tuning(
         console.print(f"resume with: spacecoop tune {tuning.source} --out {out} --resume")
         return outcome
     if validate:
-        write_best(tuning, out, study)
-        validate_best(tuning, out, scheduler=scheduler, workers=workers, client=client if not own
-                      else None, console=console)  # fmt: skip
+        try:  # on the tuning's own cluster, if it made one
+            write_best(tuning, out, study)
+            validate_best(tuning, out, scheduler=scheduler, workers=workers, client=client,
+                          console=console)  # fmt: skip
+        finally:
+            if own and client is not None:
+                parallel.close_client(client, cluster)
         from .report import write_tuning_report
 
         md, html = write_tuning_report(out, tuning)
