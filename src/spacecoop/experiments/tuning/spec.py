@@ -318,6 +318,9 @@ def _param(src: str, case: Case, key: str, spec: Any) -> Param:
             f"{src}: search key {key!r}: the case {case.name} has no such key "
             f"(`spacecoop show {case.controller['kind']}` lists a law's keys)"
         )
+    names: tuple[str, ...]
+    groups: tuple[tuple[int, ...], ...]
+    values: list[float]
     if _real(current):
         if tie != "all":
             raise _bad(src, f"search.{key}.tie", "'all' for a key the case holds as one number",
@@ -419,13 +422,12 @@ def load_tuning(name_or_path: str | os.PathLike[str]) -> Tuning:
     if not search:
         raise _bad(src, "search", "a table of at least one case key", {})
     params = tuple(_param(src, case, k, v) for k, v in search.items())
-    names = [n for p in params for n in p.names]
-    for p in params:  # each end of every range once: a value the law refuses fails here
-        for end in (p.low, p.high):
+    for param in params:  # each end of every range once: a value the law refuses fails here
+        for end in (param.low, param.high):
             try:
-                case.derive({p.key: p.value(dict.fromkeys(names, end))})
+                case.derive({param.key: param.value(dict.fromkeys(param.names, end))})
             except ValueError as exc:
-                raise ValueError(f"{src}: search.{p.key} = {end:g}: {exc}") from None
+                raise ValueError(f"{src}: search.{param.key} = {end:g}: {exc}") from None
 
     mc = dict(_table(src, "samples", data["samples"]))
     seed = _int(src, "samples.seed", mc.pop("seed", 0), 0)
