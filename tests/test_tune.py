@@ -157,6 +157,41 @@ def test_out_dir_is_never_overwritten(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "nothing to resume" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("sampler", ["tpe", "cmaes"])
+def test_asks_do_not_depend_on_tell_order_or_restarts(tmp_path: Path, sampler: str) -> None:
+    """The sampler side alone (a made-up objective, no simulation): telling a batch in
+    another order, and reopening the journal in the middle of a batch, asks the same."""
+    from spacecoop.experiments.tuning.run import _distributions, _step
+
+    text = (TUNING % {"trials": 12, "samples": 2, "duration": 0.2}).replace(
+        "seed = 3", f"seed = 3\nsampler = '{sampler}'"
+    )
+    tuning = load_tuning(write(tmp_path, text))
+    dists = _distributions(tuning)
+
+    def value(params: dict[str, float]) -> float:
+        v = sum((p - 30.0) ** 2 for p in params.values())
+        return float("inf") if params["controller.gains.Lambda1"] > 3000 else v
+
+    def tune(out: Path, reverse: bool, restart_at: int | None) -> list[Any]:
+        out.mkdir()
+        study = open_study(out, tuning.name)
+        study.enqueue_trial(tuning.start_params())
+        while batch := _step(tuning, study, dists):
+            for t in reversed(batch) if reverse else batch:
+                if t.number == restart_at:  # stop here: a new process opens the journal
+                    study = open_study(out, tuning.name)
+                    restart_at = None
+                    break
+                study.tell(t.number, value(t.params))
+        return trial_list(study)
+
+    plain = tune(tmp_path / "a", False, None)
+    assert [t[1] for t in plain] == ["COMPLETE"] * 12 and plain[0][2] == tuning.start_params()
+    assert tune(tmp_path / "b", True, None) == plain
+    assert tune(tmp_path / "c", False, 5) == plain
+
+
 # ----------------------------------------------------------------------------- on Dask
 
 
