@@ -78,6 +78,7 @@ def test_tuning_file_loads(tmp_path: Path) -> None:
     assert set(tuning_names()) >= {"B-afismc", "B-ismc_sat", "C5-afismc", "C5-ismc_sat"}
     for name in tuning_names():
         load_tuning(name)
+    assert main(["tunings"]) == 0
 
 
 @pytest.mark.parametrize(
