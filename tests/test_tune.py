@@ -249,6 +249,8 @@ def test_killed_worker_loses_no_trial(tmp_path: Path, client: Any) -> None:
     keys = [(r["trial"], r["index"]) for r in rows]
     assert len(keys) == len(set(keys)) == 6
     assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows]
+    assert victim not in client.run(os.getpid).values()  # the nanny started a new worker
+    assert [t[1] for t in _list(tmp_path / "out")] == ["COMPLETE", "COMPLETE"]
 
 
 @pytest.mark.slow
