@@ -234,20 +234,20 @@ def test_short_tuning_and_resume_equals_uninterrupted(tmp_path: Path, client: An
 
 
 def test_killed_worker_loses_no_trial(tmp_path: Path, client: Any) -> None:
-    tuning = load_tuning(tuning_file(tmp_path, trials=2, samples=3, duration=0.5))
+    tuning = load_tuning(tuning_file(tmp_path, trials=2, samples=4, duration=0.5))
     victim = sorted(client.run(os.getpid).values())[0]
     killed: list[int] = []
 
-    def kill(number: int, value: float) -> None:
-        if not killed:  # trial 0 told, trial 1's samples in flight
+    def kill(row: dict[str, Any]) -> None:
+        if not killed:  # one worker dies with samples in flight: 7 of 8 still to go
             os.kill(victim, signal.SIGKILL)
             killed.append(victim)
 
-    out = run_tuning(tuning, tmp_path / "out", client=client, validate=False, on_trial=kill)
+    out = run_tuning(tuning, tmp_path / "out", client=client, validate=False, on_row=kill)
     assert killed and out.complete == 2 and not out.interrupted
     rows = read_runs(tmp_path / "out" / TRIALS).to_pylist()
     keys = [(r["trial"], r["index"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 6
+    assert len(keys) == len(set(keys)) == 8
     assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows]
     assert victim not in client.run(os.getpid).values()  # the nanny started a new worker
     assert [t[1] for t in _list(tmp_path / "out")] == ["COMPLETE", "COMPLETE"]

@@ -247,9 +247,10 @@ class _Scorer:
         store: RunStore,
         bar: _Bar,
         on_trial: Callable[[int, float], None] | None,
+        on_row: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         self.tuning, self.study, self.client = tuning, study, client
-        self.store, self.bar, self.on_trial = store, bar, on_trial
+        self.store, self.bar, self.on_trial, self.on_row = store, bar, on_trial, on_row
         self.buffer: list[dict[str, Any]] = []
         self.last = time.monotonic()
         self.flush_s = float(os.environ.get("SPACECOOP_STUDY_FLUSH_S", _FLUSH_S))
@@ -324,6 +325,8 @@ class _Scorer:
                 fut.release()
                 self.buffer.append(row)
                 self.bar.sample()
+                if self.on_row is not None:
+                    self.on_row(row)
                 rows[n][spec.index] = row
                 if len(rows[n]) == t.samples:
                     self.flush()  # a trial's rows are on disk before it is told
@@ -380,6 +383,7 @@ def run_tuning(
     client: Any = None,
     console: Console | None = None,
     on_trial: Callable[[int, float], None] | None = None,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
     validate: bool = True,
 ) -> TuningOutcome:
     """Run the trials of ``tuning`` not yet told in ``out_dir``, then (``validate``) write
@@ -398,6 +402,8 @@ def run_tuning(
     console : rich.console.Console, optional
     on_trial : callable, optional
         Called in the client with ``(number, value)`` after each tell.
+    on_row : callable, optional
+        Called in the client with every new sample row.
     validate : bool, default True
         Run the validation and write the report once every trial is told.
 
@@ -436,7 +442,7 @@ def run_tuning(
                     client, cluster = parallel.dask_client(scheduler, workers, dashboard=True)
                 client.register_plugin(WarmUp())
                 t0 = time.perf_counter()
-                scorer = _Scorer(tuning, study, client, store, bar, on_trial)
+                scorer = _Scorer(tuning, study, client, store, bar, on_trial, on_row)
                 bar.progress.start()
             scorer.score(open_trials)
     except KeyboardInterrupt:
