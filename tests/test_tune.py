@@ -5,6 +5,7 @@
 * On a 2-worker LocalCluster: a short tuning tells every trial, trial 0 is the case's own
   gains, rows go to ``trials.parquet``; an interrupted tuning resumed gives the same trial
   list as an uninterrupted one; a worker killed mid-trial loses no trial and no sample.
+* A SIGTERM-ed ``spacecoop tune`` exits 130 and ``--resume`` finishes it, no sample doubled.
 * ``spacecoop tune`` end to end: best.toml (that ``spacecoop run`` accepts), the
   validation, tuning.md and tuning.html.
 """
@@ -273,3 +274,28 @@ def test_cli_tune_end_to_end(tmp_path: Path) -> None:
                  "--duration", "0.05"]) == 0  # fmt: skip
     # a second call on the finished folder only rewrites the results
     assert main(["tune", str(path), "--out", str(out), "--resume", "--workers", "1"]) == 0
+
+
+@pytest.mark.slow
+def test_terminated_client_resumes(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    path = tuning_file(tmp_path, trials=4, samples=2, duration=1.0)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "spacecoop.cli", "tune", str(path), "--out", str(out),
+           "--workers", "1", "--no-validation"]  # fmt: skip
+    env = {**os.environ, "SPACECOOP_STUDY_FLUSH_S": "0"}  # every row on disk at once
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+    deadline = time.monotonic() + 300
+    while not list((out / TRIALS).glob("part-*.parquet")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # the first sample is on disk
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 130, proc.stdout.read().decode()  # type: ignore[union-attr]
+    assert "RUNNING" in [t[1] for t in _list(out)]
+    assert main(["tune", str(path), "--out", str(out), "--workers", "1", "--resume",
+                 "--no-validation"]) == 0  # fmt: skip
+    assert [t[1] for t in _list(out)] == ["COMPLETE"] * 4
+    keys = [(r["trial"], r["index"]) for r in read_runs(out / TRIALS).to_pylist()]
+    assert len(keys) == len(set(keys)) == 8
