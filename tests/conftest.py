@@ -41,7 +41,7 @@ SHARED_GROUPS = {"test_registered_metrics": "paper_runs", "test_reproduction": "
 #: ~170 s, test_runs ~140 s, the paper runs, test_study, test_browser ~20-30 s each, ...);
 #: the other modules follow in collection order. Only the schedule depends on it.
 HEAVY_FIRST = (
-    "test_cli", "test_runs", "paper_runs", "test_study", "test_browser",
+    "test_cli", "test_runs", "paper_runs", "test_study", "test_docs", "test_tune", "test_browser",
     "test_report", "test_tsismc", "test_pismc", "test_report_long", "test_viz",
 )  # fmt: skip
 #: What the warm-up compiles, in stages of two processes each (a stage starts when the one
