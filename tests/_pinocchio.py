@@ -1,7 +1,8 @@
-"""An independent Pinocchio model of a :class:`System`, built from its DH rows.
+"""An independent Pinocchio model of a :class:`System`, built from its joint placements.
 
-Nothing here uses spacecoop's packed kernel frames: the DH rows are turned into Pinocchio
-joint placements directly, so a mistake in ``compile_system`` shows up as a mismatch.
+Nothing here uses spacecoop's packed kernel frames (joints turned so that z is the axis):
+each joint is a Pinocchio revolute joint about its own axis, so a mistake in
+``compile_system`` shows up as a mismatch.
 Pinocchio's free flyer uses body-frame velocities ``[R^T v_b; R^T w]`` and quaternions
 ``(x, y, z, w)``; the converters below map between the two conventions.
 """
@@ -14,25 +15,23 @@ import pinocchio as pin
 from spacecoop.model.system import System
 
 
-def _rx(a):
-    return pin.SE3(pin.utils.rotate("x", a), np.zeros(3))
-
-
-def _rz(a):
-    return pin.SE3(pin.utils.rotate("z", a), np.zeros(3))
-
-
-def _t(x, y, z):
-    return pin.SE3(np.eye(3), np.array([x, y, z], dtype=float))
-
-
 def _se3(T):
     return pin.SE3(np.asarray(T)[:3, :3].copy(), np.asarray(T)[:3, 3].copy())
 
 
-def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray | None = None):
-    """Pinocchio model: free-flyer base + revolute-z chains, one frame per DH link and EE.
+def _revolute(axis: np.ndarray):
+    if np.array_equal(axis, [0.0, 0.0, 1.0]):
+        return pin.JointModelRZ()
+    u = np.asarray(axis, dtype=float)
+    return pin.JointModelRevoluteUnaligned(u / np.linalg.norm(u))
 
+
+def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray | None = None):
+    """Pinocchio model: free-flyer base + revolute chains, one frame per link and EE.
+
+    Each joint is placed by its :class:`~spacecoop.model.system.Joint` (placement on the
+    parent link, the arm's mount for the first) and turns about its own axis, as Pinocchio
+    places URDF joints; an arm's root body is appended to the base at the mount.
     With ``with_target``, the target's inertia is appended to arm 1's last joint at
     ``target_in_ee1`` (target frame in arm 1's end-effector frame).
     Returns (model, link_frame_ids, ee_frame_ids, last_joint_ids).
@@ -47,29 +46,26 @@ def build(system: System, with_target: bool = False, target_in_ee1: np.ndarray |
     link_frames, ee_frames, last_joints = [], [], []
     for arm in system.arms:
         parent = base_id
-        prev_post = _se3(arm.mount)  # transform from the parent joint frame to the DH frame
+        if arm.root is not None:
+            r = arm.root
+            model.appendBodyToJoint(
+                base_id, pin.Inertia(r.mass, np.array(r.com), np.array(r.inertia)), _se3(arm.mount)
+            )
         for k, link in enumerate(arm.links):
-            dh = link.dh
-            if arm.convention == "modified":
-                # T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d): joint frame = Rx Tx Rz(theta) Tz(d)
-                placement = (
-                    prev_post * _rx(dh.alpha) * _t(dh.a, 0, 0) * _rz(dh.theta) * _t(0, 0, dh.d)
-                )
-                post = pin.SE3.Identity()
-            else:
-                # T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha): joint frame = Rz(theta), then post
-                placement = prev_post * _rz(dh.theta)
-                post = _t(0, 0, dh.d) * _t(dh.a, 0, 0) * _rx(dh.alpha)
-            jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"{arm.name}_j{k + 1}")
+            placement = _se3(link.joint.placement)
+            if k == 0:
+                placement = _se3(arm.mount) * placement
+            jid = model.addJoint(
+                parent, _revolute(link.joint.axis), placement, f"{arm.name}_j{k + 1}"
+            )
             inertia = pin.Inertia(link.mass, np.array(link.com), np.array(link.inertia))
-            model.appendBodyToJoint(jid, post.act(inertia), pin.SE3.Identity())
+            model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
             fid = model.addFrame(
-                pin.Frame(f"{arm.name}_l{k + 1}", jid, post, pin.FrameType.OP_FRAME)
+                pin.Frame(f"{arm.name}_l{k + 1}", jid, pin.SE3.Identity(), pin.FrameType.OP_FRAME)
             )
             link_frames.append(fid)
             parent = jid
-            prev_post = post
-        ee = prev_post * _se3(arm.ee)
+        ee = _se3(arm.ee)
         ee_frames.append(
             model.addFrame(pin.Frame(f"{arm.name}_ee", parent, ee, pin.FrameType.OP_FRAME))
         )

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from spacecoop.model.system import Arm, Base, DHRow, Link, System, Target, rigid_transform
+from spacecoop.model.dh import DHLink, dh_arm
+from spacecoop.model.system import Base, DHRow, System, Target, rigid_transform
 
 
 def random_inertia(rng: np.random.Generator, scale: float = 0.05) -> np.ndarray:
@@ -43,20 +44,20 @@ def random_system(
                 theta=float(rng.uniform(-0.5, 0.5)),
             )
             links.append(
-                Link(
-                    dh=dh,
-                    mass=float(rng.uniform(1.0, 6.0)),
-                    com=rng.uniform(-0.2, 0.2, size=3),
-                    inertia=random_inertia(rng),
+                DHLink(
+                    dh,
+                    float(rng.uniform(1.0, 6.0)),
+                    rng.uniform(-0.2, 0.2, size=3),
+                    random_inertia(rng),
                 )
             )
         mount = rigid_transform(random_rotation(rng), rng.uniform(-0.6, 0.6, size=3))
         ee = rigid_transform(random_rotation(rng), rng.uniform(-0.1, 0.1, size=3))
         arms.append(
-            Arm(
-                name=f"arm{a + 1}",
-                links=tuple(links),
-                convention=convention,
+            dh_arm(
+                f"arm{a + 1}",
+                links,
+                convention,
                 mount=mount,
                 ee=ee,
                 q0=rng.uniform(-1.0, 1.0, size=n),

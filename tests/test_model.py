@@ -21,7 +21,9 @@ from spacecoop.model import (
     Arm,
     Base,
     DHRow,
+    Joint,
     Link,
+    RootBody,
     System,
     Target,
     ValidationError,
@@ -33,6 +35,7 @@ from spacecoop.model import (
     rigid_transform,
     save_system,
 )
+from spacecoop.model.dh import DHLink, dh_arm
 
 # --------------------------------------------------------------------------- paper tables
 # Li et al., Sensors 2024, 24, 3718. Table 1: alpha_{k-1} (deg), a_{k-1} (m, arm1/arm2),
@@ -67,11 +70,12 @@ def table2_inertia(k: int) -> np.ndarray:
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) * 1e-6
 
 
-def modified_dh_fk(arm: Arm) -> np.ndarray:
-    """Forward kinematics (Craig convention) written independently of the package."""
-    T = np.array(arm.mount)
-    for link, q in zip(arm.links, arm.q0, strict=True):
-        al, a, d, th = link.dh.alpha, link.dh.a, link.dh.d, link.dh.theta + q
+def modified_dh_fk(rows: list[tuple[float, float, float, float]], q0: np.ndarray) -> np.ndarray:
+    """Forward kinematics (Craig convention) of ``(alpha, a, d, theta)`` rows in rad and m,
+    written independently of the package; mount and ee identity."""
+    T = np.eye(4)
+    for (al, a, d, th0), q in zip(rows, q0, strict=True):
+        th = th0 + q
         ca, sa, ct, st_ = math.cos(al), math.sin(al), math.cos(th), math.sin(th)
         T = T @ np.array(
             [
@@ -81,7 +85,12 @@ def modified_dh_fk(arm: Arm) -> np.ndarray:
                 [0.0, 0.0, 0.0, 1.0],
             ]
         )
-    return T @ arm.ee
+    return T
+
+
+def paper_rows(i: int) -> list[tuple[float, float, float, float]]:
+    """Table 1 rows of arm ``i`` (0-based) in rad and m."""
+    return [(math.radians(al), a[i], d, 0.0) for al, a, d, _ in TABLE1]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -108,9 +117,9 @@ def assert_bit_identical(a: Any, b: Any, path: str = "system") -> None:
         assert a == b, path
 
 
-def simple_link(mass: float = 1.0, **dh: float) -> Link:
+def simple_link(mass: float = 1.0) -> Link:
     return Link(
-        dh=DHRow(alpha=dh.get("alpha", 0.0), a=dh.get("a", 0.1), d=dh.get("d", 0.0)),
+        joint=Joint(translation=[0.1, 0.0, 0.0]),
         mass=mass,
         com=np.array([0.0, 0.0, 0.05]),
         inertia=np.diag([0.01, 0.02, 0.025]),
@@ -154,13 +163,23 @@ def test_paper_matches_tables() -> None:
     np.testing.assert_allclose(s.target.inertia, np.diag([0.1] * 3), rtol=1e-15, atol=0)
     np.testing.assert_array_equal(s.target.com, np.zeros(3))
     for i, arm in enumerate(s.arms):
-        assert arm.convention == "modified"
+        assert arm.source == "modified DH" and arm.root is None
         np.testing.assert_array_equal(arm.mount, np.eye(4))
         np.testing.assert_array_equal(arm.ee, np.eye(4))
         for k, link in enumerate(arm.links):
             alpha, a, d, theta0 = TABLE1[k]
-            assert link.dh.alpha == math.radians(alpha)
-            assert link.dh.a == a[i] and link.dh.d == d and link.dh.theta == 0.0
+            # modified DH: placement Rx(alpha) Tx(a) Tz(d), about z (theta = 0)
+            al = math.radians(alpha)
+            rx = [
+                [1.0, 0.0, 0.0],
+                [0.0, math.cos(al), -math.sin(al)],
+                [0.0, math.sin(al), math.cos(al)],
+            ]
+            np.testing.assert_array_equal(link.joint.rotation, np.array(rx) + 0.0)
+            np.testing.assert_allclose(
+                link.joint.translation, [a[i], -math.sin(al) * d, math.cos(al) * d], atol=1e-16
+            )
+            assert link.joint.z_axis and not link.joint.has_limits
             assert arm.q0[k] == pytest.approx(math.radians(theta0[i]), rel=1e-15)
             # Table 2, converted to SI (kg, m, kg m^2).
             assert link.mass == T2_MASS[k]
@@ -174,10 +193,16 @@ def test_paper_initial_end_effector_poses() -> None:
     # NOTES.md, System: with Table 1's initial angles both end effectors land at
     # (+-0.2991, 0.0008, 0.6024) m with identity attitude.
     s = load_preset("paper")
-    for arm, sign in zip(s.arms, (1.0, -1.0), strict=True):
-        T = modified_dh_fk(arm)
+    from spacecoop.dynamics import compile_system, end_effector_poses
+
+    model = compile_system(s, target=False)
+    ee = end_effector_poses(model, model.initial_configuration())
+    for i, (arm, sign) in enumerate(zip(s.arms, (1.0, -1.0), strict=True)):
+        T = modified_dh_fk(paper_rows(i), arm.q0)
         np.testing.assert_allclose(T[:3, 3], [sign * 0.2991, 0.0008, 0.6024], atol=6e-5)
         np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=5e-4)
+        # the placements the rows became give the same pose as the rows themselves
+        np.testing.assert_allclose(ee[i], T, rtol=0, atol=1e-15)
 
 
 def test_paper_uncertain_differs_exactly_where_it_should() -> None:
@@ -249,25 +274,56 @@ masses = st.floats(1e-3, 1e4)
 transforms = st.builds(rigid_transform, rotations(), vec3)
 
 
+unit3 = vec3.filter(lambda v: np.linalg.norm(v) > 1e-3).map(lambda v: v / np.linalg.norm(v))
+limits = st.floats(-10.0, 10.0)
+
+
+@st.composite
+def joints(draw: st.DrawFn) -> Joint:
+    lo, hi = sorted((draw(limits), draw(limits)))
+    kwargs: dict[str, Any] = draw(
+        st.just({}) | st.just({"lower": lo, "upper": hi, "velocity": 2.5, "effort": 40.0})
+    )
+    return Joint(
+        rotation=draw(rotations()),
+        translation=draw(vec3),
+        axis=draw(st.just(np.array([0.0, 0.0, 1.0])) | unit3),
+        name=draw(st.sampled_from(["", "shoulder"])),
+        **kwargs,
+    )
+
+
 @st.composite
 def arms(draw: st.DrawFn, name: str) -> Arm:
     n = draw(st.integers(1, 7))
+    q0 = np.array(draw(st.lists(finite, min_size=n, max_size=n)))
+    mount = draw(st.just(np.eye(4)) | transforms)
+    ee = draw(st.just(np.eye(4)) | transforms)
+    if draw(st.booleans()):
+        rows = [
+            DHLink(
+                DHRow(alpha=draw(finite), a=draw(finite), d=draw(finite), theta=draw(finite)),
+                draw(masses),
+                draw(vec3),
+                draw(inertias()),
+            )
+            for _ in range(n)
+        ]
+        convention = draw(st.sampled_from(["modified", "standard"]))
+        return dh_arm(name, rows, convention, mount=mount, ee=ee, q0=q0)
     links = [
-        Link(
-            dh=DHRow(alpha=draw(finite), a=draw(finite), d=draw(finite), theta=draw(finite)),
-            mass=draw(masses),
-            com=draw(vec3),
-            inertia=draw(inertias()),
-        )
+        Link(joint=draw(joints()), mass=draw(masses), com=draw(vec3), inertia=draw(inertias()))
         for _ in range(n)
     ]
+    root = draw(st.none() | st.builds(RootBody, masses, inertias(), vec3))
     return Arm(
         name=name,
         links=links,  # a list on purpose: must become a tuple
-        convention=draw(st.sampled_from(["modified", "standard"])),
-        mount=draw(st.just(np.eye(4)) | transforms),
-        ee=draw(st.just(np.eye(4)) | transforms),
-        q0=np.array(draw(st.lists(finite, min_size=n, max_size=n))),
+        mount=mount,
+        ee=ee,
+        q0=q0,
+        root=root,
+        source="placements",
     )
 
 
@@ -366,9 +422,12 @@ def test_units_mm_deg_kgmm2_convert_to_si() -> None:
     rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
     np.testing.assert_allclose(arm.ee[:3, :3], rz @ ry @ rx, atol=1e-15)
     first = arm.links[0]
-    assert first.dh.alpha == math.pi / 2
-    assert (first.dh.a, first.dh.d) == (0.5, 0.34)
-    assert first.dh.theta == pytest.approx(math.radians(-10.0), rel=1e-15)
+    # alpha 90 deg, a 0.5 m, d 0.34 m, theta -10 deg: placement Rx(alpha) Tx(a) Tz(d) Rz(theta)
+    th = math.radians(-10.0)
+    rz = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1]])
+    rx90 = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    np.testing.assert_allclose(first.joint.rotation, rx90 @ rz, atol=1e-15)
+    np.testing.assert_allclose(first.joint.translation, [0.5, -0.34, 0.0], atol=1e-15)
     assert arm.q0[0] == pytest.approx(math.radians(-85.07), rel=1e-15)
     assert first.com.tolist() == [0.0, 0.0, -0.183]
     expected = np.array(
@@ -494,7 +553,7 @@ SCALED = rigid_transform() * np.array([[2.0], [2.0], [2.0], [1.0]])
 
 
 def _link(**kw: Any) -> Link:
-    args: dict[str, Any] = {"dh": DHRow(0.0, 0.1, 0.0), "mass": 1.0, "com": np.zeros(3)}
+    args: dict[str, Any] = {"joint": Joint(), "mass": 1.0, "com": np.zeros(3)}
     args["inertia"] = GOOD_I
     args.update(kw)
     return Link(**args)
@@ -532,8 +591,32 @@ INVALID: list[tuple[str, Any, tuple[str, ...]]] = [
     ("arm no links", lambda: _arm(links=[]), ("Arm 'a': links must contain at least one Link",)),
     (
         "arm convention",
-        lambda: _arm(convention="craig"),
-        ("convention must be one of 'modified', 'standard'; got 'craig'",),
+        lambda: dh_arm("a", [DHLink(DHRow(0.0, 0.1, 0.0), 1.0, np.zeros(3), GOOD_I)], "craig"),
+        ("Arm 'a': convention must be one of 'modified', 'standard'; got 'craig'",),
+    ),
+    (
+        "joint axis not unit",
+        lambda: Joint(axis=[0.0, 0.0, 2.0], name="j1"),
+        ("Joint 'j1': axis must be a unit vector", "(0, 0, 2), norm 2"),
+    ),
+    ("joint axis shape", lambda: Joint(axis=[0.0, 1.0]), ("axis must be a (3,) unit vector",)),
+    (
+        "joint rotation",
+        lambda: Joint(rotation=np.eye(3) * 2.0),
+        ("Joint: rotation must be orthonormal",),
+    ),
+    (
+        "joint limits order",
+        lambda: Joint(lower=1.0, upper=-1.0, name="j"),
+        ("Joint 'j': lower must be <= upper; got lower 1.0, upper -1.0",),
+    ),
+    ("joint velocity", lambda: Joint(velocity=0.0), ("velocity must be > 0; got 0.0",)),
+    ("joint effort", lambda: Joint(effort=-3.0), ("effort must be > 0; got -3.0",)),
+    ("joint limit nan", lambda: Joint(upper=math.nan), ("upper must not be nan",)),
+    (
+        "root body",
+        lambda: RootBody(mass=1.0, inertia=np.zeros((3, 3))),
+        ("RootBody: inertia must be positive definite",),
     ),
     ("q0 length", lambda: _arm(q0=[0.0]), ("q0 must be a (2,) array", "shape (1,)")),
     ("q0 nan", lambda: _arm(q0=[0.0, math.nan]), ("q0 must be finite", "nan")),
@@ -596,8 +679,10 @@ def test_triangle_inequality_equality_case_is_accepted() -> None:
 
 
 def test_wrong_part_types_raise_type_error() -> None:
-    with pytest.raises(TypeError, match="dh must be a DHRow"):
-        Link(dh=(0.0, 0.1, 0.0), mass=1.0, com=np.zeros(3), inertia=GOOD_I)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="joint must be a Joint"):
+        Link(joint=(0.0, 0.1, 0.0), mass=1.0, com=np.zeros(3), inertia=GOOD_I)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="root must be a RootBody"):
+        _arm(root=Base(1.0, GOOD_I))
     with pytest.raises(TypeError, match=r"links\[1\] must be a Link"):
         _arm(links=[_link(), "link"])
     with pytest.raises(TypeError, match="base must be a Base"):
@@ -621,7 +706,7 @@ def test_rigid_transform() -> None:
 
 def test_arrays_are_read_only_copies() -> None:
     com, inertia, q0, mount = np.zeros(3), GOOD_I.copy(), np.array([0.1, 0.2]), np.eye(4)
-    link = Link(dh=DHRow(0.0, 0.1, 0.0), mass=1, com=com, inertia=inertia)
+    link = Link(joint=Joint(), mass=1, com=com, inertia=inertia)
     arm = Arm(name="a", links=[link, link], q0=q0, mount=mount)
     com[0], inertia[0, 0], q0[0], mount[0, 3] = 9.0, 9.0, 9.0, 9.0
     assert link.com[0] == 0.0 and link.inertia[0, 0] == 0.01
@@ -651,6 +736,6 @@ def test_equality_hash_and_replace() -> None:
     link = a.arms[0].links[0]
     assert link.replace(com=[0.0, 0.0, 0.05]) == link
     assert link.replace(com=[0.0, 0.0, 0.06]) != link
-    assert Link(link.dh, link.mass, -link.com * 0.0, link.inertia).com.tobytes() == bytes(24)
+    assert Link(link.joint, link.mass, -link.com * 0.0, link.inertia).com.tobytes() == bytes(24)
     assert a.n_arms == 1 and a.n_joints == 2 and a.q0.tolist() == [0.0, 0.0]
     assert a.joint_slices == (slice(0, 2),)

@@ -32,7 +32,8 @@ from spacecoop.dynamics import (
 )
 from spacecoop.dynamics.closed_chain import BAUMGARTE
 from spacecoop.dynamics.compiled import CompiledModel
-from spacecoop.model.system import Arm, Base, DHRow, Link, System, Target, rigid_transform
+from spacecoop.model.dh import DHLink, dh_arm
+from spacecoop.model.system import Arm, Base, DHRow, System, Target, rigid_transform
 from spacecoop.planning.joint_reference import JointReference
 from spacecoop.sim import Plant, SimulationDiverged, SimulationResult, simulate
 
@@ -380,17 +381,17 @@ def test_loop_opening_is_told_from_a_blow_up(system: System, posture: tuple[floa
 
 def _planar_arm(name: str, x: float, alpha: float) -> Arm:
     """Three links whose joint axes are all vertical when ``alpha`` = 0 (a planar arm)."""
-    links = tuple(
-        Link(
-            dh=DHRow(alpha=alpha if k == 1 else 0.0, a=0.3 if k else 0.0, d=0.0, theta=0.0),
-            mass=2.0,
-            com=np.array([0.1, 0.0, 0.0]),
-            inertia=np.diag([0.01, 0.02, 0.02]),
-        )  # fmt: skip
+    links = [
+        DHLink(
+            DHRow(alpha=alpha if k == 1 else 0.0, a=0.3 if k else 0.0, d=0.0, theta=0.0),
+            2.0,
+            np.array([0.1, 0.0, 0.0]),
+            np.diag([0.01, 0.02, 0.02]),
+        )
         for k in range(3)
-    )
-    return Arm(
-        name=name, links=links, convention="modified",
+    ]
+    return dh_arm(
+        name, links, "modified",
         mount=rigid_transform(np.eye(3), np.array([x, 0.0, 0.4])),
         ee=rigid_transform(np.eye(3), np.array([0.3, 0.0, 0.0])),
         q0=np.array([0.5, -1.0, 0.5]) * np.sign(x),

@@ -17,12 +17,6 @@ from ..model.system import System
 from . import layout as L
 
 
-def rot_x(a: float) -> np.ndarray:
-    """Rotation about x by ``a`` rad."""
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def rot_z(a: float) -> np.ndarray:
     """Rotation about z by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
@@ -36,21 +30,19 @@ def _hom(R: np.ndarray, p: np.ndarray | list[float]) -> np.ndarray:
     return T
 
 
-def dh_split(convention: str, alpha: float, a: float, d: float, theta: float):
-    """Split a DH row into ``pre`` and ``post`` with ``T(q) = pre Rz(q) post``.
-
-    Modified (Craig): ``T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d)``; ``Tz`` commutes with
-    ``Rz`` so ``pre = Rx(alpha) Tx(a) Tz(d) Rz(theta)`` and ``post = E``: the joint
-    frame is the link frame. Standard: ``T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha)``, so
-    ``pre = Rz(theta)`` and ``post = Tz(d) Tx(a) Rx(alpha)``.
-    """
-    if convention == "modified":
-        pre = _hom(rot_x(alpha), np.zeros(3)) @ _hom(np.eye(3), [a, 0.0, d])
-        return pre @ _hom(rot_z(theta), np.zeros(3)), np.eye(4)
-    if convention == "standard":
-        post = _hom(np.eye(3), [a, 0.0, d]) @ _hom(rot_x(alpha), np.zeros(3))
-        return _hom(rot_z(theta), np.zeros(3)), post
-    raise ValueError(f"convention must be 'modified' or 'standard'; got {convention!r}")
+def z_to_axis(axis: np.ndarray) -> np.ndarray:
+    """A rotation ``R`` with ``R e_z = axis`` (unit ``axis``): the kernels turn every joint
+    about its frame's z, so a joint about ``axis`` runs in the frame turned by ``R``."""
+    u = np.asarray(axis, dtype=float)
+    u = u / np.linalg.norm(u)
+    c = float(u[2])
+    if c < -0.5:
+        # near -z: go through a half turn about x first, then the short way
+        return np.diag([1.0, -1.0, -1.0]) @ z_to_axis(np.array([u[0], -u[1], -u[2]]))
+    # Rodrigues for the rotation about e_z x u by the angle between them
+    k = np.array([-u[1], u[0], 0.0])  # e_z x u, |k| = sin
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
 
 
 def _merge_inertia(m1, c1, I1, m2, c2, I2):
@@ -161,20 +153,34 @@ def scratch(model: CompiledModel) -> np.ndarray:
 
 
 def _kernel_frames(system: System):
-    """Per link: (R_tree, p_tree, R_link, p_link, com_k, Icom_k); per arm: EE in kernel."""
+    """Per link: (R_tree, p_tree, R_link, p_link, mass, com_k, Icom_k); per arm: EE in kernel.
+
+    The kernel frame of a joint is its joint frame turned so that z is the axis
+    (:func:`z_to_axis`); the link frame sits ``(R_link, p_link)`` in it. A joint about z
+    (every DH joint) has kernel frame = joint frame and skips the products with identity,
+    so a DH arm's packed numbers are those of its DH rows.
+    """
     links = []
     ees = []
     for arm in system.arms:
-        post_prev = np.asarray(arm.mount, dtype=float)
+        post_prev: np.ndarray | None = np.asarray(arm.mount, dtype=float)
         for link in arm.links:
-            pre, post = dh_split(arm.convention, link.dh.alpha, link.dh.a, link.dh.d, link.dh.theta)
-            A = post_prev @ pre
-            Rb, pb = post[:3, :3], post[:3, 3]
-            com_k = Rb @ np.asarray(link.com) + pb
-            I_k = Rb @ np.asarray(link.inertia) @ Rb.T
+            joint = link.joint
+            A = joint.placement if post_prev is None else post_prev @ joint.placement
+            com_k, I_k = np.asarray(link.com), np.asarray(link.inertia)
+            if joint.z_axis:
+                Rb, pb = np.eye(3), np.zeros(3)
+                post_prev = None
+            else:
+                Ru = z_to_axis(joint.axis)
+                A[:3, :3] = A[:3, :3] @ Ru
+                Rb, pb = Ru.T, np.zeros(3)
+                com_k = Rb @ com_k
+                I_k = Rb @ I_k @ Rb.T
+                post_prev = _hom(Rb, pb)
             links.append([A[:3, :3], A[:3, 3], Rb, pb, float(link.mass), com_k, I_k])
-            post_prev = post
-        ees.append(post_prev @ np.asarray(arm.ee, dtype=float))
+        ee = np.asarray(arm.ee, dtype=float)
+        ees.append(ee if post_prev is None else post_prev @ ee)
     return links, ees
 
 
@@ -190,6 +196,19 @@ def _kernel_poses(links, system: System, q: np.ndarray) -> list[np.ndarray]:
             poses.append(T)
             k += 1
     return poses
+
+
+def _base_with_roots(system: System):
+    """Mass, CoM and inertia of the base with every arm's root body fixed to it."""
+    base = system.base
+    m, c, Ic = base.mass, np.asarray(base.com), np.asarray(base.inertia)
+    for arm in system.arms:
+        if arm.root is None:
+            continue
+        R, p = arm.mount[:3, :3], arm.mount[:3, 3]
+        r = arm.root
+        m, c, Ic = _merge_inertia(m, c, Ic, r.mass, R @ r.com + p, R @ r.inertia @ R.T)
+    return m, c, Ic
 
 
 def compile_system(
@@ -215,10 +234,10 @@ def compile_system(
     mf = np.zeros(L.mf_size(nb, na))
     mi = np.zeros(L.mi_size(nb, na), dtype=np.int64)
     mi[L.MI_NB], mi[L.MI_NA] = nb, na
-    base = system.base
-    mf[L.B_MASS] = base.mass
-    mf[L.B_COM : L.B_COM + L.VEC3] = base.com
-    mf[L.B_ICOM : L.B_ICOM + L.MAT3] = np.asarray(base.inertia).ravel()
+    b_mass, b_com, b_inertia = _base_with_roots(system)
+    mf[L.B_MASS] = b_mass
+    mf[L.B_COM : L.B_COM + L.VEC3] = b_com
+    mf[L.B_ICOM : L.B_ICOM + L.MAT3] = np.asarray(b_inertia).ravel()
     starts = [0]
     for arm in system.arms:
         starts.append(starts[-1] + len(arm.links))

@@ -8,6 +8,7 @@ Examples
 (2, 12)
 """
 
+from .dh import dh_arm, dh_split
 from .io import dumps_system, load_system, loads_system, save_system
 from .presets import load_preset, preset_names
 from .system import (
@@ -15,22 +16,29 @@ from .system import (
     Arm,
     Base,
     DHRow,
+    Joint,
     Link,
+    RootBody,
     System,
     Target,
     ValidationError,
     rigid_transform,
 )
+from .urdf import urdf_arm
 
 __all__ = [
     "CONVENTIONS",
     "Arm",
     "Base",
     "DHRow",
+    "Joint",
     "Link",
+    "RootBody",
     "System",
     "Target",
     "ValidationError",
+    "dh_arm",
+    "dh_split",
     "dumps_system",
     "load_preset",
     "load_system",
@@ -38,4 +46,5 @@ __all__ = [
     "preset_names",
     "rigid_transform",
     "save_system",
+    "urdf_arm",
 ]

@@ -33,11 +33,42 @@ File layout (every key shown is allowed; ``#`` marks optional ones)::
       com = [0, 0, -0.183]
       inertia = { xx = 32252.69, yy = 37556.12, zz = 14566.83, xy = 60.07, xz = -1157.8 }
 
-Lengths (a, d, com, box, translation) use ``units.length``; angles (alpha, theta, q0, rpy) use
-``units.angle``; inertias use ``units.inertia``. ``rpy = [roll, pitch, yaw]`` means
-``R = Rz(yaw) Ry(pitch) Rx(roll)``; a transform gives either ``rpy`` or ``rotation``.
-Everything is converted to SI on load. :func:`dumps_system` writes SI units, rotations as
-matrices and floats in full precision, so a dump/load round trip is bit-exact.
+An arm is written in one of three forms. Above, DH rows (``convention`` and per-link
+``alpha, a, d, theta``; :mod:`.dh`). Second, joint placements, the form
+:func:`dumps_system` writes (per link a ``joint`` table: the placement on the parent link
+and the axis, as a URDF ``<joint>``; :class:`~.system.Joint`)::
+
+    [[arms]]
+    name = "arm1"
+    mount = { translation = [0.5, 0, 0], rpy = [0, 0, 0] }
+    root_body = { mass = 4.0, inertia = { xx = 0.01, yy = 0.01, zz = 0.01 } }   # optional
+      [[arms.links]]
+      name = "shoulder"                 # optional
+      joint = { translation = [0, 0, 0.089], rpy = [0, 0, 0], axis = [0, 0, 1],
+                lower = -180, upper = 180, velocity = 180, effort = 150 }   # limits optional
+      q0 = 10.0
+      mass = 3.7
+      com = [0, 0, 0]
+      inertia = { xx = 0.01, yy = 0.01, zz = 0.006 }
+
+Third, a URDF file (:mod:`.urdf`), relative to the system file::
+
+    [[arms]]
+    name = "left"
+    urdf = "robots/ur5/ur5_robot.urdf"
+    root = "base_link"                  # the link fixed to the mount
+    tip = "tool0"                       # the last link of the chain
+    mount = { translation = [0, 0.3, 0.3], rpy = [-90, 0, 0] }
+    ee = { translation = [0, 0, 0.05] } # tip link -> end effector, default identity
+    q0 = [0, -90, 90, 0, 90, 0]         # one angle per revolute joint, default zeros
+
+Lengths (a, d, com, box, translation) use ``units.length``; angles (alpha, theta, q0, rpy,
+joint ``lower``/``upper``, ``velocity`` in angle per s) use ``units.angle``; inertias use
+``units.inertia``; ``effort`` is in N m. A URDF file is always SI. ``rpy = [roll, pitch,
+yaw]`` means ``R = Rz(yaw) Ry(pitch) Rx(roll)``; a transform gives either ``rpy`` or
+``rotation``. Everything is converted to SI on load. :func:`dumps_system` writes every arm
+as placements in SI units, rotations as matrices and floats in full precision, so a
+dump/load round trip is bit-exact and needs no URDF file.
 """
 
 from __future__ import annotations
@@ -51,7 +82,20 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from .system import Arm, Base, DHRow, Link, System, Target, ValidationError
+from .dh import DHLink, dh_arm
+from .system import (
+    CONVENTIONS,
+    Arm,
+    Base,
+    DHRow,
+    Joint,
+    Link,
+    RootBody,
+    System,
+    Target,
+    ValidationError,
+)
+from .urdf import urdf_arm
 
 __all__ = ["dumps_system", "load_system", "loads_system", "save_system"]
 
@@ -175,7 +219,9 @@ def _context(where: str, err: ValueError) -> ValueError:
     return ValueError(f"{where}: {detail}")
 
 
-def _body(table: Any, cls: type[Base] | type[Target], where: str, units: _Units) -> Any:
+def _body(
+    table: Any, cls: type[Base] | type[Target] | type[RootBody], where: str, units: _Units
+) -> Any:
     _keys(table, where, ("mass", "inertia"), ("com", "box"))
     mass = _num(table["mass"], "mass", where)
     inertia = _inertia(table["inertia"], where, units)
@@ -187,57 +233,159 @@ def _body(table: Any, cls: type[Base] | type[Target], where: str, units: _Units)
         raise _context(where, err) from err
 
 
-def _link(table: Any, where: str, units: _Units) -> tuple[Link, float]:
+def _dh_link(table: Any, where: str, units: _Units) -> tuple[DHLink, float]:
     _keys(table, where, ("alpha", "a", "d", "mass", "com", "inertia"), ("theta", "q0"))
 
     def num(key: str) -> float:
         return _num(table.get(key, 0.0), key, where)
 
     try:
-        dh = DHRow(
+        row = DHRow(
             alpha=units.angle(num("alpha")),
             a=units.length(num("a")),
             d=units.length(num("d")),
             theta=units.angle(num("theta")),
         )
-        link = Link(
-            dh=dh,
-            mass=num("mass"),
-            com=units.length(_nums(table["com"], (3,), "com", where)),
-            inertia=_inertia(table["inertia"], where, units),
+        link = DHLink(
+            row,
+            num("mass"),
+            units.length(_nums(table["com"], (3,), "com", where)),
+            _inertia(table["inertia"], where, units),
         )
         q0 = float(units.angle(num("q0")))
+        Link(joint=Joint(), mass=link[1], com=link[2], inertia=link[3])  # errors name the link
     except ValidationError as err:
         raise _context(where, err) from err
     return link, q0
 
 
-def _arm(table: Any, index: int, source: str, units: _Units) -> Arm:
+_LIMIT_KEYS = ("lower", "upper", "velocity", "effort")
+
+
+def _joint(table: Any, where: str, units: _Units) -> Joint:
+    here = f"{where}: joint"
+    _keys(table, here, (), ("translation", "rpy", "rotation", "axis", "name") + _LIMIT_KEYS)
+    T = _transform({k: table[k] for k in ("translation", "rpy", "rotation") if k in table},
+                   "joint", where, units)  # fmt: skip
+    kwargs: dict[str, Any] = {}
+    if "axis" in table:
+        kwargs["axis"] = _nums(table["axis"], (3,), "axis", here)
+    if "name" in table:
+        kwargs["name"] = _str(table, "name", here)
+    for key in _LIMIT_KEYS:
+        if key in table:
+            x = _num(table[key], key, here)
+            kwargs[key] = x if key == "effort" else float(units.angle(x))
+    try:
+        return Joint(rotation=T[:3, :3], translation=T[:3, 3], **kwargs)
+    except ValidationError as err:
+        raise _context(here, err) from err
+
+
+def _placed_link(table: Any, where: str, units: _Units) -> tuple[Link, float]:
+    _keys(table, where, ("joint", "mass", "com", "inertia"), ("q0", "name"))
+    joint = _joint(table["joint"], where, units)
+    try:
+        link = Link(
+            joint=joint,
+            mass=_num(table["mass"], "mass", where),
+            com=units.length(_nums(table["com"], (3,), "com", where)),
+            inertia=_inertia(table["inertia"], where, units),
+            name=_str(table, "name", where) if "name" in table else "",
+        )
+        q0 = float(units.angle(_num(table.get("q0", 0.0), "q0", where)))
+    except ValidationError as err:
+        raise _context(where, err) from err
+    return link, q0
+
+
+_ARM_FORMS = (
+    "DH rows ('convention' and 'links' of alpha, a, d), placements ('links' with a 'joint' "
+    "table each) or a URDF ('urdf', 'root', 'tip')"
+)
+
+
+def _arm(table: Any, index: int, source: str, units: _Units, base_dir: Path | None) -> Arm:
     where = f"{source}: arm #{index}"
-    _keys(table, where, ("name", "convention", "links"), ("mount", "ee"))
+    if not isinstance(table, dict):
+        raise ValueError(f"{where}: expected a table; got {table!r}")
+    if "urdf" in table:
+        _keys(table, where, ("name", "urdf", "root", "tip"), ("mount", "ee", "q0"))
+    elif "convention" in table:
+        _keys(table, where, ("name", "convention", "links"), ("mount", "ee"))
+    else:
+        _keys(table, where, ("name", "links"), ("mount", "ee", "root_body", "source"))
     name = _str(table, "name", where)
     where = f"{source}: arm {name!r}"
+    if "urdf" in table:
+        return _urdf_arm(table, where, units, base_dir)
     links_t = table["links"]
     if not isinstance(links_t, list) or not links_t:
         raise ValueError(f"{where}: links must be a non-empty array of tables; got {links_t!r}")
-    parsed = [_link(t, f"{where} link {k}", units) for k, t in enumerate(links_t, start=1)]
     kwargs: dict[str, Any] = {}
     for key in ("mount", "ee"):
         if key in table:
             kwargs[key] = _transform(table[key], key, where, units)
     try:
+        if "convention" in table:
+            dh = [_dh_link(t, f"{where} link {k}", units) for k, t in enumerate(links_t, 1)]
+            return dh_arm(
+                name,
+                [link for link, _ in dh],
+                _str(table, "convention", where, CONVENTIONS),
+                q0=np.array([q for _, q in dh]),
+                **kwargs,
+            )
+        placed = [_placed_link(t, f"{where} link {k}", units) for k, t in enumerate(links_t, 1)]
+        if "root_body" in table:
+            kwargs["root"] = _body(table["root_body"], RootBody, f"{where}: root_body", units)
         return Arm(
             name=name,
-            links=tuple(link for link, _ in parsed),
-            convention=_str(table, "convention", where),
-            q0=np.array([q for _, q in parsed]),
+            links=tuple(link for link, _ in placed),
+            q0=np.array([q for _, q in placed]),
+            source=_str(table, "source", where) if "source" in table else "placements",
             **kwargs,
         )
     except ValidationError as err:
         raise _context(where, err) from err
 
 
-def loads_system(text: str, source: str = "<string>") -> System:
+def _urdf_arm(table: Any, where: str, units: _Units, base_dir: Path | None) -> Arm:
+    name = table["name"]
+    rel = _str(table, "urdf", where)
+    if base_dir is None:
+        raise ValueError(
+            f"{where}: urdf = {rel!r} needs the folder of the system file to resolve it; "
+            "load the system with load_system(path) (or pass base_dir to loads_system)"
+        )
+    path = (base_dir / rel).resolve()
+    kwargs: dict[str, Any] = {}
+    for key in ("mount", "ee"):
+        if key in table:
+            kwargs[key] = _transform(table[key], key, where, units)
+    if "q0" in table:
+        q0 = table["q0"]
+        if not isinstance(q0, list):
+            raise ValueError(f"{where}: q0 must be a list of joint angles; got {q0!r}")
+        kwargs["q0"] = np.asarray(units.angle(_nums(q0, (len(q0),), "q0", where)), dtype=float)
+    try:
+        return urdf_arm(
+            path,
+            name=name,
+            root=_str(table, "root", where),
+            tip=_str(table, "tip", where),
+            shown_as=rel,
+            **kwargs,
+        )
+    except ValidationError as err:
+        raise _context(where, err) from err
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from err
+
+
+def loads_system(
+    text: str, source: str = "<string>", base_dir: str | os.PathLike[str] | None = None
+) -> System:
     """Parse a system from TOML text.
 
     Parameters
@@ -246,6 +394,9 @@ def loads_system(text: str, source: str = "<string>") -> System:
         TOML document in the layout described in this module's docstring.
     source : str, default "<string>"
         Name used in error messages (usually the file name).
+    base_dir : str or path-like, optional
+        Folder that ``urdf`` paths are relative to (the system file's folder). Needed only
+        by URDF arms.
 
     Returns
     -------
@@ -281,7 +432,8 @@ def loads_system(text: str, source: str = "<string>") -> System:
     arms_t = doc["arms"]
     if not isinstance(arms_t, list) or not arms_t:
         raise ValueError(f"{source}: arms must be a non-empty array of tables; got {arms_t!r}")
-    arms = tuple(_arm(t, k, source, units) for k, t in enumerate(arms_t, start=1))
+    bdir = None if base_dir is None else Path(base_dir)
+    arms = tuple(_arm(t, k, source, units, bdir) for k, t in enumerate(arms_t, start=1))
     try:
         return System(name=name, base=base, arms=arms, target=target)
     except ValidationError as err:
@@ -301,14 +453,14 @@ def load_system(path: str | os.PathLike[str]) -> System:
     System
     """
     path = Path(path)
-    return loads_system(path.read_text(encoding="utf-8"), source=str(path))
+    return loads_system(path.read_text(encoding="utf-8"), source=str(path), base_dir=path.parent)
 
 
 def _list(arr: np.ndarray) -> Any:
     return arr.tolist()
 
 
-def _body_dict(body: Base | Target) -> dict[str, Any]:
+def _body_dict(body: Base | Target | RootBody) -> dict[str, Any]:
     out = {"mass": body.mass, "inertia": _list(body.inertia), "com": _list(body.com)}
     if body.box is not None:
         out["box"] = _list(body.box)
@@ -319,25 +471,43 @@ def _transform_dict(mat: np.ndarray) -> dict[str, Any]:
     return {"translation": _list(mat[:3, 3]), "rotation": _list(mat[:3, :3])}
 
 
+def _joint_dict(joint: Joint) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "translation": _list(joint.translation),
+        "rotation": _list(joint.rotation),
+        "axis": _list(joint.axis),
+    }
+    if joint.name:
+        out["name"] = joint.name
+    for key in _LIMIT_KEYS:
+        x = getattr(joint, key)
+        if np.isfinite(x):
+            out[key] = x
+    return out
+
+
 def _arm_dict(arm: Arm) -> dict[str, Any]:
-    out: dict[str, Any] = {"name": arm.name, "convention": arm.convention}
+    out: dict[str, Any] = {"name": arm.name}
+    if arm.source:
+        out["source"] = arm.source
     for key in ("mount", "ee"):
         mat = getattr(arm, key)
         if not np.array_equal(mat, np.eye(4)):
             out[key] = _transform_dict(mat)
-    out["links"] = [
-        {
-            "alpha": link.dh.alpha,
-            "a": link.dh.a,
-            "d": link.dh.d,
-            "theta": link.dh.theta,
-            "q0": float(q0),
-            "mass": link.mass,
-            "com": _list(link.com),
-            "inertia": _list(link.inertia),
-        }
-        for link, q0 in zip(arm.links, arm.q0, strict=True)
-    ]
+    if arm.root is not None:
+        out["root_body"] = _body_dict(arm.root)
+    links = []
+    for link, q0 in zip(arm.links, arm.q0, strict=True):
+        item: dict[str, Any] = {"name": link.name} if link.name else {}
+        item.update(
+            joint=_joint_dict(link.joint),
+            q0=float(q0),
+            mass=link.mass,
+            com=_list(link.com),
+            inertia=_list(link.inertia),
+        )
+        links.append(item)
+    out["links"] = links
     return out
 
 

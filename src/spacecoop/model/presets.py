@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 from importlib import resources
 from importlib.abc import Traversable
+from pathlib import Path
 
 from .io import loads_system
 from .system import System
@@ -37,8 +38,11 @@ def preset_names() -> list[str]:
 
 @functools.cache
 def _load(name: str) -> System:
-    text = _preset_dir().joinpath(f"{name}.toml").read_text(encoding="utf-8")
-    return loads_system(text, source=f"{name}.toml")
+    folder = _preset_dir()
+    text = folder.joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    # URDF arms name their files relative to the preset folder (an installed package is a
+    # folder on disk, so its Traversable is a path)
+    return loads_system(text, source=f"{name}.toml", base_dir=Path(str(folder)))
 
 
 def load_preset(name: str) -> System:

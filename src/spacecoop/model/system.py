@@ -13,6 +13,7 @@ Records are hashable and can be used as cache keys.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Self, cast
 
@@ -31,7 +32,7 @@ from ._validate import (
     _transform,
 )
 
-__all__ = ["CONVENTIONS", "Arm", "Base", "DHRow", "Link", "System", "Target"]
+__all__ = ["CONVENTIONS", "Arm", "Base", "DHRow", "Joint", "Link", "RootBody", "System", "Target"]
 __all__ += ["ValidationError", "rigid_transform"]
 
 #: DH conventions understood by :class:`Arm`.
@@ -107,7 +108,9 @@ class _Record:
 
 @dataclass(frozen=True, eq=False)
 class DHRow(_Record):
-    """One row of a Denavit-Hartenberg table.
+    """One row of a Denavit-Hartenberg table: one way to write a :class:`Joint`'s placement.
+
+    :func:`spacecoop.model.dh.dh_arm` turns a table of rows into an :class:`Arm`.
 
     Parameters
     ----------
@@ -131,37 +134,143 @@ class DHRow(_Record):
             object.__setattr__(self, name, _scalar("DHRow", name, getattr(self, name)))
 
 
+_Z = (0.0, 0.0, 1.0)
+_AXIS_TOL = 1e-9  # |norm - 1| allowed in a joint axis
+
+
 @dataclass(frozen=True, eq=False)
-class Link(_Record):
-    """A rigid link and the DH row that places its frame.
+class Joint(_Record):
+    """A revolute joint: where it sits on its parent body and the axis it turns about.
+
+    The link it drives has the frame ``T_parent(q) = [rotation, translation] Rot(axis, q)``
+    in its parent's frame (the previous link, or the arm's root frame for the first joint),
+    as a URDF ``<joint>`` with its ``<origin>`` and ``<axis>``.
 
     Parameters
     ----------
-    dh : DHRow
-        Kinematic parameters of the joint driving this link.
+    rotation : array_like, shape (3, 3), default identity
+        Parent frame -> joint frame at q = 0, a proper rotation.
+    translation : array_like, shape (3,), default zeros
+        Joint frame origin in the parent frame, m.
+    axis : array_like, shape (3,), default (0, 0, 1)
+        Rotation axis in the joint frame; unit length within 1e-9, stored as given (the
+        dynamics use ``axis / |axis|``, so a dump/load round trip stays exact).
+    name : str, default ""
+        The joint's name in its source (a URDF joint name), for messages.
+    lower, upper : float, default -inf, +inf
+        Position limits in rad, ``lower <= upper``.
+    velocity : float, default inf
+        Speed limit in rad/s, > 0.
+    effort : float, default inf
+        Torque limit in N m, > 0.
+    """
+
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    translation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    axis: np.ndarray = field(default_factory=lambda: np.array(_Z))
+    name: str = ""
+    lower: float = -math.inf
+    upper: float = math.inf
+    velocity: float = math.inf
+    effort: float = math.inf
+
+    def __post_init__(self) -> None:
+        owner = f"Joint {self.name!r}" if self.name else "Joint"
+        if not isinstance(self.name, str):
+            raise ValidationError(owner, f"name must be a string; got {self.name!r}")
+        rot = _array(owner, "rotation", self.rotation, (3, 3), "a (3, 3) rotation matrix")
+        _check_rotation(owner, "rotation", rot)
+        object.__setattr__(self, "rotation", rot)
+        what = "a (3,) vector in m"
+        object.__setattr__(
+            self, "translation", _array(owner, "translation", self.translation, (3,), what)
+        )
+        axis = _array(owner, "axis", self.axis, (3,), "a (3,) unit vector")
+        norm = float(np.linalg.norm(axis))
+        if abs(norm - 1.0) > _AXIS_TOL:
+            raise ValidationError(
+                owner,
+                f"axis must be a unit vector (|norm - 1| <= {_AXIS_TOL:g}); got "
+                f"{_fmt_tuple(axis)}, norm {norm:.9g}",
+            )
+        object.__setattr__(self, "axis", axis)
+        for name in ("lower", "upper", "velocity", "effort"):
+            object.__setattr__(self, name, _limit(owner, name, getattr(self, name)))
+        if not self.lower <= self.upper:
+            raise ValidationError(
+                owner, f"lower must be <= upper; got lower {self.lower!r}, upper {self.upper!r}"
+            )
+        for name in ("velocity", "effort"):
+            if not getattr(self, name) > 0.0:
+                raise ValidationError(owner, f"{name} must be > 0; got {getattr(self, name)!r}")
+
+    @property
+    def placement(self) -> np.ndarray:
+        """Parent frame -> joint frame at q = 0, a new (4, 4) array."""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.translation
+        return T
+
+    @property
+    def z_axis(self) -> bool:
+        """True if the axis is exactly (0, 0, 1) (DH joints)."""
+        return bool(np.array_equal(self.axis, _Z))
+
+    @property
+    def has_limits(self) -> bool:
+        """True if any of the four limits is finite."""
+        return any(math.isfinite(x) for x in (self.lower, self.upper, self.velocity, self.effort))
+
+
+def _limit(owner: str, name: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise ValidationError(owner, f"{name} must be a real number; got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(owner, f"{name} must be a real number; got {value!r}") from None
+    if math.isnan(x):
+        raise ValidationError(owner, f"{name} must not be nan")
+    return x + 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class Link(_Record):
+    """A rigid link and the joint that drives it.
+
+    Parameters
+    ----------
+    joint : Joint
+        Placement on the parent body and axis of the joint driving this link.
     mass : float
         Mass in kg, > 0.
     com : array_like, shape (3,)
-        Centre of mass in the link (DH) frame, m.
+        Centre of mass in the link frame (the joint frame turned by q), m.
     inertia : array_like, shape (3, 3)
         Inertia tensor about the centre of mass, link-frame axes, kg m^2.
+    name : str, default ""
+        The link's name in its source (a URDF link name), for messages and viewers.
     """
 
-    dh: DHRow
+    joint: Joint
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    name: str = ""
 
     def __post_init__(self) -> None:
-        _require("Link", "dh", self.dh, DHRow)
+        _require("Link", "joint", self.joint, Joint)
         object.__setattr__(self, "mass", _positive("Link", "mass", self.mass))
         object.__setattr__(self, "com", _array("Link", "com", self.com, (3,), "a (3,) vector in m"))
         object.__setattr__(self, "inertia", _inertia("Link", "inertia", self.inertia))
+        if not isinstance(self.name, str):
+            raise ValidationError("Link", f"name must be a string; got {self.name!r}")
 
 
 @dataclass(frozen=True, eq=False)
 class Arm(_Record):
-    """A serial manipulator mounted on the base.
+    """A serial manipulator of revolute joints mounted on the base.
 
     Parameters
     ----------
@@ -169,23 +278,27 @@ class Arm(_Record):
         Unique, non-empty arm name.
     links : sequence of Link
         Links from the base to the tip; at least one. Stored as a tuple.
-    convention : {"modified", "standard"}, default "modified"
-        DH convention. Modified (Craig): ``T = Rx(alpha) Tx(a) Rz(theta + q) Tz(d)``;
-        standard: ``T = Rz(theta + q) Tz(d) Tx(a) Rx(alpha)``.
     mount : array_like, shape (4, 4), default identity
-        Base frame -> arm root frame (the frame the first DH row is applied from).
+        Base frame -> arm root frame (the frame the first joint's placement is given in).
     ee : array_like, shape (4, 4), default identity
         Last link frame -> end-effector frame.
     q0 : array_like, shape (n_joints,), optional
         Initial joint angles in rad; zeros if omitted.
+    root : RootBody or None, default None
+        Mass fixed to the root frame (a URDF arm's root link and what is fixed to it); the
+        base carries it.
+    source : str, default ""
+        How the arm was written ("modified DH", "standard DH", "placements", a URDF file),
+        for summaries; no effect on the model.
     """
 
     name: str
     links: tuple[Link, ...]
-    convention: str = "modified"
     mount: np.ndarray = field(default_factory=lambda: np.eye(4))
     ee: np.ndarray = field(default_factory=lambda: np.eye(4))
     q0: np.ndarray = None  # type: ignore[assignment]  # None -> zeros(n_joints)
+    root: RootBody | None = None
+    source: str = ""
 
     def __post_init__(self) -> None:
         name = _name("Arm", self.name)
@@ -196,17 +309,16 @@ class Arm(_Record):
         for k, link in enumerate(links):
             _require(owner, f"links[{k}]", link, Link)
         object.__setattr__(self, "links", links)
-        if self.convention not in CONVENTIONS:
-            allowed = ", ".join(repr(c) for c in CONVENTIONS)
-            raise ValidationError(
-                owner, f"convention must be one of {allowed}; got {self.convention!r}"
-            )
         object.__setattr__(self, "mount", _transform(owner, "mount", self.mount))
         object.__setattr__(self, "ee", _transform(owner, "ee", self.ee))
         n = len(links)
         q0 = np.zeros(n) if self.q0 is None else self.q0
-        what = f"a ({n},) array in rad (one angle per link)"
+        what = f"a ({n},) array in rad (one angle per joint)"
         object.__setattr__(self, "q0", _array(owner, "q0", q0, (n,), what))
+        if self.root is not None:
+            _require(owner, "root", self.root, RootBody)
+        if not isinstance(self.source, str):
+            raise ValidationError(owner, f"source must be a string; got {self.source!r}")
 
     @property
     def n_joints(self) -> int:
@@ -214,9 +326,15 @@ class Arm(_Record):
         return len(self.links)
 
     @property
+    def joints(self) -> tuple[Joint, ...]:
+        """The joints, base to tip."""
+        return tuple(link.joint for link in self.links)
+
+    @property
     def mass(self) -> float:
-        """Total link mass in kg."""
-        return float(sum(link.mass for link in self.links))
+        """Total link mass in kg (the root body included)."""
+        root = 0.0 if self.root is None else self.root.mass
+        return float(sum(link.mass for link in self.links)) + root
 
 
 _BODY_DOC = """{title}
@@ -260,6 +378,13 @@ class _Body(_Record):
 @dataclass(frozen=True, eq=False)
 class Base(_Body):
     __doc__ = _BODY_DOC.format(title="The free-floating base (spacecraft body).", frame="base")
+
+
+@dataclass(frozen=True, eq=False)
+class RootBody(_Body):
+    __doc__ = _BODY_DOC.format(
+        title="Mass fixed to an arm's root frame, carried by the base.", frame="arm root"
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,9 +469,10 @@ class System(_Record):
         ]
         for arm, sl in zip(self.arms, self.joint_slices, strict=True):
             masses = ", ".join(f"{link.mass:.6g}" for link in arm.links)
+            how = f", {arm.source}" if arm.source else ""
             lines.append(
-                f"  arm {arm.name!r}: {arm.n_joints} joints (q[{sl.start}:{sl.stop}], "
-                f"{arm.convention} DH), link masses ({masses}) kg, total {arm.mass:.6g} kg"
+                f"  arm {arm.name!r}: {arm.n_joints} joints (q[{sl.start}:{sl.stop}]{how}), "
+                f"link masses ({masses}) kg, total {arm.mass:.6g} kg"
             )
         lines.append(f"  target: {'none' if self.target is None else _body_text(self.target)}")
         return "\n".join(lines)
