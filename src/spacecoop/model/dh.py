@@ -150,8 +150,8 @@ def dh_arm(
     return Arm(
         name=name,
         links=tuple(out),
-        mount=np.eye(4) if mount is None else mount,
+        mount=np.eye(4) if mount is None else np.asarray(mount, dtype=float),
         ee=ee_m,
-        q0=q0,
+        q0=None if q0 is None else np.asarray(q0, dtype=float),  # type: ignore[arg-type]
         source=f"{convention} DH",
     )

@@ -470,6 +470,8 @@ class System(_Record):
         for arm, sl in zip(self.arms, self.joint_slices, strict=True):
             masses = ", ".join(f"{link.mass:.6g}" for link in arm.links)
             how = f", {arm.source}" if arm.source else ""
+            if arm.root is not None:
+                how += f", root body {arm.root.mass:.6g} kg on the base"
             lines.append(
                 f"  arm {arm.name!r}: {arm.n_joints} joints (q[{sl.start}:{sl.stop}]{how}), "
                 f"link masses ({masses}) kg, total {arm.mass:.6g} kg"

@@ -217,7 +217,7 @@ def urdf_arm(
                 if j.type == "revolute":
                     kwargs["lower"] = -np.inf if lim.lower is None else float(lim.lower)
                     kwargs["upper"] = np.inf if lim.upper is None else float(lim.upper)
-            axis = (1.0, 0.0, 0.0) if j.axis is None else j.axis
+            axis = np.array([1.0, 0.0, 0.0] if j.axis is None else j.axis, dtype=float)
             try:
                 joints.append(
                     Joint(
@@ -267,9 +267,9 @@ def urdf_arm(
     return Arm(
         name=name,
         links=tuple(out),
-        mount=np.eye(4) if mount is None else mount,
+        mount=np.eye(4) if mount is None else np.asarray(mount, dtype=float),
         ee=ee_m,
-        q0=q0,
+        q0=None if q0 is None else np.asarray(q0, dtype=float),  # type: ignore[arg-type]
         root=root_body,
         source=f"URDF {shown} ({root} -> {tip})",
     )
