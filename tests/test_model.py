@@ -138,7 +138,7 @@ def simple_system(**changes: Any) -> System:
 
 
 def test_preset_names() -> None:
-    assert preset_names() == ["paper", "paper_uncertain"]
+    assert preset_names() == ["panda_pair", "paper", "paper3", "paper_uncertain", "ur5_pair"]
     with pytest.raises(ValueError, match="unknown preset 'nope'; available: paper"):
         load_preset("nope")
 
@@ -235,7 +235,7 @@ def test_presets_do_not_read_shared_files() -> None:
 # --------------------------------------------------------------------------- round trip
 
 
-@pytest.mark.parametrize("name", ["paper", "paper_uncertain"])
+@pytest.mark.parametrize("name", ["paper", "paper_uncertain", "paper3", "ur5_pair", "panda_pair"])
 def test_preset_round_trip_is_bit_exact(name: str, tmp_path: Path) -> None:
     system = load_preset(name)
     back = load_system(save_system(system, tmp_path / f"{name}.toml"))
