@@ -2,6 +2,7 @@
 
 from .initial import consistent_rate_error, perturbed_start
 from .joint_reference import (
+    JointLimitError,
     JointReference,
     ReferencePlan,
     SingularReference,
@@ -11,6 +12,7 @@ from .joint_reference import (
 from .trajectory import PaperHelix
 
 __all__ = [
+    "JointLimitError",
     "JointReference",
     "PaperHelix",
     "ReferencePlan",

@@ -29,6 +29,14 @@ SINGULAR_RATIO = 1e-3
 #: Largest end-effector position error [m] the planned motion may show before it is
 #: declared lost (a singularity the rates cannot pass).
 POSE_TOLERANCE = 1e-6
+#: Gain [1/s] of the null-space pull to the start posture for redundant arms (more joints
+#: than the 6 m task rows): a time constant of 0.5 s, slow against the paper's helix
+#: (2 rad/s) so that it shapes the self-motion without fighting the task.
+POSTURE_GAIN = 2.0
+
+
+class JointLimitError(ValueError):
+    """The planned motion leaves a joint's position or velocity limits."""
 
 
 class SingularReference(RuntimeError):
@@ -100,6 +108,10 @@ def plan_joint_reference(
     of +-1e-6 s (error ~1e-9 rad/s^2, checked against a finer grid in the tests).
     :class:`ReferencePlan` plans the same motion window by window (bit for bit).
 
+    With more joints than the 6 m task rows (7-joint arms) the rates are the least-norm
+    solution plus a pull to the start posture in the null space of J_g (gain
+    ``POSTURE_GAIN``), which leaves the end-effector motion unchanged.
+
     Raises
     ------
     SingularReference
@@ -107,6 +119,9 @@ def plan_joint_reference(
         ``SINGULAR_RATIO``, checked every 10 samples) or the planned end effectors leave
         their trajectory by more than ``POSE_TOLERANCE``; the message names the time and
         joint angles.
+    JointLimitError
+        If a planned joint angle or rate leaves the joint's limits (a URDF arm's
+        ``<limit>``); the message names the joint, the time and by how much.
     """
     t = np.ascontiguousarray(t, dtype=float)
     if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0):
@@ -138,8 +153,14 @@ class _Planner:
         self.pm = K.PlanModel(
             model.arrays, self.hp, self.T0[:3, 3].copy(), self.T0[:3, :3].copy(),
             np.ascontiguousarray(model.grasps), float(clik_gain), int(substeps), 10,
-            POSE_TOLERANCE,
+            POSE_TOLERANCE, np.ascontiguousarray(self.q0[7:]), POSTURE_GAIN,
         )  # fmt: skip
+        joints = [(arm.name, j) for arm in model.system.arms for j in arm.joints]
+        self.names = [f"{a}/{j.name}" if j.name else f"{a} joint {k + 1}"
+                      for k, (a, j) in enumerate(joints)]  # fmt: skip
+        self.lower = np.array([j.lower for _, j in joints])
+        self.upper = np.array([j.upper for _, j in joints])
+        self.speed = np.array([j.velocity for _, j in joints])
         self.data = K.plan_data(model.n_joints, model.n_arms, model.new_workspace())
 
     def segment(
@@ -169,7 +190,28 @@ class _Planner:
                 f"(joint angles {np.round(q_k[7:], 4).tolist()} rad); the reference cannot be "
                 "planned through it"
             )
+        self._check_limits(t, Q[:, 7:], QD)
         return Q, QD, QDD, VB
+
+    def _check_limits(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
+        """JointLimitError at the first sample where a joint leaves its limits."""
+        over = np.maximum(q - self.upper, self.lower - q)
+        fast = np.abs(qd) - self.speed
+        bad = (over > 0.0) | (fast > 0.0)
+        if not bad.any():
+            return
+        k, j = np.argwhere(bad)[0]
+        name = self.model.system.name
+        if over[k, j] > 0.0:
+            what = (f"position limits [{self.lower[j]:.6g}, {self.upper[j]:.6g}] rad by "
+                    f"{over[k, j]:.3g} rad (q = {q[k, j]:.6g} rad)")  # fmt: skip
+        else:
+            what = (f"velocity limit {self.speed[j]:.6g} rad/s by {fast[k, j]:.3g} rad/s "
+                    f"(q_dot = {qd[k, j]:.6g} rad/s)")  # fmt: skip
+        raise JointLimitError(
+            f"the reference planned on {name!r} leaves joint {self.names[j]!r} (q[{j}]) "
+            f"{what} at t = {t[k]:.6g} s"
+        )
 
     def reference(
         self, t: np.ndarray, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray, VB: np.ndarray

@@ -3,7 +3,9 @@
 The joint rates solve ``J_g theta_dot = J_te V_t,d + K e`` (Eq. 8-9 stacked for all arms),
 where ``e`` stacks each end effector's pose error with respect to the pose the grasp
 prescribes on the desired target pose; the base moves with ``nu_b = J_bm theta_dot``
-(zero momentum). Configuration and base pose are integrated together by RK4.
+(zero momentum). With more joints than task rows (7-joint arms) the rates are
+``J_g^+ rhs + (E - J_g^+ J_g) k_n (theta_0 - theta)``: least norm, plus a pull to the start
+posture in the null space. Configuration and base pose are integrated together by RK4.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ class PlanModel(NamedTuple):
     n_sub: int  # RK4 steps per sample interval
     check_every: int  # samples between singular-value checks of J_g
     tol: float  # largest end-effector position error [m] before the run stops
+    posture: np.ndarray  # (n,) joint angles the null-space term pulls redundant arms to
+    posture_gain: float  # [1/s]; the term acts only when J_g has more columns than rows
 
 
 class PlanData(NamedTuple):
@@ -120,7 +124,18 @@ def rates(pm, d, q, t, qd, vb):
         rhs[r0 + 3] = wd[0] + clik * ex_r
         rhs[r0 + 4] = wd[1] + clik * ey_r
         rhs[r0 + 5] = wd[2] + clik * ez_r
-    sol = np.linalg.lstsq(Jg, rhs)[0] if Jg.shape[0] != Jg.shape[1] else np.linalg.solve(Jg, rhs)
+    if Jg.shape[0] == Jg.shape[1]:
+        sol = np.linalg.solve(Jg, rhs)
+    else:
+        # redundant arms (7 joints): least-norm rates plus a pull to the posture inside the
+        # null space of J_g, which leaves every end-effector twist unchanged
+        Jp = np.linalg.pinv(Jg)
+        sol = Jp @ rhs
+        if pm.posture_gain > 0.0:
+            z = np.empty(nb)
+            for j in range(nb):
+                z[j] = pm.posture_gain * (pm.posture[j] - q[7 + j])
+            sol = sol + z - Jp @ (Jg @ z)
     for j in range(nb):
         if not math.isfinite(sol[j]):
             return NOT_FINITE
