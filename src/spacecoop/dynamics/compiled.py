@@ -274,6 +274,13 @@ def compile_system(
         mf[o + L.T_RG : o + L.T_RG + L.MAT3] = R_g.ravel()
         mf[o + L.T_PG : o + L.T_PG + L.VEC3] = p_g
         mi[L.MI_TARGET] = 1
+    elif system.target is None:
+        # no payload: the "target" frame is still the point the planner, the task-space law
+        # and the metrics follow (the kernels read it from here), held by arm 1's last body
+        T_g = np.linalg.inv(poses[starts[1] - 1]) @ target_pose
+        o = L.target_offset(nb, na)
+        mf[o + L.T_RG : o + L.T_RG + L.MAT3] = T_g[:3, :3].ravel()
+        mf[o + L.T_PG : o + L.T_PG + L.VEC3] = T_g[:3, 3]
 
     for k, (R_t, p_t, R_b, p_b, m, c, Ic) in enumerate(links):
         o = L.link_offset(k)
