@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ...model.system import Arm, Link, System
+from ...model.system import Arm, System
 from ...sim.forces import Friction, LinearFriction, SinusoidalDisturbance, StribeckFriction
 from .schema import MC_PARAMETERS, NORMAL_TRUNCATION, Perturbation
 
@@ -108,7 +108,7 @@ def _links(
         if "inertia" in pert:
             inertia, f = _inertia(rngs["inertia"], pert["inertia"], inertia)
             params.update({f"mc.inertia.{tag}.{i}": float(v) for i, v in enumerate(f, 1)})
-        links.append(Link(link.dh, mass, com, inertia))
+        links.append(link.replace(mass=mass, com=com, inertia=inertia))
     ee = np.array(arm.ee)
     if "grasp_offset" in pert:
         off = _draw(rngs["grasp_offset"], pert["grasp_offset"], (3,))
