@@ -212,16 +212,16 @@ def test_reproduce_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         assert (out / name / "metrics.csv").is_file()
     sweep = sorted(p.name for p in (out / "phi_sweep").iterdir())
     assert sweep == sorted(f"A-ismc_sat-none-phi{phi:g}" for phi in PHI_SWEEP)
-    # reproduce runs the groups paper, beyond and long by default; the long runs have their
-    # own folder and figures, and their Eq. 51 rows join metrics.csv with codes LA and LB
-    n_runs = len(case_names()) + len(case_names("beyond")) + len(case_names("long"))
+    # reproduce runs the groups paper, beyond, robots and long by default; the long runs have
+    # their own folder and figures, and their Eq. 51 rows join metrics.csv with codes LA and LB
+    n_runs = sum(len(case_names(g)) for g in ("paper", "beyond", "robots", "long"))
     for name in case_names("long"):
         assert SimulationResult.load(out / "long" / name / "result.h5").n_samples == 50
     header, rows = read_csv(out / "metrics.csv")
     assert header == COLUMNS and len(rows) == n_runs * 2
     keys = {(r["case"], r["method"], r["friction"], r["stat"]) for r in rows}
     assert len(keys) == n_runs * 2
-    codes = {"A", "B", "C3", "C5", "BN", "C3N", "C5N"}
+    codes = {"A", "B", "C3", "C5", "BN", "C3N", "C5N"} | {"R3", "UR5", "PANDA"}
     assert {r["case"] for r in rows} == codes | {"LA", "LB"}
     assert {p.name.split("_")[0] for p in (out / "figures").glob("*.png")} == codes
     assert sorted(p.name for p in (out / "long" / "figures").iterdir()) == [
@@ -317,7 +317,8 @@ def test_reproduce_on_a_dask_scheduler(
 
 def test_systems_lists_the_presets(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["systems"]) == 0
-    assert capsys.readouterr().out.split() == ["paper", "paper_uncertain"]
+    assert capsys.readouterr().out.split() == [
+        "panda_pair", "paper", "paper3", "paper_uncertain", "ur5_pair"]  # fmt: skip
 
 
 def test_show_a_preset_and_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -45,7 +45,7 @@ WIDTH = 0.1  # s: three windows in a 0.3-s run
 
 
 def test_groups_are_parsed_in_order_and_bad_values_name_the_option() -> None:
-    assert parse_groups(None) == DEFAULT_GROUPS == ("paper", "beyond", "long")
+    assert parse_groups(None) == DEFAULT_GROUPS == ("paper", "beyond", "robots", "long")
     assert parse_groups("long, paper,long") == ("paper", "long")
     for bad, what in (("paper,bogus", "unknown group 'bogus'"), (" , ", "at least one")):
         with pytest.raises(ValueError, match="--groups") as err:

@@ -277,9 +277,10 @@ def test_a_duration_that_cannot_fit_is_refused_with_the_estimate(
     assert err.startswith("spacecoop: error: duration 1e+09 s (1000000000000 samples")
     assert "TB" in err and "free" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
-    # reproduce adds up the runs of the paper and beyond groups and the Φ sweep before
-    # starting any (the long group's are checked as a set of their own)
-    runs = len(case_names("paper")) + len(case_names("beyond")) + len(PHI_SWEEP)
+    # reproduce adds up the runs of the paper, beyond and robots groups and the Φ sweep
+    # before starting any (the long group's are checked as a set of their own)
+    runs = len(case_names("paper")) + len(case_names("beyond")) + len(case_names("robots"))
+    runs += len(PHI_SWEEP)
     assert main(["reproduce", "--out", str(tmp_path / "out"), "--duration", "1e7"]) == 2
     err = capsys.readouterr().err
     assert f"for result.h5 of {runs} runs" in err and not (tmp_path / "out").exists()

@@ -75,10 +75,12 @@ def _case_dir(group: str = "paper") -> Path:
 
 
 #: Groups of registered cases and their sub-folder of this package: the paper's runs, the
-#: 300-s long-horizon runs and "beyond": spacecoop's own controllers on the paper's 10-s cases
-#: (no paper row to compare with). ``reproduce`` runs all three by default (``--groups``
-#: selects); :func:`spacecoop.experiments.analysis.windows.run_long` the long ones alone.
-GROUPS = {"paper": "paper", "long": "long", "beyond": "beyond"}
+#: 300-s long-horizon runs, "beyond": spacecoop's own controllers on the paper's 10-s cases
+#: (no paper row to compare with) and "robots": the shipped example robots (presets paper3,
+#: ur5_pair, panda_pair) on the paper's helix. ``reproduce`` runs them all by default
+#: (``--groups`` selects); :func:`spacecoop.experiments.analysis.windows.run_long` the long
+#: ones alone.
+GROUPS = {"paper": "paper", "long": "long", "beyond": "beyond", "robots": "robots"}
 #: Environment variable naming more folders of group "beyond" (``os.pathsep``-separated):
 #: case files outside the package that ``reproduce`` runs and reports beside the paper's
 #: laws, e.g. ``make reproduce``'s ``examples/laws/cases`` (a law of the user's own). Set by
@@ -95,7 +97,8 @@ def _case_dirs(group: str) -> list[Path]:
 
 
 def case_names(group: str = "paper") -> list[str]:
-    """Names of the registered cases of ``group`` ("paper", "long", "beyond" or "all"), sorted.
+    """Names of the registered cases of ``group`` ("paper", "long", "beyond", "robots" or
+    "all"), sorted.
 
     Returns
     -------

@@ -102,7 +102,7 @@ _WORKER_MODULE = "spacecoop.experiments.run.runner"
 #: The case groups :func:`reproduce` runs by default, in report order; the long group's runs
 #: go to ``outputs.LONG_DIR`` (they have no row in the paper's tables, and their 300-s
 #: results are only ever read window by window).
-DEFAULT_GROUPS = ("paper", "beyond", "long")
+DEFAULT_GROUPS = ("paper", "beyond", "robots", "long")
 
 
 @dataclasses.dataclass(frozen=True)
