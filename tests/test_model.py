@@ -139,7 +139,7 @@ def simple_system(**changes: Any) -> System:
 
 def test_preset_names() -> None:
     assert preset_names() == ["panda_pair", "paper", "paper3", "paper_uncertain", "ur5_pair"]
-    with pytest.raises(ValueError, match="unknown preset 'nope'; available: paper"):
+    with pytest.raises(ValueError, match="unknown preset 'nope'; available: panda_pair, paper"):
         load_preset("nope")
 
 
