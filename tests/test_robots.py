@@ -35,8 +35,8 @@ def test_ten_seconds_hold_momentum_and_loops(name: str) -> None:
           f"{scale:.3g}, loops {r.loop_closure.max():.2e} m")  # fmt: skip
     assert moved > 1e-3 and scale > 1e-3
     assert np.abs(r.momentum[0]).max() < 1e-14
-    # measured: momentum drift 3.8e-14 (paper3), 1.9e-12 (ur5_pair), 1.5e-12 (panda_pair);
-    # loops 2.3e-14, 5.2e-13, 4.0e-13 m
+    # measured: momentum drift 3.8e-14 (paper3), 1.9e-12 (ur5_pair), 2.8e-13 (panda_pair);
+    # loops 2.3e-14, 5.2e-13, 1.3e-12 m
     assert rel < 1e-9
     assert r.loop_closure.max() < 1e-10
 
