@@ -79,31 +79,24 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import tomli_w
 
-from .dh import DHLink, dh_arm
-from .system import (
-    CONVENTIONS,
-    Arm,
-    Base,
-    DHRow,
-    Joint,
-    Link,
-    RootBody,
-    System,
-    Target,
-    ValidationError,
+from ._arms_toml import _arm, _arm_dict
+from ._toml import (
+    _ANGLE,
+    _INERTIA,
+    _LENGTH,
+    _MASS,
+    _body,
+    _body_dict,
+    _context,
+    _keys,
+    _str,
+    _Units,
 )
-from .urdf import urdf_arm
+from .system import Base, System, Target, ValidationError
 
 __all__ = ["dumps_system", "load_system", "loads_system", "save_system"]
-
-_LENGTH = {"m": 1.0, "mm": 1e3}  # divisor to m
-_INERTIA = {"kg m^2": 1.0, "kg mm^2": 1e6}  # divisor to kg m^2
-_ANGLE = ("rad", "deg")
-_MASS = ("kg",)
-_INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 
 # A multi-line array of plain numbers as tomli_w writes it (one item a line).
 _FLAT_ARRAY = re.compile(r"\[\n((?:[ ]+[-+.0-9a-z]+,\n)+)[ ]*\]")
@@ -112,275 +105,6 @@ _HEADER = (
     "# spacecoop system model, written by spacecoop.model.io.dumps_system.\n"
     "# SI units; floats are written in full precision so that loading is exact.\n\n"
 )
-
-
-class _Units:
-    """Conversion of file values to SI."""
-
-    def __init__(self, length: str, angle: str, inertia: str) -> None:
-        self._length = _LENGTH[length]
-        self._deg = angle == "deg"
-        self._inertia = _INERTIA[inertia]
-
-    def length(self, x: Any) -> Any:
-        return x if self._length == 1.0 else np.asarray(x) / self._length
-
-    def angle(self, x: Any) -> Any:
-        return np.radians(x) if self._deg else x
-
-    def inertia(self, x: Any) -> Any:
-        return x if self._inertia == 1.0 else np.asarray(x) / self._inertia
-
-
-def _keys(table: Any, where: str, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
-    """Check that ``table`` is a table with all required and no unknown keys."""
-    if not isinstance(table, dict):
-        raise ValueError(f"{where}: expected a table; got {table!r}")
-    unknown = [k for k in table if k not in required and k not in optional]
-    if unknown:
-        allowed = ", ".join(sorted(required + optional))
-        names = ", ".join(repr(k) for k in unknown)
-        raise ValueError(f"{where}: unknown key(s) {names} (allowed: {allowed})")
-    missing = [k for k in required if k not in table]
-    if missing:
-        raise ValueError(f"{where}: missing required key(s) {', '.join(repr(k) for k in missing)}")
-
-
-def _num(value: Any, key: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{where}: {key} must be a number; got {value!r}")
-    return float(value)
-
-
-def _nums(value: Any, shape: tuple[int, ...], key: str, where: str) -> np.ndarray:
-    """Nested list of numbers of the given shape as a float array."""
-    form = f"a list of {shape[0]} numbers" if len(shape) == 1 else f"a {shape} nested list"
-
-    def ok(v: Any, dims: tuple[int, ...]) -> bool:
-        if not dims:
-            return isinstance(v, int | float) and not isinstance(v, bool)
-        return isinstance(v, list) and len(v) == dims[0] and all(ok(x, dims[1:]) for x in v)
-
-    if not ok(value, shape):
-        raise ValueError(f"{where}: {key} must be {form}; got {value!r}")
-    return np.array(value, dtype=np.float64)
-
-
-def _str(table: dict[str, Any], key: str, where: str, allowed: tuple[str, ...] = ()) -> str:
-    value = table[key]
-    if not isinstance(value, str) or (allowed and value not in allowed):
-        form = "one of " + ", ".join(repr(a) for a in allowed) if allowed else "a string"
-        raise ValueError(f"{where}: {key} must be {form}; got {value!r}")
-    return value
-
-
-def _inertia(value: Any, where: str, units: _Units) -> Any:
-    if isinstance(value, dict):
-        _keys(value, f"{where}: inertia", _INERTIA_KEYS[:3], _INERTIA_KEYS[3:])
-        e = {k: _num(value.get(k, 0.0), f"inertia.{k}", where) for k in _INERTIA_KEYS}
-        mat = np.array(
-            [
-                [e["xx"], e["xy"], e["xz"]],
-                [e["xy"], e["yy"], e["yz"]],
-                [e["xz"], e["yz"], e["zz"]],
-            ]
-        )
-    else:
-        mat = _nums(value, (3, 3), "inertia", where)
-    return units.inertia(mat)
-
-
-def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
-    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` for ``rpy = (roll, pitch, yaw)`` in rad."""
-    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
-
-
-def _transform(value: Any, key: str, where: str, units: _Units) -> np.ndarray:
-    here = f"{where}: {key}"
-    _keys(value, here, (), ("translation", "rpy", "rotation"))
-    if "rpy" in value and "rotation" in value:
-        raise ValueError(f"{here}: give either 'rpy' or 'rotation', not both")
-    mat = np.eye(4)
-    if "translation" in value:
-        mat[:3, 3] = units.length(_nums(value["translation"], (3,), "translation", here))
-    if "rpy" in value:
-        mat[:3, :3] = _rpy_matrix(units.angle(_nums(value["rpy"], (3,), "rpy", here)))
-    if "rotation" in value:
-        mat[:3, :3] = _nums(value["rotation"], (3, 3), "rotation", here)
-    return mat
-
-
-def _context(where: str, err: ValueError) -> ValueError:
-    detail = err.detail if isinstance(err, ValidationError) else str(err)
-    return ValueError(f"{where}: {detail}")
-
-
-def _body(
-    table: Any, cls: type[Base] | type[Target] | type[RootBody], where: str, units: _Units
-) -> Any:
-    _keys(table, where, ("mass", "inertia"), ("com", "box"))
-    mass = _num(table["mass"], "mass", where)
-    inertia = _inertia(table["inertia"], where, units)
-    com = units.length(_nums(table.get("com", [0, 0, 0]), (3,), "com", where))
-    box = units.length(_nums(table["box"], (3,), "box", where)) if "box" in table else None
-    try:
-        return cls(mass=mass, inertia=inertia, com=com, box=box)
-    except ValidationError as err:
-        raise _context(where, err) from err
-
-
-def _dh_link(table: Any, where: str, units: _Units) -> tuple[DHLink, float]:
-    _keys(table, where, ("alpha", "a", "d", "mass", "com", "inertia"), ("theta", "q0"))
-
-    def num(key: str) -> float:
-        return _num(table.get(key, 0.0), key, where)
-
-    try:
-        row = DHRow(
-            alpha=units.angle(num("alpha")),
-            a=units.length(num("a")),
-            d=units.length(num("d")),
-            theta=units.angle(num("theta")),
-        )
-        link = DHLink(
-            row,
-            num("mass"),
-            units.length(_nums(table["com"], (3,), "com", where)),
-            _inertia(table["inertia"], where, units),
-        )
-        q0 = float(units.angle(num("q0")))
-        Link(joint=Joint(), mass=link[1], com=link[2], inertia=link[3])  # errors name the link
-    except ValidationError as err:
-        raise _context(where, err) from err
-    return link, q0
-
-
-_LIMIT_KEYS = ("lower", "upper", "velocity", "effort")
-
-
-def _joint(table: Any, where: str, units: _Units) -> Joint:
-    here = f"{where}: joint"
-    _keys(table, here, (), ("translation", "rpy", "rotation", "axis", "name") + _LIMIT_KEYS)
-    T = _transform({k: table[k] for k in ("translation", "rpy", "rotation") if k in table},
-                   "joint", where, units)  # fmt: skip
-    kwargs: dict[str, Any] = {}
-    if "axis" in table:
-        kwargs["axis"] = _nums(table["axis"], (3,), "axis", here)
-    if "name" in table:
-        kwargs["name"] = _str(table, "name", here)
-    for key in _LIMIT_KEYS:
-        if key in table:
-            x = _num(table[key], key, here)
-            kwargs[key] = x if key == "effort" else float(units.angle(x))
-    try:
-        return Joint(rotation=T[:3, :3], translation=T[:3, 3], **kwargs)
-    except ValidationError as err:
-        raise _context(here, err) from err
-
-
-def _placed_link(table: Any, where: str, units: _Units) -> tuple[Link, float]:
-    _keys(table, where, ("joint", "mass", "com", "inertia"), ("q0", "name"))
-    joint = _joint(table["joint"], where, units)
-    try:
-        link = Link(
-            joint=joint,
-            mass=_num(table["mass"], "mass", where),
-            com=units.length(_nums(table["com"], (3,), "com", where)),
-            inertia=_inertia(table["inertia"], where, units),
-            name=_str(table, "name", where) if "name" in table else "",
-        )
-        q0 = float(units.angle(_num(table.get("q0", 0.0), "q0", where)))
-    except ValidationError as err:
-        raise _context(where, err) from err
-    return link, q0
-
-
-_ARM_FORMS = (
-    "DH rows ('convention' and 'links' of alpha, a, d), placements ('links' with a 'joint' "
-    "table each) or a URDF ('urdf', 'root', 'tip')"
-)
-
-
-def _arm(table: Any, index: int, source: str, units: _Units, base_dir: Path | None) -> Arm:
-    where = f"{source}: arm #{index}"
-    if not isinstance(table, dict):
-        raise ValueError(f"{where}: expected a table; got {table!r}")
-    if "urdf" in table:
-        _keys(table, where, ("name", "urdf", "root", "tip"), ("mount", "ee", "q0"))
-    elif "convention" in table:
-        _keys(table, where, ("name", "convention", "links"), ("mount", "ee"))
-    else:
-        _keys(table, where, ("name", "links"), ("mount", "ee", "root_body", "source"))
-    name = _str(table, "name", where)
-    where = f"{source}: arm {name!r}"
-    if "urdf" in table:
-        return _urdf_arm(table, where, units, base_dir)
-    links_t = table["links"]
-    if not isinstance(links_t, list) or not links_t:
-        raise ValueError(f"{where}: links must be a non-empty array of tables; got {links_t!r}")
-    kwargs: dict[str, Any] = {}
-    for key in ("mount", "ee"):
-        if key in table:
-            kwargs[key] = _transform(table[key], key, where, units)
-    try:
-        if "convention" in table:
-            dh = [_dh_link(t, f"{where} link {k}", units) for k, t in enumerate(links_t, 1)]
-            return dh_arm(
-                name,
-                [link for link, _ in dh],
-                _str(table, "convention", where, CONVENTIONS),
-                q0=np.array([q for _, q in dh]),
-                **kwargs,
-            )
-        placed = [_placed_link(t, f"{where} link {k}", units) for k, t in enumerate(links_t, 1)]
-        if "root_body" in table:
-            kwargs["root"] = _body(table["root_body"], RootBody, f"{where}: root_body", units)
-        return Arm(
-            name=name,
-            links=tuple(link for link, _ in placed),
-            q0=np.array([q for _, q in placed]),
-            source=_str(table, "source", where) if "source" in table else "placements",
-            **kwargs,
-        )
-    except ValidationError as err:
-        raise _context(where, err) from err
-
-
-def _urdf_arm(table: Any, where: str, units: _Units, base_dir: Path | None) -> Arm:
-    name = table["name"]
-    rel = _str(table, "urdf", where)
-    if base_dir is None:
-        raise ValueError(
-            f"{where}: urdf = {rel!r} needs the folder of the system file to resolve it; "
-            "load the system with load_system(path) (or pass base_dir to loads_system)"
-        )
-    path = (base_dir / rel).resolve()
-    kwargs: dict[str, Any] = {}
-    for key in ("mount", "ee"):
-        if key in table:
-            kwargs[key] = _transform(table[key], key, where, units)
-    if "q0" in table:
-        q0 = table["q0"]
-        if not isinstance(q0, list):
-            raise ValueError(f"{where}: q0 must be a list of joint angles; got {q0!r}")
-        kwargs["q0"] = np.asarray(units.angle(_nums(q0, (len(q0),), "q0", where)), dtype=float)
-    try:
-        return urdf_arm(
-            path,
-            name=name,
-            root=_str(table, "root", where),
-            tip=_str(table, "tip", where),
-            shown_as=rel,
-            **kwargs,
-        )
-    except ValidationError as err:
-        raise _context(where, err) from err
-    except ValueError as err:
-        raise ValueError(f"{where}: {err}") from err
 
 
 def loads_system(
@@ -454,61 +178,6 @@ def load_system(path: str | os.PathLike[str]) -> System:
     """
     path = Path(path)
     return loads_system(path.read_text(encoding="utf-8"), source=str(path), base_dir=path.parent)
-
-
-def _list(arr: np.ndarray) -> Any:
-    return arr.tolist()
-
-
-def _body_dict(body: Base | Target | RootBody) -> dict[str, Any]:
-    out = {"mass": body.mass, "inertia": _list(body.inertia), "com": _list(body.com)}
-    if body.box is not None:
-        out["box"] = _list(body.box)
-    return out
-
-
-def _transform_dict(mat: np.ndarray) -> dict[str, Any]:
-    return {"translation": _list(mat[:3, 3]), "rotation": _list(mat[:3, :3])}
-
-
-def _joint_dict(joint: Joint) -> dict[str, Any]:
-    out: dict[str, Any] = {
-        "translation": _list(joint.translation),
-        "rotation": _list(joint.rotation),
-        "axis": _list(joint.axis),
-    }
-    if joint.name:
-        out["name"] = joint.name
-    for key in _LIMIT_KEYS:
-        x = getattr(joint, key)
-        if np.isfinite(x):
-            out[key] = x
-    return out
-
-
-def _arm_dict(arm: Arm) -> dict[str, Any]:
-    out: dict[str, Any] = {"name": arm.name}
-    if arm.source:
-        out["source"] = arm.source
-    for key in ("mount", "ee"):
-        mat = getattr(arm, key)
-        if not np.array_equal(mat, np.eye(4)):
-            out[key] = _transform_dict(mat)
-    if arm.root is not None:
-        out["root_body"] = _body_dict(arm.root)
-    links = []
-    for link, q0 in zip(arm.links, arm.q0, strict=True):
-        item: dict[str, Any] = {"name": link.name} if link.name else {}
-        item.update(
-            joint=_joint_dict(link.joint),
-            q0=float(q0),
-            mass=link.mass,
-            com=_list(link.com),
-            inertia=_list(link.inertia),
-        )
-        links.append(item)
-    out["links"] = links
-    return out
 
 
 def dumps_system(system: System) -> str:
