@@ -1,7 +1,7 @@
 """reproduce's case groups and the report's long-horizon section and own-controller rows.
 
-* ``--groups`` selects among paper, beyond and long; a bad value is refused naming the option
-  and the allowed values; ``--cases`` patterns are checked against the chosen groups; the
+* ``--groups`` selects among paper, beyond, robots and long; a bad value is refused naming
+  the option and the allowed values; ``--cases`` patterns are checked against the chosen groups; the
   resume command keeps a non-default selection.
 * On a tiny selection (0.3 s, windows of 0.1 s) run in this process: a test-only "beyond"
   case (A-ismc_sat-none with its method renamed) gets rows in Tables 4-5 marked as
@@ -50,7 +50,7 @@ def test_groups_are_parsed_in_order_and_bad_values_name_the_option() -> None:
     for bad, what in (("paper,bogus", "unknown group 'bogus'"), (" , ", "at least one")):
         with pytest.raises(ValueError, match="--groups") as err:
             parse_groups(bad)
-        assert what in str(err.value) and "paper, beyond, long" in str(err.value)
+        assert what in str(err.value) and "paper, beyond, robots, long" in str(err.value)
     # a pattern that new laws' long cases (LA-pismc-none, ...) do not match
     assert select_cases("LA-ismc*", "long") == ["LA-ismc_sat-none", "LA-ismc_sign-none"]
     with pytest.raises(ValueError, match=r"'LA-\*' matches no registered case of the group"):
@@ -63,7 +63,7 @@ def test_groups_are_parsed_in_order_and_bad_values_name_the_option() -> None:
 def test_cli_refuses_a_bad_group(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["reproduce", "--out", str(tmp_path / "x"), "--groups", "paper,extra"]) == 2
     err = capsys.readouterr().err
-    assert "--groups" in err and "'extra'" in err and "paper, beyond, long" in err
+    assert "--groups" in err and "'extra'" in err and "paper, beyond, robots, long" in err
     assert not (tmp_path / "x").exists()
 
 
