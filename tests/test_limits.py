@@ -64,11 +64,11 @@ def test_torque_limit_urdf_takes_the_effort_limits() -> None:
     spec = {"kind": "afismc", "torque_limit": "urdf"}
     ctl = build_controller(spec, s, ref)
     efforts = tuple(j.effort for a in s.arms for j in a.joints)
-    assert ctl.tau_max == efforts and efforts[:6] == (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
+    assert tuple(ctl.tau_max) == efforts and efforts[:6] == (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
     with pytest.raises(
         ValueError,
-        match=r"torque_limit = 'urdf': 'joint 1' of arm 'arm1' in "
-        r"'paper' has no effort limit",
+        match=r"^controller\.torque_limit: got 'urdf', but 'joint 1' of arm 'arm1' in "
+        r"'paper' has no effort limit; want a finite number > 0 or a list of 12 .* or 'urdf'",
     ):
         build_controller(
             spec, load_preset("paper"), plan_joint_reference(load_preset("paper"), T[:10])
@@ -79,8 +79,8 @@ def test_tsismc_refuses_seven_joint_arms() -> None:
     s = load_preset("panda_pair")
     with pytest.raises(
         ValueError,
-        match=r"tsismc needs 6 joints per arm .* arm 'left' of "
-        r"'panda_pair' has 7",
+        match=r"^controller\.kind: 'tsismc' needs 6 joints per arm .* arm 'left' of "
+        r"'panda_pair' has 7: use a joint-space law",
     ):
         build_controller({"kind": "tsismc"}, s, object())
 

@@ -52,6 +52,11 @@ class Key:
     in_table : object
         The value when the key's own table is given without it (an option switched on by
         its table, e.g. ``[controller.pose_loop]``); None: ``default`` as well.
+    named : tuple of (str, str, callable)
+        Words the key takes besides numbers, as ``(word, meaning, resolve)``:
+        ``resolve(model, name, want)`` gives the value from the controller's model (a
+        :class:`~spacecoop.model.system.System`), e.g. ``torque_limit = "urdf"``, the
+        joints' effort limits; it raises ValueError naming ``name`` when the model lacks it.
     """
 
     size: str
@@ -62,6 +67,7 @@ class Key:
     choices: tuple[str, ...] = ()
     doc: str = ""
     in_table: Any = None
+    named: tuple[tuple[str, str, Callable[[Any, str, str], Any]], ...] = ()
 
     def __post_init__(self) -> None:
         if self.size not in SIZES:
@@ -79,7 +85,8 @@ class Key:
         if self.size == "scalar":
             return f"a finite number{bound}"
         count, what = self._count(n, m)
-        return f"a finite number{bound} or a list of {count} ({what})"
+        words = "".join(f", or {w!r} ({meaning})" for w, meaning, _ in self.named)
+        return f"a finite number{bound} or a list of {count} ({what}){words}"
 
     def _bound_text(self) -> str:
         if self.low is None:
@@ -100,8 +107,11 @@ class Key:
         """The default of a system with ``n`` joints on ``m`` arms."""
         return self.default(n, m) if callable(self.default) else self.default
 
-    def check(self, name: str, value: Any, n: int, m: int) -> Any:
+    def check(self, name: str, value: Any, n: int, m: int, model: Any = None) -> Any:
         """``value`` validated: an (size,) float array, a float, an int or a str.
+
+        ``model``: the controller's model, which a word of :attr:`named` reads (required
+        then).
 
         Raises
         ------
@@ -109,6 +119,14 @@ class Key:
             ``"<name>: <what is wrong>; want <expected form>"``.
         """
         want = self.expected(n, m)
+        if isinstance(value, str) and self.named and self.size != "choice":
+            resolve = next((r for w, _, r in self.named if w == value), None)
+            if resolve is None:
+                raise ValueError(f"{name}: got {value!r}; want {want}")
+            if model is None:
+                raise ValueError(f"{name}: got {value!r}, which reads the controller's model, "
+                                 f"and none was given; want {want}")  # fmt: skip
+            value = resolve(model, name, want)
         if self.size == "choice":
             if not isinstance(value, str) or value not in self.choices:
                 raise ValueError(f"{name}: got {value!r}; want {want}")
@@ -156,9 +174,10 @@ def _number(value: Any) -> float | None:
 
 
 def PerJoint(unit: str, default: Any, *, low: float | None = 0.0, strict: bool = True,
-             doc: str = "") -> Key:  # fmt: skip
-    """A gain with one value per joint (a number is broadcast), ``> 0`` unless told."""
-    return Key("joint", unit, default, low, strict, (), doc)
+             doc: str = "", named: tuple[tuple[str, str, Any], ...] = ()) -> Key:  # fmt: skip
+    """A gain with one value per joint (a number is broadcast), ``> 0`` unless told;
+    ``named``: words it also takes (:attr:`Key.named`)."""
+    return Key("joint", unit, default, low, strict, (), doc, None, tuple(named))
 
 
 def PerAxis(unit: str, default: Any, *, low: float | None = 0.0, strict: bool = True,
@@ -238,8 +257,10 @@ def validate(
     where: str = "controller",
     ignore: tuple[str, ...] = ("kind", "model"),
     checks: Callable[[dict[str, Any]], None] | None = None,
+    model: Any = None,
 ) -> Values:
-    """The values of ``keys`` in ``table`` (a ``[controller]`` table), validated.
+    """The values of ``keys`` in ``table`` (a ``[controller]`` table), validated; ``model``
+    (the controller's model) for the keys that read it (:attr:`Key.named`).
 
     Raises
     ------
@@ -271,12 +292,12 @@ def validate(
                 out[name] = None
                 continue
             try:
-                out[name] = key.check(f"{where}.{name}", value, n, m)
+                out[name] = key.check(f"{where}.{name}", value, n, m, model)
             except ValueError as exc:  # a default sized for the paper's system
                 raise ValueError(f"{exc} (the default does not fit this system: give the "
                                  "key)") from None  # fmt: skip
             continue
-        out[name] = key.check(f"{where}.{name}", value, n, m)
+        out[name] = key.check(f"{where}.{name}", value, n, m, model)
     if checks is not None:
         checks(out)
     return Values(out, n, m)

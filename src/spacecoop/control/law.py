@@ -14,6 +14,7 @@ of the user's own is a Python file named by the case (:mod:`.lawfile`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -60,10 +61,32 @@ FORCE_KEYS: dict[str, Key] = {
     "internal_force.frame": Choice(FRAMES, "inertial", doc=(
         "the frame f_Id is held in: inertial, or target (turns with the target)")),
 }  # fmt: skip
-#: Torque limits, a key of every :class:`LawController` law.
+
+
+def effort_limits(model: System, name: str, want: str) -> list[float]:
+    """``torque_limit = "urdf"``: the effort limits of ``model``'s joints, arm by arm
+    (ValueError naming ``name`` and the first joint without one)."""
+    out = []
+    for arm in model.arms:
+        for k, joint in enumerate(arm.joints):
+            if not math.isfinite(joint.effort):
+                label = joint.name or f"joint {k + 1}"
+                raise ValueError(
+                    f"{name}: got 'urdf', but {label!r} of arm {arm.name!r} in "
+                    f"{model.name!r} has no effort limit; want {want}"
+                )
+            out.append(float(joint.effort))
+    return out
+
+
+#: Torque limits, a key of every :class:`LawController` law: per joint, or "urdf" for the
+#: effort limits of the controller's model (a URDF arm's ``<limit effort>``).
 LIMIT_KEYS: dict[str, Key] = {
-    "torque_limit": PerJoint("N m", None, doc="clip |tau| to this per joint (off when absent)"),
-}
+    "torque_limit": PerJoint(
+        "N m", None, doc="clip |tau| to this per joint (off when absent)",
+        named=(("urdf", "the effort limits of the controller's model", effort_limits),),
+    ),
+}  # fmt: skip
 #: What the TDE history of Eq. 25 holds: the law's own torque tau_p ("planned", the paper's
 #: Eq. 25) or the torque applied, tau_p + tau_I after the limit ("applied"); a key of the
 #: laws with an applied-torque hook.
@@ -120,7 +143,9 @@ class Law:
     internal_force : bool
         Whether the PI of Eq. 39 runs around it (adds :data:`FORCE_KEYS`).
     refuse : callable, optional
-        ``refuse(n, m) -> reason or ""``: systems the law cannot run on.
+        ``refuse(n, m, model) -> reason or ""``: systems the law cannot run on; ``model`` is
+        the controller's :class:`~spacecoop.model.system.System` when known (its arms, one
+        by one), else None.
     factory : callable, optional
         ``factory(law, model, reference, values) -> controller`` when the law is not run by
         :class:`LawController` (the posture PD and zero torque: Python controllers).
@@ -141,7 +166,7 @@ class Law:
     fills_gjm: bool = False
     reference: str | Callable[[Values], str] = "joint"
     internal_force: bool = True
-    refuse: Callable[[int, int], str] | None = None
+    refuse: Callable[[int, int, System | None], str] | None = None
     factory: Callable[..., Any] | None = None
     doc: str = ""
     source: Any = None
@@ -181,14 +206,17 @@ class Law:
         """What the law tracks with ``values`` (one of :data:`REFERENCES`)."""
         return self.reference(values) if callable(self.reference) else self.reference
 
-    def validate(self, table: Mapping[str, Any], n: int, m: int) -> Values:
+    def validate(
+        self, table: Mapping[str, Any], n: int, m: int, model: System | None = None
+    ) -> Values:
         """The values of a ``[controller]`` table for ``n`` joints on ``m`` arms (ValueError
-        naming the key, ``controller.gains.K1: ...``)."""
+        naming the key, ``controller.gains.K1: ...``); ``model``, the controller's model,
+        for the keys that read it (``torque_limit = "urdf"``) and the law's refusals."""
         if self.refuse is not None:
-            why = self.refuse(n, m)
+            why = self.refuse(n, m, model)
             if why:
                 raise ValueError(f"controller.kind: {self.name!r} {why}")
-        return validate(self.all_keys, table, n, m,
+        return validate(self.all_keys, table, n, m, model=model,
                         checks=_force_checks if self.internal_force else None)  # fmt: skip
 
     def controller(
@@ -202,7 +230,7 @@ class Law:
         ``[controller]`` table (``gains={"K1": 20.0}``, ``delay_steps=3``; defaults for the
         rest)."""
         if values is None:
-            values = self.validate(table, model.n_joints, model.n_arms)
+            values = self.validate(table, model.n_joints, model.n_arms, model)
         if self.reference_of(values) in ("joint", "task") and reference is None:
             raise ValueError(f"controller {self.name} needs a reference")
         if self.factory is not None:

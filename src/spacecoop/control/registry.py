@@ -84,5 +84,5 @@ def build_controller(
         The folder a law file's path is relative to.
     """
     law = find_law(spec.get("kind"), base)
-    values = law.validate(spec, model.n_joints, model.n_arms)
+    values = law.validate(spec, model.n_joints, model.n_arms, model)
     return law.controller(model, reference, values)

@@ -44,6 +44,7 @@ from ...dynamics.layout import (
     joint_rate,
     nq_of,
 )
+from ...model.system import System
 from ...sim.kernels import OK, SINGULAR_GJM
 from ..keys import Choice, Count, Key, PerAxis, PerJoint, Values
 from ..law import Law, LogLayout
@@ -408,9 +409,19 @@ def tsismc_state(v: Values) -> tuple[TSISMCState, int]:
     return state, D
 
 
-def _square(n: int, m: int) -> str:
+def _square(n: int, m: int, model: System | None = None) -> str:
+    """Refuse arms without 6 joints: the law inverts each arm's square GJM block (its
+    buffers are sized so; a 7-joint arm needs a null-space version not written)."""
+    use = "use a joint-space law (afismc, pismc, ismc_*) for it"
+    if model is not None:
+        wide = [a for a in model.arms if a.n_joints != 6]
+        if wide:
+            a = wide[0]
+            return (f"needs 6 joints per arm (it inverts the square GJM); arm {a.name!r} "
+                    f"of {model.name!r} has {a.n_joints}: {use}")  # fmt: skip
     if 6 * m != n:
-        return f"needs 6 joints per arm (a square GJM); the system has {n} joints on {m} arms"
+        return (f"needs 6 joints per arm (it inverts the square GJM); the system has {n} "
+                f"joints on {m} arms: {use}")  # fmt: skip
     return ""
 
 

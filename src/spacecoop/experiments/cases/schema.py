@@ -176,7 +176,7 @@ def parse_tables(data: Mapping[str, Any], source: str, law_source: Any = None) -
                    "plant.system", ctl["model"])  # fmt: skip
     try:
         law = find_law(ctl["kind"], Path(src).parent, law_source)
-        values = law.validate(ctl, n, m)
+        values = law.validate(ctl, n, m, controller_system)
     except ValueError as exc:
         raise ValueError(f"{src}: {exc}") from None
     ref = _table(top["reference"], "reference", src)
