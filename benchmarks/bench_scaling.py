@@ -44,9 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import _pinocchio as P  # noqa: E402  (test helper: independent Pinocchio builder)
 
-from spacecoop.control.afismc import TDEAFISMC  # noqa: E402
-from spacecoop.control.internal_force import InternalForcePI  # noqa: E402
-from spacecoop.control.tde import TDE, SlidingSurface  # noqa: E402
+from spacecoop.control import LawController, find_law  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
 from spacecoop.model.system import System, rigid_transform  # noqa: E402
 from spacecoop.planning import initial_state, plan_joint_reference  # noqa: E402
@@ -152,17 +150,16 @@ def period_time(plant: Plant, m: int, n: int, duration: float) -> float | None:
     except Exception as exc:  # a system whose helix the planner refuses: no period figure
         print(f"  {sysm.name}: no closed-loop period ({exc})")
         return None
-    internal = InternalForcePI(f_id=(0.0,) * (6 * m))
     per = {6: ((20, 30, 20, 20, 20, 20), (25, 35, 25, 25, 25, 25), (360, 400, 360, 360, 360, 360)),
            7: ((20, 30, 20, 20, 20, 20, 20), (25, 35, 25, 25, 25, 25, 25),
                (360, 400, 360, 360, 360, 360, 360))}[n]  # fmt: skip
 
-    def make() -> TDEAFISMC:
-        return TDEAFISMC(
-            model=sysm, reference=ref, tde=TDE(hbar=HBAR[n] * m),
-            surface=SlidingSurface(k1=per[0] * m, k2=per[1] * m), lambda1=per[2] * m,
-            internal=internal,
-        )  # fmt: skip
+    afismc = find_law("afismc")
+    gains = {"Hbar": list(HBAR[n] * m), "K1": list(per[0] * m), "K2": list(per[1] * m),
+             "Lambda1": list(per[2] * m)}  # fmt: skip
+
+    def make() -> LawController:
+        return afismc.controller(sysm, ref, gains=gains, internal_force={"f_Id": [0.0] * (6 * m)})
 
     x0 = initial_state(plant.model, ref)
     try:
