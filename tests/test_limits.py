@@ -106,3 +106,28 @@ def test_seven_joint_plan_tracks_and_the_posture_term_holds_the_posture(monkeypa
     )
     assert drift < drift_free
     np.testing.assert_allclose(free.target_position, ref.target_position, atol=1e-6)
+
+
+def test_torque_limit_urdf_in_a_case_file_names_the_file_and_key(tmp_path) -> None:
+    from spacecoop.experiments.cases import case_path, load_case
+
+    text = case_path("UR5-afismc-none").read_text()
+    assert "torque_limit" not in text
+    good = tmp_path / "ur5.toml"
+    good.write_text(text.replace('estimator = "velocity"\n', 'estimator = "velocity"\n'
+                                 'torque_limit = "urdf"\n', 1))  # fmt: skip
+    case = load_case(good)
+    efforts = [j.effort for a in load_preset("ur5_pair").arms for j in a.joints]
+    assert list(case.values["torque_limit"]) == efforts
+    # the paper's arms have no effort limits: the file, the key and the joint are named
+    text = case_path("A-afismc-none").read_text()
+    bad = tmp_path / "paper.toml"
+    bad.write_text(text.replace("[controller]\n", '[controller]\ntorque_limit = "urdf"\n', 1))
+    with pytest.raises(ValueError) as info:
+        load_case(bad)
+    msg = str(info.value)
+    assert msg.startswith(f"{bad}: controller.torque_limit: got 'urdf', but 'joint 1'"), msg
+    # any other word is refused with the allowed forms
+    bad.write_text(text.replace("[controller]\n", '[controller]\ntorque_limit = "max"\n', 1))
+    with pytest.raises(ValueError, match=r"controller\.torque_limit: got 'max'; want .*'urdf'"):
+        load_case(bad)
