@@ -2,8 +2,9 @@
 
 The registered cases live in this package's folders, one per group (:data:`GROUPS`):
 ``paper/`` (the runs behind Tables 4-11), ``long/`` (the 300-s runs), ``beyond/``
-(spacecoop's own laws on the paper's cases) and ``robots/`` (the shipped example robots). :mod:`.case` loads and builds them,
-:mod:`.schema` checks a file's tables and :mod:`.trajectory_schema` its ``[reference]``.
+(spacecoop's own laws on the paper's cases) and ``robots/`` (the shipped example robots).
+:mod:`.case` loads and builds them, :mod:`.schema` checks a file's tables and
+:mod:`.trajectory_schema` its ``[reference]``.
 """
 
 from . import case
