@@ -59,8 +59,10 @@ OPTIONAL_PAGES: tuple[tuple[str, str, str], ...] = (
 API_MODULES: tuple[tuple[str, str], ...] = (
     ("spacecoop.dynamics.percall", "per-call dynamics into preallocated data (Eq. 1-19)"),
     ("spacecoop.dynamics", "typed dynamics functions that allocate their results"),
-    ("spacecoop.model.system", "the robot: Base, Link, DHRow, Arm, Target, System"),
+    ("spacecoop.model.system", "the robot: Base, Joint, Link, Arm, Target, System"),
     ("spacecoop.model.io", "system TOML files"),
+    ("spacecoop.model.dh", "DH tables turned into joint placements"),
+    ("spacecoop.model.urdf", "arms from URDF files"),
     ("spacecoop.model.presets", "the preset systems"),
     ("spacecoop.planning", "trajectories and joint references (Eq. 8-9, 50)"),
     ("spacecoop.sim", "the plant, simulate, the result"),

@@ -4,12 +4,6 @@ preset) on a free-floating base of your own, holding a box: a system file that n
 URDF, checked with `spacecoop show`, then a case that runs it with TDE + AFISMC.
 """
 
-# DRAFT for issue 19, written against the API of commit 5cdede7 (urdf_arm, the `urdf`,
-# `root`, `tip` keys of a system file's [[arms]] and the preset ur5_pair, the case
-# UR5-afismc-none). It is outside the glob of docs/_gen/hooks.py (docs/tutorials/[0-9]_*.py)
-# and so neither shown nor run; at the merge of issue 19, check it against the merged API and
-# move it to docs/tutorials/1_own_robot.py, where the site's build runs it.
-
 # %%
 # ## A system file that names a URDF
 #
