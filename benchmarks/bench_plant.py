@@ -395,27 +395,27 @@ def _loop_derivative(count, pm, pd, x, tau, dx):
 
 
 @njit
-def _loop_prepare(count, mf, mi, q, vw):
+def _loop_prepare(count, mf, mi, q, kdata):
     for _ in range(count):
-        entry.prepare_views(mf, mi, q, vw)
+        entry.prepare_views(mf, mi, q, kdata)
     return 0
 
 
 @njit
 def _loop_tree(count, mf, mi, q, v, ws):
-    vw = entry.prepare(mf, mi, q, ws)
+    kdata = entry.prepare(mf, mi, q, ws)
     s = 0
     for _ in range(count):
-        s += entry.tree_terms(mf, mi, q, v, vw)
+        s += entry.tree_terms(mf, mi, q, v, kdata)
     return s
 
 
 @njit
 def _loop_constrained(count, mf, mi, clf, q, v, g, alpha, beta, ws, a, lam):
-    vw = entry.prepare(mf, mi, q, ws)
+    kdata = entry.prepare(mf, mi, q, ws)
     s = 0
     for _ in range(count):
-        s += constrained_dynamics((mf, mi, clf), q, v, g, alpha, beta, vw, a, lam)
+        s += constrained_dynamics((mf, mi, clf), q, v, g, alpha, beta, kdata, a, lam)
     return s
 
 
@@ -472,7 +472,7 @@ def breakdown(plant: Plant, x: np.ndarray, tau: np.ndarray) -> dict[str, float]:
     g[6:] = tau
     a = np.zeros(6 + nb)
     out = {"derivative": per_call(_loop_derivative, pm, pd, x, tau, dx)}
-    out["prepare"] = per_call(_loop_prepare, mf, mi, q, pd.vw)
+    out["prepare"] = per_call(_loop_prepare, mf, mi, q, pd.kdata)
     out["tree_terms"] = per_call(_loop_tree, mf, mi, q, v, ws)
     out["constrained"] = per_call(_loop_constrained, mf, mi, clf, q, v, g, alpha, beta, ws, a, lam)
     samples = K.Samples(

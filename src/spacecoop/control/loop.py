@@ -439,7 +439,9 @@ def _periods(c, pm, pd, x, k0, ref, out, sc):
                 s = derivative(pm, pd, x, t, tau, K0)
                 if s != OK:
                     return k, s
-                grasp_wrenches(mf, mi, x[: nq_of(nb)], pd.vw.t2, pd.lam, pd.vw, Wg, pe, pt, Vt)
+                grasp_wrenches(
+                    mf, mi, x[: nq_of(nb)], pd.kdata.nu_dot, pd.lam, pd.kdata, Wg, pe, pt, Vt
+                )
                 internal_force(Wg, pe, pt, WIg)
                 for a in range(na):
                     for i in range(6):

@@ -62,11 +62,11 @@ def _closed_chain_entry(model, q, v, tau, alpha, beta, ws, out):
     """Eq. 14-19 at one state: ``out = (nu_dot, lam, W, WI, pe, pt, Vt)`` filled."""
     a, lam, W, WI, pe, pt, Vt = out
     mf, mi, _ = model
-    vw = prepare(mf, mi, q, ws)
-    status = constrained_dynamics(model, q, v, tau, alpha, beta, vw, a, lam)
+    kdata = prepare(mf, mi, q, ws)
+    status = constrained_dynamics(model, q, v, tau, alpha, beta, kdata, a, lam)
     if status != 0:
         return status
-    grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt)
+    grasp_wrenches(mf, mi, q, a, lam, kdata, W, pe, pt, Vt)
     internal_force(W, pe, pt, WI)
     return 0
 

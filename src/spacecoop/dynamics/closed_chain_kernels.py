@@ -177,33 +177,33 @@ def _lower_solve(mi, L, rinv, x):
 
 
 @borrowing
-def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
+def constrained_dynamics(model, q, v, tau, alpha, beta, kdata, out, lam):
     """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)), Eq. 14-16.
 
     ``model`` is the :class:`.layout.Model` ``(mf, mi, clf)``.
 
-    ``vw`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
+    ``kdata`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
     ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
     constraint Jacobian is singular (the Schur complement is not positive definite).
-    ``nu_dot`` is also left in vw's ``t2``; vw's ``Jc`` and ``Y`` are scratch.
+    ``nu_dot`` is also left in kdata's ``nu_dot``; kdata's ``Jc`` and ``Y`` are scratch.
     """
     mf, mi, clf = model
     nb = mi[MI_NB]
     na = mi[MI_NA]
     nv = nv_of(nb)
-    Rw, pw, S, V, Ab = vw.Rw, vw.pw, vw.S, vw.V, vw.Ab
-    M, t2 = vw.M, vw.t2
-    Jc, Y, Sc, l1 = vw.Jc, vw.Y, vw.Sc, vw.l1
-    sc = vw.sc
-    if not tree_terms(mf, mi, q, v, vw):
+    Rw, pw, S, V, Ab = kdata.Rw, kdata.pw, kdata.S, kdata.V, kdata.Ab
+    M, nu_dot = kdata.M, kdata.nu_dot
+    Jc, Y, Sc, lam_rhs = kdata.Jc, kdata.Y, kdata.Sc, kdata.lam_rhs
+    sc = kdata.sc
+    if not tree_terms(mf, mi, q, v, kdata):
         return 1
-    t1 = vw.t1
+    bias = kdata.bias
     if na < 2:
         for i in range(nv):
-            out[i] = tau[i] - t1[i]
+            out[i] = tau[i] - bias[i]
         ltl_solve(mi, M, out)
         for i in range(nv):
-            t2[i] = out[i]
+            nu_dot[i] = out[i]
         return 0
     # With M = L^T L and y = L^-T (tau - C), Z = L^-T J_c^T (nv x nc):
     #   J_c M^-1 J_c^T = Z^T Z,  J_c M^-1 (tau - C) = Z^T y,  nu_dot = L^-1 (y + Z lam).
@@ -211,9 +211,9 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
     rinv = Y[0]
     for i in range(nv):
         rinv[i] = 1.0 / M[i, i]
-    y = t2
+    y = nu_dot
     for i in range(nv):
-        y[i] = tau[i] - t1[i]
+        y[i] = tau[i] - bias[i]
     nc = 6 * (na - 1)
     Z = Jc.reshape((nv, nc))  # Z[k, r]: the constraint columns, row k contiguous
     for k in range(nv):
@@ -235,7 +235,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
         loop_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]
-            l1[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
+            lam_rhs[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]
     _upper_solve_multi(mi, M, rinv, y, Z)
     for r in range(nc):
         for c in range(r + 1):
@@ -245,21 +245,21 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, vw, out, lam):
         yk = y[k]
         for r in range(nc):
             zr = zk[r]
-            l1[r] -= zr * yk
+            lam_rhs[r] -= zr * yk
             for c in range(r + 1):
                 Sc[r, c] += zr * zk[c]
     for r in range(nc):
         for c in range(r):
             Sc[c, r] = Sc[r, c]
-    if not cholesky_solve(Sc, l1):
+    if not cholesky_solve(Sc, lam_rhs):
         return 2
     for r in range(nc):
-        lam[r] = l1[r]
+        lam[r] = lam_rhs[r]
     for k in range(nv):
         zk = Z[k]
         acc = y[k]
         for r in range(nc):
-            acc += zk[r] * l1[r]
+            acc += zk[r] * lam_rhs[r]
         y[k] = acc
     _lower_solve(mi, M, rinv, y)
     for i in range(nv):
@@ -290,16 +290,16 @@ def ee_origins(mf, mi, Rw, pw, pe):
 
 
 @borrowing
-def grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, Vt):
+def grasp_wrenches(mf, mi, q, a, lam, kdata, W, pe, pt, Vt):
     """Wrench each end effector applies to the target, about its origin, inertial frame.
 
-    Call right after :func:`constrained_dynamics` (same ``vw``) with its ``a`` and ``lam``.
+    Call right after :func:`constrained_dynamics` (same ``kdata``) with its ``a`` and ``lam``.
     Fills ``W`` (m, 6) [force; moment about the EE origin], ``pe`` (m, 3) the EE origins,
     ``pt`` (3) the target origin and ``Vt`` (6) the target twist [v of its origin; w].
     """
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    Rw, pw, S, V, A, Ab, sc = vw.Rw, vw.pw, vw.S, vw.V, vw.A, vw.Ab, vw.sc
+    Rw, pw, S, V, A, Ab, sc = kdata.Rw, kdata.pw, kdata.S, kdata.V, kdata.A, kdata.Ab, kdata.sc
     accelerations(mi, q, a, S, Ab, A)
     l0 = arm_end(mi, 0)
     ee_origins(mf, mi, Rw, pw, pe)

@@ -69,9 +69,9 @@ def closure_basis(model: CompiledModel, q: np.ndarray, Jg: np.ndarray | None = N
 
 
 @exact
-def closure_basis_into(mf, mi, vw, Jg, B, pe):
+def closure_basis_into(mf, mi, kdata, Jg, B, pe):
     """Orthonormal basis of ``range(C^T)`` (the rows of ``B``, shape (6 (m - 1), n)) at the
-    configuration whose forward kinematics is in ``vw`` and whose GJM is ``Jg``.
+    configuration whose forward kinematics is in ``kdata`` and whose GJM is ``Jg``.
 
     ``range(C^T) = J_g^T (internal wrenches)``. The internal wrenches have an explicit basis
     that needs only the end-effector origins (``pe``, (m, 3) scratch, filled here): for arm
@@ -85,7 +85,7 @@ def closure_basis_into(mf, mi, vw, Jg, B, pe):
     :data:`RANK_TOL`): the GJM has lost rank on the internal wrenches.
     """
     na = mi[MI_NA]
-    ee_origins(mf, mi, vw.Rw, vw.pw, pe)
+    ee_origins(mf, mi, kdata.Rw, kdata.pw, pe)
     n = B.shape[1]
     for a in range(1, na):
         dx = pe[a, 0] - pe[0, 0]

@@ -29,9 +29,9 @@ from .layout import MI_NA, MI_NB, arm_end, arm_first, base_position
 
 
 @borrowing
-def prepare_views(mf, mi, q, vw):
-    """Forward kinematics, joint axes and world inertias into the views ``vw``."""
-    Rw, pw, S, Im, Ih, Ib = vw.Rw, vw.pw, vw.S, vw.Im, vw.Ih, vw.Ib
+def prepare_views(mf, mi, q, kdata):
+    """Forward kinematics, joint axes and world inertias into the views ``kdata``."""
+    Rw, pw, S, Im, Ih, Ib = kdata.Rw, kdata.pw, kdata.S, kdata.Im, kdata.Ih, kdata.Ib
     fk(mf, mi, q, Rw, pw)
     axes_and_inertias(mf, mi, Rw, pw, S, Im, Ih, Ib)
 
@@ -39,22 +39,22 @@ def prepare_views(mf, mi, q, vw):
 @kernel
 def prepare(mf, mi, q, ws):
     """Carve the views out of ``ws`` and fill them as :func:`prepare_views`; return them."""
-    vw = views(mi[MI_NB], mi[MI_NA], ws)
-    prepare_views(mf, mi, q, vw)
-    return vw
+    kdata = views(mi[MI_NB], mi[MI_NA], ws)
+    prepare_views(mf, mi, q, kdata)
+    return kdata
 
 
 @borrowing
-def tree_terms(mf, mi, q, v, vw):
-    """Mass matrix (in vw's M, factorised in place as L^T L) and bias (in vw's t1).
+def tree_terms(mf, mi, q, v, kdata):
+    """Mass matrix (in kdata's M, factorised in place as L^T L) and bias (in kdata's bias).
 
     Returns False if the mass matrix is not positive definite.
     """
-    S, V, F, Ab, Im, Ih, Ib = vw.S, vw.V, vw.F, vw.Ab, vw.Im, vw.Ih, vw.Ib
-    Cm, Ch, Cb, M, t1, sc = vw.Cm, vw.Ch, vw.Cb, vw.M, vw.t1, vw.sc
+    S, V, F, Ab, Im, Ih, Ib = kdata.S, kdata.V, kdata.F, kdata.Ab, kdata.Im, kdata.Ih, kdata.Ib
+    Cm, Ch, Cb, M, bias, sc = kdata.Cm, kdata.Ch, kdata.Cb, kdata.M, kdata.bias, kdata.sc
     velocities(mi, q, v, S, V, Ab)
     body_forces(mi, V, Ab, Im, Ih, Ib, F, sc)
-    project_forces(mi, q, S, F, t1)
+    project_forces(mi, q, S, F, bias)
     composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
     crba(mi, q, S, Cm, Ch, Cb, M, sc)
     return ltl(mi, M)
@@ -65,12 +65,12 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
     """Accelerations of the open tree under generalized forces ``tau`` by the mass matrix
     (CRBA + sparse L^T L solve): the route the closed chain builds on, kept beside
     :func:`aba_entry` as its cross-check (``tests/test_percall.py``)."""
-    vw = prepare(mf, mi, q, ws)
-    if not tree_terms(mf, mi, q, v, vw):
+    kdata = prepare(mf, mi, q, ws)
+    if not tree_terms(mf, mi, q, v, kdata):
         return False
-    M, t1 = vw.M, vw.t1
+    M, bias = kdata.M, kdata.bias
     for i in range(out.shape[0]):
-        out[i] = tau[i] - t1[i]
+        out[i] = tau[i] - bias[i]
     ltl_solve(mi, M, out)
     return True
 
@@ -78,8 +78,8 @@ def forward_dynamics_entry(mf, mi, q, v, tau, out, ws):
 @kernel
 def momentum_entry(mf, mi, q, v, out, ws):
     """Total linear and angular momentum about the inertial origin, ``sum_k I_k V_k``."""
-    vw = prepare(mf, mi, q, ws)
-    S, V, Ab, Im, Ih, Ib, sc = vw.S, vw.V, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.sc
+    kdata = prepare(mf, mi, q, ws)
+    S, V, Ab, Im, Ih, Ib, sc = kdata.S, kdata.V, kdata.Ab, kdata.Im, kdata.Ih, kdata.Ib, kdata.sc
     velocities(mi, q, v, S, V, Ab)
     tmp = sc[0:6]
     for i in range(6):
@@ -91,9 +91,18 @@ def momentum_entry(mf, mi, q, v, out, ws):
 
 
 @borrowing
-def momentum_matrices_into(mi, q, vw, H1, H2):
+def momentum_matrices_into(mi, q, kdata, H1, H2):
     """``H1`` (6x6) and ``H2`` (6xn) of Eq. 1-7: momentum about O = H1 nu_b + H2 qd."""
-    S, Im, Ih, Ib, Cm, Ch, Cb, sc = vw.S, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb, vw.sc
+    S, Im, Ih, Ib, Cm, Ch, Cb, sc = (
+        kdata.S,
+        kdata.Im,
+        kdata.Ih,
+        kdata.Ib,
+        kdata.Cm,
+        kdata.Ch,
+        kdata.Cb,
+        kdata.sc,
+    )
     composite_inertias(mi, Im, Ih, Ib, Cm, Ch, Cb)
     base_columns(q, Cm[0], Ch[0], Cb[0], H1, sc)
     col = sc[12:18]
@@ -104,7 +113,7 @@ def momentum_matrices_into(mi, q, vw, H1, H2):
 
 
 @borrowing
-def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
+def gjm_into(mf, mi, q, kdata, H1, H2, Jbm, Jg):
     """Base Jacobian ``J_bm = -H1^-1 H2`` and GJM ``J_g = J_m + J_o J_bm`` (Eq. 8-9).
 
     ``H1`` is destroyed. ``Jg`` stacks one 6-row block per arm: the end-effector twist
@@ -113,13 +122,13 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
     """
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    Rw, pw, S, Cm, Ch, Cb = vw.Rw, vw.pw, vw.S, vw.Cm, vw.Ch, vw.Cb
-    momentum_matrices_into(mi, q, vw, H1, H2)
+    Rw, pw, S, Cm, Ch, Cb = kdata.Rw, kdata.pw, kdata.S, kdata.Cm, kdata.Ch, kdata.Cb
+    momentum_matrices_into(mi, q, kdata, H1, H2)
     # H1 = C0 S0, so H1^-1 = S0^-1 C0^-1 with S0^-1 = [[E, -[p_b]x], [0, E]]
     for i in range(6):
         for k in range(nb):
             Jbm[i, k] = -H2[i, k]
-    A = vw.sc[18:54].reshape((6, 6))
+    A = kdata.sc[18:54].reshape((6, 6))
     for i in range(6):
         for j in range(6):
             A[i, j] = 0.0
@@ -147,7 +156,7 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
         Jbm[0, k] -= py * wz - pz * wy
         Jbm[1, k] -= pz * wx - px * wz
         Jbm[2, k] -= px * wy - py * wx
-    pe = vw.sc[54:57]
+    pe = kdata.sc[54:57]
     for a in range(na):
         last = arm_end(mi, a)  # first link of the next arm = last link (0-based) + 1
         ee_origin(mf, mi, Rw, pw, a, pe)
@@ -182,8 +191,8 @@ def gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg):
 @kernel
 def kinematics_entry(mf, mi, q, Rw_out, pw_out, S_out, ws):
     """Kernel-frame poses and joint axes (world, at O) for the typed kinematics layer."""
-    vw = prepare(mf, mi, q, ws)
-    Rw, pw, S = vw.Rw, vw.pw, vw.S
+    kdata = prepare(mf, mi, q, ws)
+    Rw, pw, S = kdata.Rw, kdata.pw, kdata.S
     Rw_out[:] = Rw
     pw_out[:] = pw
     S_out[:] = S

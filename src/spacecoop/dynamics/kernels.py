@@ -98,14 +98,14 @@ def _carve(nb, na, ws):
     o += 2 * n1
     M = ws[o : o + nv * nv].reshape((nv, nv))
     o += nv * nv
-    T = ws[o : o + 4 * nv].reshape((4, nv))
-    o += 4 * nv
+    T = ws[o : o + 2 * nv].reshape((2, nv))
+    o += 2 * nv
     JY = ws[o : o + 2 * nc * nv].reshape((2, nc, nv))
     o += 2 * nc * nv
     Sc = ws[o : o + nc * nc].reshape((nc, nc))
     o += nc * nc
-    Lc = ws[o : o + 3 * nc].reshape((3, nc))
-    o += 3 * nc
+    lam_rhs = ws[o : o + nc]
+    o += nc
     sc = ws[o : o + 64]
     Rw, Ib, Cb = B33[0], B33[1], B33[2]
     S, V, A, F, Ab = B6[0], B6[1], B6[2], B6[3], B6[4]
@@ -113,7 +113,7 @@ def _carve(nb, na, ws):
     Im, Cm = B1[0], B1[1]
     return Data(
         Rw, pw, S, V, A, F, Ab, Im, Ih, Ib, Cm, Ch, Cb, M,
-        T[0], T[1], T[2], T[3], JY[0], JY[1], Sc, Lc[0], Lc[1], Lc[2], sc,
+        T[0], T[1], JY[0], JY[1], Sc, lam_rhs, sc,
     )  # fmt: skip
 
 

@@ -166,7 +166,7 @@ def ws_size(nb, na):
     nv = 6 + nb
     nc = 6 * max(na - 1, 0)
     per_body = 9 + 3 + 6 + 6 + 6 + 6 + 1 + 3 + 9 + 1 + 3 + 9 + 6
-    return (nb + 1) * per_body + nv * nv + 4 * nv + nc * nv * 2 + nc * nc + 3 * nc + 64
+    return (nb + 1) * per_body + nv * nv + 2 * nv + nc * nv * 2 + nc * nc + nc + 64
 
 
 # Per-body record of the articulated-body algorithm's scratch (:mod:`.aba`): one row of an
@@ -345,14 +345,10 @@ class Data(NamedTuple):
     Ch: np.ndarray  # (nb+1, 3) composite first moments
     Cb: np.ndarray  # (nb+1, 3, 3) composite rotational inertias
     M: np.ndarray  # (nv, nv) mass matrix, factorised in place as L^T L
-    t1: np.ndarray  # (nv,) bias C(q, v)
-    t2: np.ndarray  # (nv,) nu_dot of the last closed-chain solve
-    t3: np.ndarray  # (nv,)
-    t4: np.ndarray  # (nv,)
+    bias: np.ndarray  # (nv,) bias C(q, v) of the last tree-terms call
+    nu_dot: np.ndarray  # (nv,) nu_dot of the last closed-chain solve
     Jc: np.ndarray  # (nc, nv) constraint columns (scratch)
     Y: np.ndarray  # (nc, nv) scratch
     Sc: np.ndarray  # (nc, nc) Schur complement
-    l1: np.ndarray  # (nc,) loop right-hand side, then multipliers
-    l2: np.ndarray  # (nc,)
-    l3: np.ndarray  # (nc,)
+    lam_rhs: np.ndarray  # (nc,) loop right-hand side, then the multipliers
     sc: np.ndarray  # (64,) small scratch

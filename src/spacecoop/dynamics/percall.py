@@ -193,10 +193,10 @@ def _prepared(buf, q, v, tau):
     mf = buf[lay.mf : lay.mi]
     mi = buf[lay.mi : lay.clf].view(np.int64)
     ws = buf[lay.ws : lay.ddq]
-    vw = views_borrowed(nb, na, ws)
+    kdata = views_borrowed(nb, na, ws)
     if s == OK:
-        prepare_views(mf, mi, q, vw)
-    return s, L.Model(mf, mi, buf[lay.clf : lay.ws]), lay, vw, ws[L.ws_size(nb, na) :]
+        prepare_views(mf, mi, q, kdata)
+    return s, L.Model(mf, mi, buf[lay.clf : lay.ws]), lay, kdata, ws[L.ws_size(nb, na) :]
 
 
 @borrowing
@@ -215,36 +215,45 @@ def _fd(q, v, tau, buf):
 
 @borrowing
 def _mass(q, buf):
-    s, model, lay, vw, _ = _prepared(buf, q, None, None)
+    s, model, lay, kdata, _ = _prepared(buf, q, None, None)
     if s != OK:
         return s
     mi = model.mi
     nv = L.nv_of(mi[L.MI_NB])
-    composite_inertias(mi, vw.Im, vw.Ih, vw.Ib, vw.Cm, vw.Ch, vw.Cb)
-    crba(mi, q, vw.S, vw.Cm, vw.Ch, vw.Cb, buf[lay.M : lay.H1].reshape((nv, nv)), vw.sc)
+    composite_inertias(mi, kdata.Im, kdata.Ih, kdata.Ib, kdata.Cm, kdata.Ch, kdata.Cb)
+    crba(
+        mi,
+        q,
+        kdata.S,
+        kdata.Cm,
+        kdata.Ch,
+        kdata.Cb,
+        buf[lay.M : lay.H1].reshape((nv, nv)),
+        kdata.sc,
+    )
     return OK
 
 
 @borrowing
 def _rnea(q, v, a, buf, bias_only):
-    s, model, lay, vw, _ = _prepared(buf, q, v, a)
+    s, model, lay, kdata, _ = _prepared(buf, q, v, a)
     if s != OK:
         return s
     mi = model.mi
-    velocities(mi, q, v, vw.S, vw.V, vw.Ab)
+    velocities(mi, q, v, kdata.S, kdata.V, kdata.Ab)
     if bias_only:
-        body_forces(mi, vw.V, vw.Ab, vw.Im, vw.Ih, vw.Ib, vw.F, vw.sc)
-        project_forces(mi, q, vw.S, vw.F, buf[lay.c : lay.M])
+        body_forces(mi, kdata.V, kdata.Ab, kdata.Im, kdata.Ih, kdata.Ib, kdata.F, kdata.sc)
+        project_forces(mi, q, kdata.S, kdata.F, buf[lay.c : lay.M])
     else:
-        accelerations(mi, q, a, vw.S, vw.Ab, vw.A)
-        body_forces(mi, vw.V, vw.A, vw.Im, vw.Ih, vw.Ib, vw.F, vw.sc)
-        project_forces(mi, q, vw.S, vw.F, buf[lay.tau : lay.c])
+        accelerations(mi, q, a, kdata.S, kdata.Ab, kdata.A)
+        body_forces(mi, kdata.V, kdata.A, kdata.Im, kdata.Ih, kdata.Ib, kdata.F, kdata.sc)
+        project_forces(mi, q, kdata.S, kdata.F, buf[lay.tau : lay.c])
     return OK
 
 
 @borrowing
 def _gjm(q, buf):
-    s, model, lay, vw, _ = _prepared(buf, q, None, None)
+    s, model, lay, kdata, _ = _prepared(buf, q, None, None)
     if s != OK:
         return s
     mf, mi, _ = model
@@ -254,25 +263,25 @@ def _gjm(q, buf):
     H2 = buf[lay.H2 : lay.Jbm].reshape((6, nb))
     Jbm = buf[lay.Jbm : lay.Jg].reshape((6, nb))
     Jg = buf[lay.Jg : lay.lam].reshape((6 * na, nb))
-    return OK if gjm_into(mf, mi, q, vw, H1, H2, Jbm, Jg) else SINGULAR
+    return OK if gjm_into(mf, mi, q, kdata, H1, H2, Jbm, Jg) else SINGULAR
 
 
 @borrowing
 def _closed(q, v, tau, alpha, beta, buf):
-    s, model, lay, vw, _ = _prepared(buf, q, v, tau)
+    s, model, lay, kdata, _ = _prepared(buf, q, v, tau)
     if s != OK:
         return s
     mf, mi, _ = model
     na = mi[L.MI_NA]
     a = buf[lay.ddq : lay.tau]
     lam = buf[lay.lam : lay.W]
-    s = constrained_dynamics(model, q, v, tau, alpha, beta, vw, a, lam)
+    s = constrained_dynamics(model, q, v, tau, alpha, beta, kdata, a, lam)
     if s != 0:
         return SINGULAR if s == 1 else CONSTRAINT_SINGULAR
     W = buf[lay.W : lay.WI].reshape((na, 6))
     pe = buf[lay.pe : lay.pt].reshape((na, 3))
     pt = buf[lay.pt : lay.Vt]
-    grasp_wrenches(mf, mi, q, a, lam, vw, W, pe, pt, buf[lay.Vt : lay.end])
+    grasp_wrenches(mf, mi, q, a, lam, kdata, W, pe, pt, buf[lay.Vt : lay.end])
     internal_force(W, pe, pt, buf[lay.WI : lay.pe].reshape((na, 6)))
     return OK
 

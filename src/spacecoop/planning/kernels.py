@@ -41,7 +41,7 @@ class PlanModel(NamedTuple):
 class PlanData(NamedTuple):
     """Scratch of the planner (one per run or thread)."""
 
-    vw: Data
+    kdata: Data
     H1: np.ndarray  # (6, 6)
     H2: np.ndarray  # (6, n)
     Jbm: np.ndarray  # (6, n)
@@ -71,13 +71,13 @@ def rates(pm, d, q, t, qd, vb):
     """
     mf, mi, _ = pm.model
     hp, p0, R0, G, clik = pm.hp, pm.p0, pm.R0, pm.G, pm.clik
-    vw, Jbm, Jg, rhs, err = d.vw, d.Jbm, d.Jg, d.rhs, d.err
+    kdata, Jbm, Jg, rhs, err = d.kdata, d.Jbm, d.Jg, d.rhs, d.err
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    prepare_views(mf, mi, q, vw)
-    if not gjm_into(mf, mi, q, vw, d.H1, d.H2, Jbm, Jg):
+    prepare_views(mf, mi, q, kdata)
+    if not gjm_into(mf, mi, q, kdata, d.H1, d.H2, Jbm, Jg):
         return SINGULAR
-    Rw, pw = vw.Rw, vw.pw
+    Rw, pw = kdata.Rw, kdata.pw
     pd = np.empty(3)
     Rtd = np.empty((3, 3))
     vd = np.empty(3)

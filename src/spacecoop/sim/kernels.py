@@ -70,7 +70,7 @@ class PlantModel(NamedTuple):
 class PlantData(NamedTuple):
     """Scratch of the plant kernels (one per run or thread)."""
 
-    vw: Data  # tree and closed-chain scratch
+    kdata: Data  # tree and closed-chain scratch
     gen: np.ndarray  # (6 + 3 n,) generalized forces, friction and disturbance torques
     lam: np.ndarray  # (6 (m - 1),) loop forces of the last derivative
     K: np.ndarray  # (4, nx) integrator stages; K[0] = f(x, t) of the last derivative
@@ -137,16 +137,16 @@ def disturbance_torque(t, amp, dw, dph, out):
 def derivative(pm, pd, x, t, tau, dx):
     """``dx = f(x, t)`` of the closed chain under joint torques ``tau`` (Eq. 14-16, 20);
     returns a status code. Leaves the loop forces in ``pd.lam`` and ``nu_dot`` in
-    ``pd.vw.t2`` for :func:`record`."""
+    ``pd.kdata.nu_dot`` for :func:`record`."""
     mf, mi, clf = pm.model
     nb = mi[MI_NB]
     nq = nq_of(nb)
     nv = nv_of(nb)
     q = x[:nq]
     v = x[nq:]
-    vw = pd.vw
+    kdata = pd.kdata
     gen = pd.gen
-    prepare_views(mf, mi, q, vw)
+    prepare_views(mf, mi, q, kdata)
     tf = gen[nv : nv + nb]
     td = gen[nv + nb : nv + 2 * nb]
     friction_torque(pm.friction, pm.fp, v[V_BASE:], tf)
@@ -158,7 +158,7 @@ def derivative(pm, pd, x, t, tau, dx):
     for j in range(nb):
         g[V_BASE + j] = tau[j] - tf[j] - td[j]
     a = dx[nq:]
-    status = constrained_dynamics(pm.model, q, v, g, pm.alpha, pm.beta, vw, a, pd.lam)
+    status = constrained_dynamics(pm.model, q, v, g, pm.alpha, pm.beta, kdata, a, pd.lam)
     if status == 1:
         return NOT_PD
     if status == 2:
@@ -179,12 +179,12 @@ def record(pm, pd, x, out, k):
     na = mi[MI_NA]
     nq = nq_of(nb)
     q = x[:nq]
-    vw = pd.vw
-    Rw, pw, V, Im, Ih, Ib, sc = vw.Rw, vw.pw, vw.V, vw.Im, vw.Ih, vw.Ib, vw.sc
-    a = vw.t2  # constrained_dynamics leaves nu_dot in t2
+    kdata = pd.kdata
+    Rw, pw, V, Im, Ih, Ib, sc = kdata.Rw, kdata.pw, kdata.V, kdata.Im, kdata.Ih, kdata.Ib, kdata.sc
+    a = kdata.nu_dot  # constrained_dynamics leaves nu_dot in nu_dot
     W = out.W[k]
     pe = pd.pe
-    grasp_wrenches(mf, mi, q, a, pd.lam, vw, W, pe, pd.pt, pd.Vt)
+    grasp_wrenches(mf, mi, q, a, pd.lam, kdata, W, pe, pd.pt, pd.Vt)
     internal_force(W, pe, pd.pt, out.WI[k])
     for i in range(3):
         out.pt[k, i] = pd.pt[i]

@@ -39,25 +39,25 @@ def ctc_law(c, k, kg, x, ref, tau, log):
     """
     p = c.params
     mf, mi, clf = c.model
-    vw = c.kin
+    kdata = c.kin
     n = tau.shape[0]
     nq = nq_of(n)
     nv = nv_of(n)
     q = x[:nq]
     v = x[nq:]
-    prepare_views(mf, mi, q, vw)
+    prepare_views(mf, mi, q, kdata)
     g = np.zeros(nv)
     a = np.zeros(nv)
     lam = np.zeros(6 * max(mi[MI_NA] - 1, 0))
     b = np.zeros(n)
     A = np.zeros((n, n))
-    if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
+    if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, kdata, a, lam) != 0:
         return SINGULAR_GJM
     for i in range(n):
         b[i] = a[V_BASE + i]
     for j in range(n):
         g[V_BASE + j] = 1.0
-        if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, vw, a, lam) != 0:
+        if constrained_dynamics(c.model, q, v, g, 0.0, 0.0, kdata, a, lam) != 0:
             return SINGULAR_GJM
         g[V_BASE + j] = 0.0
         for i in range(n):

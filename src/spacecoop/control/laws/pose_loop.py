@@ -110,11 +110,11 @@ def pose_shift(p, st, c, ref, k, kg, log):
     :class:`~..loop.ControlData` bundle, whose ``kin`` holds the controller model's
     kinematics at the measured state and ``Jg`` its GJM there. False if ``J_g`` is singular."""
     mf, mi, _ = c.model
-    vw, Jg, dt = c.kin, c.Jg, c.dt
+    kdata, Jg, dt = c.kin, c.Jg, c.dt
     n = st.dq.shape[0]
     na = st.pe.shape[0]
     pt, pe, ex, w, lu = st.pt, st.pe, st.ex, st.w, st.lu
-    Rw, pw = vw.Rw, vw.pw
+    Rw, pw = kdata.Rw, kdata.pw
     for a in range(na):
         ee_origin(mf, mi, Rw, pw, a, pe[a])
     target_origin(mf, mi, Rw, pw, pt)

@@ -97,16 +97,16 @@ class TSISMCState(NamedTuple):
 
 
 @exact
-def target_motion_into(mf, mi, x, vw, pt, Rt, Vt, pe):
+def target_motion_into(mf, mi, x, kdata, pt, Rt, Vt, pe):
     """Target origin ``pt``, attitude ``Rt`` and twist ``Vt = [v of its origin; w]`` and the
-    end-effector origins ``pe`` at the measured state ``x`` (views ``vw`` prepared at it).
+    end-effector origins ``pe`` at the measured state ``x`` (views ``kdata`` prepared at it).
 
     The twist follows arm 1 from the measured base twist (``x``'s ``[v_b; w_b]``, v of the
     base origin), as the plant's target frame does; it needs no zero-momentum assumption.
     """
     nb = mi[MI_NB]
     na = mi[MI_NA]
-    Rw, pw, S = vw.Rw, vw.pw, vw.S
+    Rw, pw, S = kdata.Rw, kdata.pw, kdata.S
     for a in range(na):
         ee_origin(mf, mi, Rw, pw, a, pe[a])  # inlined: this kernel's floating-point options
     l0 = arm_end(mi, 0)
@@ -351,13 +351,13 @@ def tsismc_log_layout(n: int, m: int) -> LogLayout:
 
 
 @kernel
-def _task_reference(mf, mi, X, vw, P, R, V, pe):
+def _task_reference(mf, mi, X, kdata, P, R, V, pe):
     """Target pose and twist of the states ``X`` (K, nq + nv) by :func:`target_motion_into`."""
     n = mi[MI_NB]
     for k in range(X.shape[0]):
         x = X[k]
-        prepare_views(mf, mi, x[: nq_of(n)], vw)
-        target_motion_into(mf, mi, x, vw, P[k], R[k], V[k], pe)
+        prepare_views(mf, mi, x[: nq_of(n)], kdata)
+        target_motion_into(mf, mi, x, kdata, P[k], R[k], V[k], pe)
 
 
 def target_motion(model: CompiledModel, states: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -366,8 +366,8 @@ def target_motion(model: CompiledModel, states: np.ndarray) -> tuple[np.ndarray,
     X = np.ascontiguousarray(states, dtype=float)
     K_ = X.shape[0]
     P, R, V = np.zeros((K_, 3)), np.zeros((K_, 3, 3)), np.zeros((K_, 6))
-    vw = views(model.n_joints, model.n_arms, model.new_workspace())
-    _task_reference(model.mf, model.mi, X, vw, P, R, V, np.zeros((model.n_arms, 3)))
+    kdata = views(model.n_joints, model.n_arms, model.new_workspace())
+    _task_reference(model.mf, model.mi, X, kdata, P, R, V, np.zeros((model.n_arms, 3)))
     return P, R, V
 
 
