@@ -13,21 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..model.dh import homogeneous as _hom
+from ..model.dh import rot_z
 from ..model.system import System
 from . import layout as L
-
-
-def rot_z(a: float) -> np.ndarray:
-    """Rotation about z by ``a`` rad."""
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _hom(R: np.ndarray, p: np.ndarray | list[float]) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = p
-    return T
 
 
 def z_to_axis(axis: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.dh import homogeneous as _hom
 from . import entry, percall
 from . import layout as L
 from .compiled import CompiledModel, as_vector, scratch
@@ -28,13 +29,6 @@ def _kernel_state(model: CompiledModel, q: np.ndarray):
         model.mf, model.mi, as_vector(q, model.nq, "q"), Rw, pw, S, scratch(model)
     )
     return Rw, pw, S
-
-
-def _hom(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = p
-    return T
 
 
 def _block(mf: np.ndarray, o_rot: int, o_pos: int) -> np.ndarray:

@@ -29,17 +29,20 @@ from .system import CONVENTIONS, Arm, DHRow, Joint, Link, ValidationError
 __all__ = ["DHLink", "dh_arm", "dh_split"]
 
 
-def _rot_x(a: float) -> np.ndarray:
+def rot_x(a: float) -> np.ndarray:
+    """Rotation about x by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _rot_z(a: float) -> np.ndarray:
+def rot_z(a: float) -> np.ndarray:
+    """Rotation about z by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _hom(R: np.ndarray, p: np.ndarray | list[float]) -> np.ndarray:
+def homogeneous(R: np.ndarray, p: np.ndarray | list[float]) -> np.ndarray:
+    """The 4x4 transform of rotation ``R`` and translation ``p``."""
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = p
@@ -60,11 +63,15 @@ def dh_split(convention: str, row: DHRow) -> tuple[np.ndarray, np.ndarray]:
         For another convention.
     """
     if convention == "modified":
-        pre = _hom(_rot_x(row.alpha), np.zeros(3)) @ _hom(np.eye(3), [row.a, 0.0, row.d])
-        return pre @ _hom(_rot_z(row.theta), np.zeros(3)), np.eye(4)
+        pre = homogeneous(rot_x(row.alpha), np.zeros(3)) @ homogeneous(
+            np.eye(3), [row.a, 0.0, row.d]
+        )
+        return pre @ homogeneous(rot_z(row.theta), np.zeros(3)), np.eye(4)
     if convention == "standard":
-        post = _hom(np.eye(3), [row.a, 0.0, row.d]) @ _hom(_rot_x(row.alpha), np.zeros(3))
-        return _hom(_rot_z(row.theta), np.zeros(3)), post
+        post = homogeneous(np.eye(3), [row.a, 0.0, row.d]) @ homogeneous(
+            rot_x(row.alpha), np.zeros(3)
+        )
+        return homogeneous(rot_z(row.theta), np.zeros(3)), post
     allowed = ", ".join(repr(c) for c in CONVENTIONS)
     raise ValueError(f"convention must be one of {allowed}; got {convention!r}")
 
