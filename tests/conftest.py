@@ -105,8 +105,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 @pytest.fixture(scope="module")
 def client() -> Any:
-    """A Dask client on a LocalCluster of 2 worker processes (one per module that uses it)."""
-    distributed = pytest.importorskip("distributed")
+    """A Dask client on a LocalCluster of 2 worker processes (one per module that uses it).
+
+    ``distributed`` is a test dependency (``.[test]``): without it the tests that use this
+    fixture fail (ImportError) instead of skipping, so a broken install cannot pass."""
+    import distributed
+
     cluster = distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     )

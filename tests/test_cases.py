@@ -257,7 +257,7 @@ def test_missing_required_keys_are_refused(tmp_path: Path, dotted: str) -> None:
 def test_invalid_toml_and_unknown_names(tmp_path: Path) -> None:
     path = tmp_path / "broken.toml"
     path.write_text("name = \n", encoding="utf-8")
-    refused(path, "not valid TOML")
+    refused(path, "invalid TOML")
     with pytest.raises(ValueError, match="unknown case 'Z-nothing'.*A-afismc-none"):
         load_case("Z-nothing")
     with pytest.raises(FileNotFoundError):

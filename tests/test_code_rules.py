@@ -10,22 +10,35 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "spacecoop"
 MAX_POSITIONAL = 10
 
 
+def _long_signatures(source: str, where: str = "<string>") -> list[str]:
+    """The functions of ``source`` taking more than :data:`MAX_POSITIONAL` positional
+    parameters, as ``where:line name (count)``."""
+    offenders = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            k = len(node.args.posonlyargs) + len(node.args.args)
+            if k > MAX_POSITIONAL:
+                offenders.append(f"{where}:{node.lineno} {node.name} ({k})")
+    return offenders
+
+
 def test_no_function_takes_more_than_ten_positional_parameters() -> None:
     offenders = []
     for path in sorted(SRC.rglob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                k = len(node.args.posonlyargs) + len(node.args.args)
-                if k > MAX_POSITIONAL:
-                    offenders.append(f"{path.relative_to(SRC)}:{node.lineno} {node.name} ({k})")
+        offenders += _long_signatures(path.read_text(encoding="utf-8"), str(path.relative_to(SRC)))
     assert SRC.is_dir() and not offenders, offenders
 
 
 def test_the_rule_sees_a_long_signature() -> None:
-    # the check above must be able to fail: an 11-parameter function is counted as 11
-    node = ast.parse("def f(a, b, c, d, e, f, g, h, i, j, k, *, l=0): pass").body[0]
-    assert isinstance(node, ast.FunctionDef)
-    assert len(node.args.posonlyargs) + len(node.args.args) == MAX_POSITIONAL + 1
+    # the check above must be able to fail: the same function that scans the tree reports an
+    # 11-parameter function (positional-only, plain and in a class alike) and passes a
+    # 10-parameter one with keyword-only extras
+    src = (
+        "def f(a, b, c, d, e, f, g, h, i, j, k, *, l=0): pass\n"
+        "class C:\n    async def m(self, a, b, c, d, e, f, g, h, /, i, j=0): pass\n"
+        "def ok(a, b, c, d, e, f, g, h, i, j, *args, k=0, **kw): pass\n"
+    )
+    assert _long_signatures(src, "x.py") == ["x.py:1 f (11)", "x.py:3 m (11)"]
 
 
 #: The packed model arrays (``dynamics/layout.py``): read through its named offsets only.

@@ -98,10 +98,11 @@ def test_gjm_is_derivative_of_zero_momentum_motion(name, convention, seed) -> No
     ``t = +-h`` (one RK4 step each way, exact to O(h^5)) and differentiated centrally:
     ``v_e = (p_e(h) - p_e(-h)) / 2h`` and ``w_e = log(R_e(h) R_e(-h)^T) / 2h``.
 
-    Tolerance 1e-7 (relative, floor 1): the central difference has a truncation error
+    Tolerance 3e-9 (relative, floor 1): the central difference has a truncation error
     ``h^2 |x'''| / 6 ~ 1e-12`` for h = 1e-6 and rates of order 1, but the differences of
-    poses of order 1 lose ``eps / h ~ 1e-10`` to rounding (observed: ~3e-10). 1e-7 keeps a
-    margin of some 300 over that noise while any modelling error (wrong term in ``J_bm``,
+    poses of order 1 lose ``eps / h ~ 1e-10`` to rounding (measured: 3.0e-10, the largest
+    over these cases and seeds 1-2 of both conventions, by running this body and printing
+    ``rel_err``). 3e-9 is 10x that noise, while any modelling error (wrong term in ``J_bm``,
     wrong EE point) shows up at order 1e-3 or larger.
     """
     rng = np.random.default_rng(seed)
@@ -124,7 +125,7 @@ def test_gjm_is_derivative_of_zero_momentum_motion(name, convention, seed) -> No
                 for a in range(model.n_arms)
             ]
         )
-        assert rel_err(gjm(model, q)["Jg"] @ thd, fd) <= 1e-7
+        assert rel_err(gjm(model, q)["Jg"] @ thd, fd) <= 3e-9
 
 
 # --------------------------------------------------------------------------- (b) passive motion
@@ -185,29 +186,31 @@ def drift_1ms() -> tuple[float, float]:
 
 
 def test_passive_motion_conserves_momentum(drift_1ms) -> None:
-    """Momentum ``[P; L_O]`` stays at its initial value to 1e-9 over 10 s (dt = 1 ms).
+    """Momentum ``[P; L_O]`` stays at its initial value to 3e-11 over 10 s (dt = 1 ms).
 
     Invariant: with ``tau = 0`` and no gravity no external force or moment acts, so the
     linear momentum and the angular momentum about the (fixed) inertial origin are constant.
     RK4 conserves neither exactly (the momentum is not linear in ``q``), but its O(dt^4)
-    error is ~1e-11 here (observed 8.6e-12); 1e-9 is the bound asked of the dynamics.
+    error is ~1e-11 here (measured 8.55e-12 by printing ``_passive_drift(1e-3)``; the run is
+    deterministic). 1e-9 is the bound asked of the dynamics; the test holds 3e-11, 3.5x the
+    measured truncation, so that a change of the integrator or the momentum shows.
     """
-    assert drift_1ms[0] <= 1e-9
+    assert drift_1ms[0] <= 3e-11
 
 
 def test_passive_motion_conserves_energy(drift_1ms) -> None:
-    """Kinetic energy ``0.5 nu^T M nu`` is conserved to 1e-9 (relative) over 10 s.
+    """Kinetic energy ``0.5 nu^T M nu`` is conserved to 4e-11 (relative) over 10 s.
 
     Invariant: no gravity, no dissipation and ``tau = 0``: the generalized forces do no work,
     so ``d/dt (0.5 nu^T M nu) = 0``. It holds only if ``C`` is consistent with ``M``
     (``nu^T C = 0.5 nu^T M' nu``), so a wrong Coriolis term shows up as a drift that does not
     shrink with dt. What is left is RK4's truncation error, of order
     ``(dt / t_c)^4 (t / t_c)`` with a motion time scale ``t_c ~ 1 s`` for joint rates of
-    ~1 rad/s: ``(1e-3)^4 * 10 = 1e-11`` (observed 1.3e-11). The tolerance 1e-9 leaves a
-    factor ~100 for that estimate; :func:`test_energy_drift_is_rk4_truncation` checks that
-    the drift really is truncation error.
+    ~1 rad/s: ``(1e-3)^4 * 10 = 1e-11`` (measured 1.28e-11). The tolerance 4e-11 is 3x the
+    measured value; :func:`test_energy_drift_is_rk4_truncation` checks that the drift really
+    is truncation error.
     """
-    assert drift_1ms[1] <= 1e-9
+    assert drift_1ms[1] <= 4e-11
 
 
 def test_energy_drift_is_rk4_truncation(drift_1ms) -> None:
@@ -262,7 +265,9 @@ def test_inverse_dynamics_undoes_forward_dynamics(sample) -> None:
     ``M nu_dot + C = tau``, solved once by CRBA + L^T L and evaluated once by RNEA)."""
     model, q, v, tau = sample
     a = forward_dynamics(model, q, v, tau)
-    assert rel_err(inverse_dynamics(model, q, v, a), tau) <= 1e-9
+    # measured 4.6e-13 at most over the 100 examples (max of rel_err over a run of this
+    # strategy): the bound is ~100x that round-off
+    assert rel_err(inverse_dynamics(model, q, v, a), tau) <= 5e-11
 
 
 @PROPERTY
@@ -272,4 +277,6 @@ def test_momentum_is_linear_in_velocity(sample) -> None:
     momenta against the composite-inertia matrices)."""
     model, q, v, _ = sample
     H1, H2 = momentum_matrices(model, q)
-    assert rel_err(momentum(model, q, v), H1 @ v[:6] + H2 @ v[6:]) <= 1e-9
+    # measured 7.2e-16 at most over the 100 examples (max of rel_err over a run of this
+    # strategy): the bound is ~100x that round-off
+    assert rel_err(momentum(model, q, v), H1 @ v[:6] + H2 @ v[6:]) <= 7e-14

@@ -30,7 +30,8 @@ def debug():
 
 
 def test_aba_agrees_with_the_mass_matrix_route() -> None:
-    # two algorithms, one model: round-off only (measured 1e-14 relative on these systems)
+    # two algorithms, one model: round-off only (measured 6.4e-14 relative at most over these
+    # 40 states, printing max(rel_err) of this loop); the bound is ~80x that
     rng = np.random.default_rng(11)
     for convention in ("modified", "standard"):
         model = compile_system(random_system(rng, 3, (6, 4, 7), convention, target=True))
@@ -41,7 +42,7 @@ def test_aba_agrees_with_the_mass_matrix_route() -> None:
             q, v = random_state(rng, model.nq, model.nv)
             tau = rng.normal(size=model.nv)
             assert entry.forward_dynamics_entry(model.mf, model.mi, q, v, tau, out, ws)
-            assert rel_err(percall.forward_dynamics(model, data, q, v, tau), out) <= 1e-11
+            assert rel_err(percall.forward_dynamics(model, data, q, v, tau), out) <= 5e-12
 
 
 def test_closed_chain_call_equals_the_typed_one(model) -> None:

@@ -18,6 +18,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from _claims import held
 from _helpers import loop_jacobian, quat_to_rot, rotation_angle
 
 from spacecoop.control import JointPD, Measurement, ZeroTorque
@@ -200,6 +201,8 @@ def test_momentum_from_rest_stays_zero(
     rel = momentum_drift(r) / scale
     print(f"\n{run}: momentum drift {rel:.2e} of the exchanged momentum {scale:.3g}")
     assert rel <= BOUNDS[run][0]
+    if run == "pd_run":  # the README's figure (docs/claims.toml) is this measurement
+        held("pd_momentum_drift", rel)
 
 
 def test_momentum_nonzero_initial_is_conserved(plant: Plant, posture: tuple[float, ...]) -> None:
@@ -232,6 +235,8 @@ def test_loops_stay_closed(run: str, plant: Plant, request: pytest.FixtureReques
     print(f"\n{run}: loop closure {r.loop_closure.max():.2e} m", end="")
     loop_bound = BOUNDS[run][1]
     assert r.loop_closure.max() <= loop_bound
+    if run == "pd_run":  # the README's figure (docs/claims.toml) is this measurement
+        held("pd_loop_closure", float(r.loop_closure.max()))
     Q, _ = states(r)
     for k in (0, r.n_samples // 2, r.n_samples - 1):
         ee = end_effector_poses(model, Q[k])

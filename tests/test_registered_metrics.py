@@ -21,7 +21,9 @@ and ``metrics_main_warm.<cpu>.csv`` for the LLVM name of the host CPU (``znver3`
 made on commit cf78139, the code before the control-law declarations) when present, else
 the files without a CPU name (commit 71c9df1, on the CPU type the project ran on before).
 The same code on another CPU type differs by up to 4e-8 of an axis' RMS error (cf78139 on
-znver3 against the files without a name), beyond the tolerance.
+znver3 against the files without a name), beyond the tolerance. Where the host CPU has its
+own files (fresh and warm rows there agree exactly), the runs must reproduce them bit for bit
+(:data:`PER_CPU`); the tolerance is the fallback on other CPU types.
 
 Regenerate (only when a change of results is intended and explained)::
 
@@ -90,29 +92,53 @@ def test_stored_metrics_cover_every_registered_run() -> None:
     assert names == {case.name for case in _cases()} == {name for name, _ in _stored(WARM)}
 
 
-def tolerance(name: str) -> float:
+def tolerance(name: str, fresh: Path = DATA, warm: Path = WARM) -> float:
     """The bound of run ``name``: :data:`MAIN_SPREAD`'s where the stored files show main
     differing from itself (fresh against warm), else :data:`TOLERANCE`."""
-    if name in MAIN_SPREAD and _drift(_stored(WARM), _stored(), name) > 0:
+    if name in MAIN_SPREAD and _drift(_stored(warm), _stored(fresh), name) > 0:
         return MAIN_SPREAD[name]
     return TOLERANCE
 
 
-def test_tolerance_covers_mains_own_spread() -> None:
+#: Per-CPU files in use (this host's CPU type has its own rows): there fresh and warm rows
+#: agree exactly (checked below), and the runs must give them bit for bit (README,
+#: "Validation and speed"). Elsewhere the files without a CPU name are compared to
+#: :func:`tolerance`: another CPU type's machine code differs by round-off.
+PER_CPU = DATA.name != "metrics_main.csv"
+
+
+@pytest.mark.parametrize(
+    "pair",
+    [("metrics_main.csv", "metrics_main_warm.csv"), (DATA.name, WARM.name)],
+    ids=["generic", "this-cpu"],
+)
+def test_tolerance_covers_mains_own_spread(pair: tuple[str, str]) -> None:
     """The tolerances are no tighter than main's difference to itself (fresh compile against
-    warm cache), and no looser than 50x it where that spread is above round-off."""
-    fresh, warm = _stored(), _stored(WARM)
-    for name in {name for name, _ in fresh}:
-        spread = _drift(warm, fresh, name)
-        tol = tolerance(name)
+    warm cache), and no looser than 10x it where that spread is above round-off (measured
+    on the generic files: 6.7x for Phi = 0.005, 1.5e-7 against 1e-6, and 4.2x for
+    Phi = 0.01, 2.4e-3 against 1e-2). Checked on both file pairs, so that the generic
+    pair's check runs on a machine with its own pair too."""
+    fresh, warm = (DATA.parent / f for f in pair)
+    for name in {name for name, _ in _stored(fresh)}:
+        spread = _drift(_stored(warm), _stored(fresh), name)
+        tol = tolerance(name, fresh, warm)
         assert spread <= tol, (name, spread, tol)
         if tol > TOLERANCE:
-            assert spread > tol / 50, (name, spread, tol)
+            assert spread > tol / 10, (name, spread, tol)
+
+
+def test_per_cpu_rows_agree_fresh_and_warm() -> None:
+    """Where this CPU type has its own rows, fresh and warm agree exactly (the premise of
+    the bit-for-bit check below); else there is nothing to hold."""
+    if PER_CPU:
+        assert _stored(DATA) == _stored(WARM)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", _cases(), ids=lambda c: c.name)
 def test_registered_run_reproduces_main(case, paper_runs) -> None:
+    """Bit for bit where this CPU type has its own rows (:data:`PER_CPU`; on znver3 main
+    reproduces every registered run exactly), else within :func:`tolerance`."""
     # each run simulated once for the session (conftest.paper_runs), as run_metrics does
     stored = _stored()
     rows = {(case.name, str(row["stat"])): row for row in paper_runs[case.name][2]}
@@ -123,6 +149,9 @@ def test_registered_run_reproduces_main(case, paper_runs) -> None:
         for axis in AXES
     )
     print(f"\n{case.name}: largest change / RMS {drift:.2e}{' (bit for bit)' if exact else ''}")
+    assert set(rows) == {(case.name, "mean"), (case.name, "rms")}
+    if PER_CPU:
+        assert exact, (case.name, DATA.name, drift)
     assert drift <= tolerance(case.name), (case.name, drift)
 
 

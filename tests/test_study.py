@@ -360,17 +360,23 @@ def test_interrupt_then_resume_runs_only_the_missing(tmp_path: Path, client: Any
 @pytest.mark.slow
 def test_killed_worker_loses_no_run_and_duplicates_none(tmp_path: Path, client: Any) -> None:
     study = load_study(mc_study(tmp_path, samples=6, duration=0.3))
-    pids = client.run(os.getpid)
-    victim = sorted(pids.values())[0]
+    pids = client.run(os.getpid)  # worker address -> pid
     killed: list[int] = []
+    held: list[int] = []
 
     def kill(row: dict[str, Any]) -> None:
         if not killed:  # one worker dies with runs in flight: 10 of 12 still to go
-            os.kill(victim, signal.SIGKILL)
-            killed.append(victim)
+            # the victim is a worker the scheduler has a run on right now (processing: the
+            # tasks assigned to each worker), so the kill really loses work in flight
+            busy = {addr: keys for addr, keys in client.processing().items() if keys}
+            addr = sorted(busy or pids)[0]
+            held.append(len(busy.get(addr, ())))
+            killed.append(pids[addr])
+            os.kill(pids[addr], signal.SIGKILL)
 
     out = run_study(study, tmp_path / "out", client=client, on_row=kill)
-    assert killed and out.ran == 12
+    victim = killed[0]
+    assert held[0] >= 1 and out.ran == 12
     rows = _rows(tmp_path / "out")
     keys = [(r["method"], r["index"]) for r in rows]
     assert len(keys) == len(set(keys)) == 12

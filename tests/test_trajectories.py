@@ -96,8 +96,12 @@ def test_hold_keeps_the_joints_still(system) -> None:
 
 def test_base_frame_circle_is_periodic_in_the_joints(system) -> None:
     """Over 3 periods (pi s each at omega = 2), the base-relative circle brings the joints back
-    to their start to 1e-9 rad while the base attitude keeps changing; the inertial circle's
-    joints do not come back (the free base turns a little every cycle)."""
+    to their start to 5e-7 rad while the base attitude keeps changing; the inertial circle's
+    joints do not come back (the free base turns a little every cycle).
+
+    Measured (printing ``gap``): 1.49e-7 rad for the base-relative circle, most of it the
+    linear interpolation to t = 3 pi between 1-ms samples (``q'' dt^2 / 8``); 4.5e-2 rad
+    for the inertial one. The bounds: 3x the first, 1/1000 of the second."""
     period = math.pi  # 2 pi / omega [s]
     n = 3
     t = np.arange(0, int(round(n * period / DT)) + 1) * DT
@@ -108,9 +112,9 @@ def test_base_frame_circle_is_periodic_in_the_joints(system) -> None:
         q_end = np.array([np.interp(n * period, t, ref.q[:, j]) for j in range(12)])
         gap = np.abs(q_end - ref.q[0]).max()
         if closes:
-            assert gap < 1e-6, gap
+            assert gap < 5e-7, gap
         else:
-            assert gap > 1e-5, gap
+            assert gap > 4.5e-5, gap
     # the base turned in both (it has no attitude control): the planned base quaternion moved
     assert np.abs(base.base[-1, 3:] - base.base[0, 3:]).max() > 1e-6
     # the base-frame reference follows the planned base: target relative to the base = circle

@@ -364,6 +364,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"spacecoop: error: {exc}", file=sys.stderr)
         return 2
+    except (RecursionError, OverflowError) as exc:  # a loader that missed one: still one line
+        print(f"spacecoop: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
     except RuntimeError as exc:
         from .planning.joint_reference import SingularReference
 

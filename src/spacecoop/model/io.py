@@ -53,7 +53,7 @@ import tomli_w
 
 from .system import Arm, Base, DHRow, Link, System, Target, ValidationError
 
-__all__ = ["dumps_system", "load_system", "loads_system", "save_system"]
+__all__ = ["dumps_system", "load_system", "loads_system", "parse_toml", "read_text", "save_system"]
 
 _LENGTH = {"m": 1.0, "mm": 1e3}  # divisor to m
 _INERTIA = {"kg m^2": 1.0, "kg mm^2": 1e6}  # divisor to kg m^2
@@ -237,6 +237,54 @@ def _arm(table: Any, index: int, source: str, units: _Units) -> Arm:
         raise _context(where, err) from err
 
 
+#: TOML integers are 64-bit (the TOML spec: one that does not fit is an error); Python's
+#: parser accepts any size, which then fails where a float is made of it.
+_INT64 = 2**63
+
+
+def _check_ints(value: Any, where: str) -> None:
+    """ValueError naming the key of an integer outside TOML's 64-bit range."""
+    stack = [(value, where)]
+    while stack:
+        v, at = stack.pop()
+        if isinstance(v, dict):
+            stack += [(x, f"{at}.{k}" if at else str(k)) for k, x in v.items()]
+        elif isinstance(v, list):
+            stack += [(x, f"{at}[{i}]") for i, x in enumerate(v)]
+        elif isinstance(v, int) and not isinstance(v, bool) and not -_INT64 <= v < _INT64:
+            raise ValueError(f"{at}: integer outside TOML's 64-bit range; got {v:.3e}")
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """``tomllib.loads(text)``, with every failure a one-line ValueError naming ``source``:
+    invalid TOML, nesting deeper than the parser's recursion allows, and integers outside
+    TOML's 64-bit range (naming the key)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{source}: invalid TOML: {err}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: invalid TOML: arrays or tables nested too deeply") from None
+    try:
+        _check_ints(doc, "")
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
+    return doc
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text of an input file; a file that is not UTF-8 is a ValueError naming it
+    and the offending byte's offset."""
+    data = Path(path).read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{path}: not UTF-8 text (byte {err.start}: {data[err.start : err.start + 1]!r}); "
+            "input files must be UTF-8"
+        ) from None
+
+
 def loads_system(text: str, source: str = "<string>") -> System:
     """Parse a system from TOML text.
 
@@ -258,10 +306,7 @@ def loads_system(text: str, source: str = "<string>") -> System:
         Invalid TOML, unknown or missing keys, wrong value types, or invalid model data;
         the message names the source and where in it the problem is.
     """
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{source}: invalid TOML: {err}") from err
+    doc = parse_toml(text, source)
     _keys(doc, source, ("name", "units", "base", "arms"), ("description", "target"))
     where = f"{source}: units"
     ut = doc["units"]
@@ -301,7 +346,7 @@ def load_system(path: str | os.PathLike[str]) -> System:
     System
     """
     path = Path(path)
-    return loads_system(path.read_text(encoding="utf-8"), source=str(path))
+    return loads_system(read_text(path), source=str(path))
 
 
 def _list(arr: np.ndarray) -> Any:

@@ -47,7 +47,7 @@ from ...control import Controller, Law, Values
 from ...control.lawfile import RUN_LAW_DIR, LawSource
 from ...dynamics import end_effector_poses
 from ...dynamics.closed_chain import internal_part
-from ...model.io import dumps_system
+from ...model.io import dumps_system, parse_toml, read_text
 from ...model.presets import preset_names
 from ...model.system import System
 from ...planning.trajectories import Trajectory, describe, local_pose
@@ -555,11 +555,7 @@ def load_case(name_or_path: str | Path) -> Case:
         path = p
     else:
         path = case_path(str(name_or_path))
-    text = path.read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    data = parse_toml(read_text(path), str(path))
     return _parse(data, str(path))
 
 

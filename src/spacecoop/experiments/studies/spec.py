@@ -46,7 +46,6 @@ import dataclasses
 import math
 import os
 import time
-import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -54,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from ...model.io import parse_toml, read_text
 from ...planning import JointReference, perturbed_start
 from ...sim.plant import Plant
 from ...sim.result import SimulationResult
@@ -277,11 +277,8 @@ def load_study(name_or_path: str | os.PathLike[str]) -> Study:
                 f"{', '.join(study_names())} (or give a study .toml path)"
             )
         path = _study_dir() / f"{name_or_path}.toml"
-    text = path.read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    text = read_text(path)
+    data = parse_toml(text, str(path))
     src = str(path)
     f = parse_study(data, src)
     methods: dict[str, Case] = {}
