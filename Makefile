@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test reproduce lint typecheck bench clean
+.PHONY: test test-long reproduce lint typecheck bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -26,6 +26,11 @@ typecheck: $(STAMP)
 TEST_WORKERS ?= 2
 test: lint typecheck
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+
+# the 300-s runs behind docs/long_horizon.md's figures (@pytest.mark.long, skipped by
+# make test): four runs, ~15 min on 2 cores (docs/testing.md)
+test-long: $(STAMP)
+	SPACECOOP_LONG_TESTS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m long
 
 # group "beyond" also runs the example law of examples/laws/ (a law file of the user's own)
 reproduce: $(STAMP)

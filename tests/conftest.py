@@ -16,6 +16,7 @@ processes (pytest-xdist, ``-n 2 --dist loadgroup --no-loadscope-reorder``):
 from __future__ import annotations
 
 import multiprocessing
+import os
 import subprocess
 import sys
 import time
@@ -96,10 +97,19 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                             f"exit codes {codes}")  # fmt: skip
 
 
+#: ``@pytest.mark.long`` tests (the 300-s runs behind docs/long_horizon.md's figures) run only
+#: with this set: ``make test-long`` sets it and selects them (``-m long``); ``make test``
+#: skips them. One switch for every opt-in test (test_pose_loop's used to read it itself).
+LONG = os.environ.get("SPACECOOP_LONG_TESTS") == "1"
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {group: k for k, group in enumerate(HEAVY_FIRST)}
+    skip_long = pytest.mark.skip(reason="a 300-s run: make test-long (SPACECOOP_LONG_TESTS=1)")
     for item in items:
         item.add_marker(pytest.mark.xdist_group(_group(item)))
+        if not LONG and item.get_closest_marker("long") is not None:
+            item.add_marker(skip_long)
     items.sort(key=lambda item: rank.get(_group(item), len(rank)))  # stable
 
 

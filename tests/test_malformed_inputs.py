@@ -195,8 +195,8 @@ def mutation(draw: st.DrawFn, doc: dict[str, Any]) -> tuple[dict[str, Any], set[
             if isinstance(table, dict):
                 table["bogus_key"] = 1.0
                 keys.add("bogus_key")
-        else:
-            parent[path[-1]] = draw(replacement(parent[path[-1]]))
+        else:  # a copy: later changes must not reach the shared SCALARS and MATRICES
+            parent[path[-1]] = copy.deepcopy(draw(replacement(parent[path[-1]])))
     return doc, keys
 
 

@@ -100,3 +100,56 @@ def test_validate_names_the_bad_argument(model, system, debug) -> None:
         percall.gjm(model, data, q0)
     with pytest.raises(ValueError, match="v must be a numpy array"):
         percall.bias(model, data, q, list(v))
+
+
+def test_one_model_any_number_of_threads(model) -> None:
+    """README, "per call": the compiled model is constant and shared; each thread calls with
+    its own ``data``. Four threads at once give, bit for bit, the single-thread results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(5)
+    states = [random_state(rng, model.nq, model.nv) for _ in range(40)]
+    taus = [rng.normal(size=model.nv) for _ in states]
+    one = percall.create_data(model)
+    want = [
+        percall.forward_dynamics(model, one, q, v, t).copy()
+        for (q, v), t in zip(states, taus, strict=True)
+    ]
+
+    def work(k: int) -> list[tuple[int, np.ndarray]]:
+        data = percall.create_data(model)  # one per thread
+        order = [(i + 10 * k) % len(states) for i in range(len(states))] * 3  # out of step
+        return [
+            (i, percall.forward_dynamics(model, data, *states[i], taus[i]).copy()) for i in order
+        ]
+
+    with ThreadPoolExecutor(4) as pool:
+        results = [r for chunk in pool.map(work, range(4)) for r in chunk]
+    assert len(results) == 4 * 3 * len(states)
+    for i, a in results:
+        assert np.array_equal(a, want[i])
+
+
+def test_thread_data_keeps_the_last_32_models(system) -> None:
+    """The typed wrappers' per-thread scratch (``percall.thread_data``): one ``data`` per
+    model and thread, reused while the model is among the last THREAD_DATA_MODELS (32)
+    first used, the oldest dropped beyond; another thread gets its own."""
+    import threading
+
+    assert percall.THREAD_DATA_MODELS == 32
+    percall._local.__dict__.pop("data", None)  # this thread's cache, as a new thread has it
+    models = [compile_system(system) for _ in range(33)]
+    first = percall.thread_data(models[0])
+    assert percall.thread_data(models[0]) is first and first.model is models[0]
+    for m in models[1:32]:
+        percall.thread_data(m)
+    assert percall.thread_data(models[0]) is first  # 32 models: all kept
+    percall.thread_data(models[32])  # the 33rd drops the oldest (models[0])
+    assert len(percall._local.__dict__["data"]) == 32
+    again = percall.thread_data(models[0])
+    assert again is not first and again.model is models[0]
+    other: list[object] = []
+    t = threading.Thread(target=lambda: other.append(percall.thread_data(models[5])))
+    t.start()
+    t.join()
+    assert other[0] is not percall.thread_data(models[5])

@@ -17,7 +17,6 @@ of a long run (experiments/drift.py), docs/long_horizon.md part 7.
 from __future__ import annotations
 
 import hashlib
-import os
 
 import numpy as np
 import pytest
@@ -213,11 +212,8 @@ def test_split_of_synthetic_parts_is_additive() -> None:
     np.testing.assert_allclose(tot, rel + bas, rtol=0, atol=1e-11)
 
 
-LONG = os.environ.get("SPACECOOP_LONG_TESTS") == "1"
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(not LONG, reason="two 300-s runs (~10 min): set SPACECOOP_LONG_TESTS=1")
+@pytest.mark.long  # two 300-s runs: make test-long (conftest: SPACECOOP_LONG_TESTS=1)
 @pytest.mark.parametrize("name", ["LA-pismc-none", "LB-pismc-linear"])
 def test_three_hundred_seconds_hold_the_pose(name: str, tmp_path) -> None:
     """The 300-s long cases with their outer loop (docs/long_horizon.md, part 7).
@@ -228,7 +224,11 @@ def test_three_hundred_seconds_hold_the_pose(name: str, tmp_path) -> None:
     up to 6.3e-9 without). It does not hold on z and rz (measured 2.59 / 2.25 and 1.51 / 1.62):
     there the periodic joint tracking error itself grows at 3-5 times the circle's frequency,
     which the loop cannot reach; the bounds below hold that level. The internal-force error
-    stays flat (0.060-0.066 N in every window)."""
+    stays flat (0.060-0.066 N in every window; held: every window within 0.05-0.08 N), no run
+    diverges and the grasps hold to 2.2e-11 m (docs/long_horizon.md, part 5; held: 7e-11 m,
+    3x)."""
+    import h5py
+
     from spacecoop.experiments.analysis.windows import window_metrics
 
     case = load_case(name)
@@ -245,3 +245,9 @@ def test_three_hundred_seconds_hold_the_pose(name: str, tmp_path) -> None:
     assert ratio[2] <= 3.0 and ratio[5] <= 2.0, ratio
     assert np.abs(split.slope[0]).max() <= 5e-10
     assert wm.force_rms.max() <= 0.1
+    assert wm.divergence_time is None
+    assert np.all((wm.force_rms >= 0.05) & (wm.force_rms <= 0.08)), wm.force_rms  # flat
+    with h5py.File(h5, "r") as f:
+        loops = float(np.max(f["invariants/loop_closure"][()]))
+    print(name, "loop closure", loops)
+    assert loops <= 7e-11

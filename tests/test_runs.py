@@ -180,6 +180,40 @@ def test_saved_config_reruns_bit_for_bit_with_the_system_embedded(tmp_path: Path
         np.testing.assert_array_equal(b.controller[key], value, err_msg=key)
 
 
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    import h5py
+
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(
+            lambda name, obj: out.__setitem__(name, obj[()]) if hasattr(obj, "shape") else None
+        )
+    return out
+
+
+@pytest.mark.slow
+def test_registered_tde_case_reruns_bit_for_bit_in_another_process(tmp_path: Path) -> None:
+    """README: ``spacecoop run runs/A-afismc-none/case.toml --out again`` repeats a run bit for
+    bit. A registered TDE case (AFISMC, 60 samples) in one process, its saved ``case.toml`` in
+    a second: every dataset of ``result.h5`` equal, ``reference/``, ``invariants/momentum`` and
+    ``invariants/loop_closure`` included."""
+    cmd = [sys.executable, "-m", "spacecoop.cli", "run"]
+    subprocess.run([*cmd, "A-afismc-none", "--out", str(tmp_path / "a"), "--duration", "0.06"],
+                   check=True, capture_output=True)  # fmt: skip
+    saved = tmp_path / "a" / "A-afismc-none" / "case.toml"
+    subprocess.run([*cmd, str(saved), "--out", str(tmp_path / "b")], check=True,
+                   capture_output=True)  # fmt: skip
+    (b_dir,) = (tmp_path / "b").iterdir()
+    a = _datasets(saved.parent / "result.h5")
+    b = _datasets(b_dir / "result.h5")
+    assert a.keys() == b.keys()
+    for key in ("reference/target_position", "invariants/momentum", "invariants/loop_closure"):
+        assert key in a, sorted(a)
+    assert a["t"].size == 60
+    for key, value in a.items():
+        np.testing.assert_array_equal(b[key], value, err_msg=key)
+
+
 def test_an_edited_copy_is_not_labelled_as_the_paper_case(tmp_path: Path) -> None:
     edits = {"delay_steps = 1": "delay_steps = 2", "duration_s = 10.0": "duration_s = 0.03"}
     named = load_case(edited_copy(tmp_path, "my-copy.toml", edits))

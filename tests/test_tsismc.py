@@ -200,3 +200,33 @@ def test_long_horizon_60_s(name: str) -> None:
     print(name, "last/1-11 s per axis", ratio, "force RMS last", wm.force_rms[-1])
     assert np.all(ratio <= 2.0)
     assert wm.force_rms[-1] <= 2.0
+
+
+@pytest.mark.slow
+@pytest.mark.long  # two 300-s runs: make test-long (conftest: SPACECOOP_LONG_TESTS=1)
+@pytest.mark.parametrize("name", ["LA-tsismc-none", "LB-tsismc-linear"])
+def test_three_hundred_seconds(name: str, tmp_path) -> None:
+    """The 300-s figures of docs/long_horizon.md, part 6 (after the target-frame reference):
+    no divergence; loop closure <= 2.21e-11 m (held: 7e-11 m, 3x); the internal-force error
+    RMS flat at 0.428 / 0.429 N (LA) and 0.399 / 0.399 N (LB) in the 1-11 s and last windows
+    (held: every 10-s window after the first second within 0.35-0.5 N); the pose RMS per axis
+    of the last window over the first 0.90-1.13 in both (held: 0.85-1.2 on every axis)."""
+    import h5py
+
+    from spacecoop.experiments.run.runner import run_case
+
+    case = load_case(name)
+    outcome = run_case(case, tmp_path)  # streamed to a run folder: memory flat in the duration
+    assert outcome.status == "ok", outcome.message
+    h5 = tmp_path / name / "result.h5"
+    model = compile_system(case.plant_system)
+    wm = window_metrics(h5, model, stride=1000)
+    early = window_metrics(h5, model, offset=1.0, stride=1000)
+    ratio = wm.pose_rms[-1] / wm.pose_rms[0]
+    with h5py.File(h5, "r") as f:
+        loops = float(np.max(f["invariants/loop_closure"][()]))
+    print(name, "last / first per axis", ratio, "force", early.force_rms, "loops", loops)
+    assert wm.divergence_time is None
+    assert loops <= 7e-11
+    assert np.all((early.force_rms >= 0.35) & (early.force_rms <= 0.5)), early.force_rms
+    assert np.all((ratio >= 0.85) & (ratio <= 1.2)), ratio

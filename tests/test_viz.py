@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import quat_to_rot
 from _viz_runs import DURATION_S, short_run
 from numpy.testing import assert_allclose
 from PIL import Image
@@ -107,6 +108,20 @@ def test_scene_geometry(result: SimulationResult) -> None:
     assert 0.03 <= peak <= 0.3
     assert scene.pose_error is not None and scene.pose_error.shape == (result.n_samples, 6)
     assert scene.force_error is not None and scene.force_error.shape == (result.n_samples, 12)
+    # the panels' values, from the stored signals by hand: position = planned - measured
+    # target position; attitude = the vee of the skew part of R_d R^T (equal to the rotation
+    # vector to O(angle^3): the angles here are < 1e-3 rad); force = the case's f_Id - f_I
+    ref = result.reference
+    assert_allclose(
+        scene.pose_error[:, :3], ref["target_position"] - result.target_position, rtol=0, atol=0
+    )
+    for k in (0, result.n_samples // 2, result.n_samples - 1):
+        R = quat_to_rot(ref["target_quaternion"][k]) @ quat_to_rot(result.target_quaternion[k]).T
+        vee = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        assert_allclose(scene.pose_error[k, 3:], vee, rtol=0, atol=1e-12)
+    assert 1e-9 < np.abs(scene.pose_error).max() < 1e-3  # the run tracks, with some error
+    f_Id = load_case("A-afismc-none").f_Id
+    assert_allclose(scene.force_error, f_Id[None, :] - result.internal_force, rtol=0, atol=0)
 
 
 def test_arrow_segments_point_along_the_vector() -> None:

@@ -252,7 +252,8 @@ def _check_ints(value: Any, where: str) -> None:
         elif isinstance(v, list):
             stack += [(x, f"{at}[{i}]") for i, x in enumerate(v)]
         elif isinstance(v, int) and not isinstance(v, bool) and not -_INT64 <= v < _INT64:
-            raise ValueError(f"{at}: integer outside TOML's 64-bit range; got {v:.3e}")
+            digits = len(str(abs(v)))
+            raise ValueError(f"{at}: integer outside TOML's 64-bit range; got {digits} digits")
 
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:
