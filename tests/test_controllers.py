@@ -949,14 +949,14 @@ def test_invalid_keys_of_other_laws(system, ref, kind, extra, message):
 
 def test_torque_limit(system, plant, ref, x0):
     """With tau_max every applied |tau| <= tau_max and the state's hit counter counts the
-    clipped samples; off by default (no counting, larger torques pass)."""
+    clipped samples; off by default (no counting, larger torques pass). The limited run
+    must finish its 0.2 s (a limit that makes it diverge fails here: measured, 139 of the
+    200 samples clipped and no divergence; the free run peaks at 1.65 and 3.16 N m there)."""
     tmax = np.full(N, 10.0)
     tmax[[0, 8]] = 1.2, 3.05  # within the range these joints need: some samples clipped
     ctrl = AFISMC.controller(system, ref, torque_limit=list(tmax))
-    try:
-        res = simulate(plant, ctrl, duration=0.2, x0=x0)
-    except SimulationDiverged as exc:
-        res = exc.result
+    res = simulate(plant, ctrl, duration=0.2, x0=x0)  # SimulationDiverged fails the test
+    assert res.status == "ok" and res.t.size == 200
     law = ctrl._law
     assert np.all(np.abs(res.tau) <= tmax + 1e-12)
     clipped = np.any(np.abs(np.abs(res.tau) - tmax) < 1e-12, axis=1).sum()

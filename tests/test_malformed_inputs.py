@@ -222,6 +222,7 @@ REACHED: dict[str, str] = {}
 def _template(line: str, path: Path) -> str:
     line = line.replace(str(path), "<file>")
     line = re.sub(r"got .*$", "got ...", line)
+    line = re.sub(r"\[.*\]|datetime\.date\([^)]*\)|\b(inf|nan|True|False)\b", "<value>", line)
     line = re.sub(r"'[^']*'|\"[^\"]*\"", "'.'", line)
     return re.sub(r"[-+]?\d[\d.e+-]*", "#", line)
 
