@@ -184,15 +184,15 @@ def _internal_part(model, res, err: np.ndarray, k: int) -> np.ndarray:
 @pytest.mark.parametrize("name", ["LA-pismc-none", "LB-pismc-linear"])
 def test_long_case_sixty_seconds(name: str) -> None:
     """The long-horizon targets, on 60 of the 300 s (AFISMC opens the loop at 18.5-18.7 s
-    there): no divergence; pose RMS of the last 10-s window (largest axis, position and
-    attitude) within 2x that of 1-11 s; |f_Id - f_I| RMS there <= 2 N; loop closure
+    there): no divergence; pose RMS of the last 10-s window within 2x that of 1-11 s on every
+    axis; |f_Id - f_I| RMS there <= 2 N (held: 0.2 N, 3x the measured); loop closure
     <= 1e-9 m throughout.
 
     The cases hold f_Id in the target frame (controller.internal_force.frame = "target"):
     with the inertial f_Id = (+-20, 0, ...) N the error grew ~0.15 N per 10 s (0.85 N at
     50-60 s, 4.3 N at 290-300 s, docs/long_horizon.md part 5) as the free base, and with it
     the grasp line, turned; against the turned reference it must stay at its 1-11 s level
-    (<= 0.5 N, tighter than the issue's 2 N). The error is internal (its non-internal part
+    (tighter than the issue's 2 N). The error is internal (its non-internal part
     was the whole creep), asserted at every 500th sample against the reference used there.
     """
     case = load_case(name)
@@ -203,11 +203,13 @@ def test_long_case_sixty_seconds(name: str) -> None:
     early = window_metrics(res.truncated(11000), model, offset=1.0, stride=100)
     p1, pl = early.pose_rms[0], wm.pose_rms[-1]
     print(name, "1-11 s", p1, early.force_rms[0], "last", pl, wm.force_rms[-1])
-    assert pl[:3].max() <= 2.0 * p1[:3].max()
-    assert pl[3:].max() <= 2.0 * p1[3:].max()
-    # the issue's target is 2 N; measured 0.065 N (LA) and 0.060 N (LB) at 50-60 s, where the
-    # inertial reference gave 0.85 N: 0.5 N tells the two apart
-    assert wm.force_rms[-1] <= 0.5
+    # per axis (the largest axis alone let a small one, z, grow unseen): measured last /
+    # 1-11 s = 1.14, 0.93, 1.75, 1.00, 1.12, 1.10 (LA) and 1.18, 0.93, 1.48, 0.94, 1.12, 1.11
+    # (LB), printed above
+    assert np.all(pl <= 2.0 * p1), pl / p1
+    # the issue's target is 2 N; measured 0.064 N (LA) and 0.060 N (LB) at 50-60 s, where the
+    # inertial reference gave 0.85 N: held at 3x
+    assert wm.force_rms[-1] <= 0.2
     assert res.loop_closure.max() <= 1e-9
     f_id = np.asarray(res.reference["internal_force"], dtype=float)
     err = f_id - res.internal_force
