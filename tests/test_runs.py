@@ -352,6 +352,35 @@ CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
 SELECTION = ["--cases", CASES, "--duration", "0.5", "--jobs", "1"]
 
 
+@pytest.mark.slow
+def test_resume_reruns_only_the_edited_complete_run(tmp_path: Path) -> None:
+    """README: ``--resume`` keeps every complete run whose ``case.toml`` is the one it would
+    write now and runs the others; a folder it replaces is moved aside, never deleted. Of
+    two complete runs, the case file of one is edited: only that one reruns, its old
+    folder kept as ``<name>.old-<time>``, the other untouched."""
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    src = case_path("A-afismc-none").read_text(encoding="utf-8")
+    mine = cases / "mine.toml"
+    mine.write_text(src.replace('name = "A-afismc-none"', 'name = "mine"'), encoding="utf-8")
+    out = tmp_path / "r"
+    args = ["reproduce", "--out", str(out), "--beyond", str(cases), "--cases",
+            "mine,A-ismc_sign-none", "--duration", "0.02", "--jobs", "1"]  # fmt: skip
+    assert main(args) == 0
+    edited, kept = out / "mine", out / "A-ismc_sign-none"
+    assert (edited / RECORD_FILE).is_file() and (kept / RECORD_FILE).is_file()
+    record, result = (kept / RECORD_FILE).read_bytes(), (kept / "result.h5").stat().st_mtime_ns
+    mine.write_text(mine.read_text().replace("delay_steps = 1", "delay_steps = 2"))
+    assert main([*args, "--resume"]) == 0
+    (old,) = out.glob("mine.old-*")
+    assert "delay_steps = 1" in (old / "case.toml").read_text(encoding="utf-8")
+    assert "delay_steps = 2" in (edited / "case.toml").read_text(encoding="utf-8")
+    assert (edited / RECORD_FILE).is_file()
+    assert (kept / RECORD_FILE).read_bytes() == record  # the other run was not touched
+    assert (kept / "result.h5").stat().st_mtime_ns == result
+    assert not list(out.glob("A-ismc_sign-none.old-*"))
+
+
 @pytest.fixture(scope="module")
 def uninterrupted_metrics(tmp_path_factory: pytest.TempPathFactory) -> str:
     """``metrics.csv`` of the selection reproduced without interruption (local pool, the
