@@ -28,7 +28,7 @@ test: lint typecheck
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 # the 300-s runs behind docs/long_horizon.md's figures (@pytest.mark.long, skipped by
-# make test): four runs, ~15 min on 2 cores (docs/testing.md)
+# make test): four runs, 274 s in one process on the 2-core machine (docs/testing.md)
 test-long: $(STAMP)
 	SPACECOOP_LONG_TESTS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m long
 

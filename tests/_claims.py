@@ -38,6 +38,13 @@ def held(cid: str, measured: float, slot: int = 0, factor: float = 3.0) -> None:
     )
 
 
+def held_text(cid: str, measured: list[Any]) -> None:
+    """Fail unless ``measured``, written as the docs write claim ``cid``, reads as the docs
+    do (for ranges and ratios whose shown digits are the claim)."""
+    got, want = render(cid, measured), render(cid)
+    assert got == want, f"{cid}: the docs say {want!r}, the test measures {got!r}"
+
+
 def _exp(x: float) -> int:
     return 0 if x == 0 else math.floor(math.log10(abs(x)))
 

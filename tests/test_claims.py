@@ -172,7 +172,9 @@ def test_test_claims_are_read_by_their_test() -> None:
         assert kind in ("study", "test"), (cid, c["held"])
         if kind == "test":
             text = (ROOT / "tests" / where).read_text(encoding="utf-8")
-            assert f'held("{cid}"' in text, f"{cid}: {where} does not hold it"
+            assert f'held("{cid}"' in text or f'held_text("{cid}"' in text, (
+                f"{cid}: {where} does not hold it"
+            )
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in STUDIES.iterdir() if p.is_dir()))

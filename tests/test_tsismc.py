@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _claims import held_text
 
 from spacecoop.dynamics.closure import grasp_map
 from spacecoop.dynamics.compiled import compile_system
@@ -202,6 +203,10 @@ def test_long_horizon_60_s(name: str) -> None:
     assert wm.force_rms[-1] <= 2.0
 
 
+#: Per-axis ratio range of each 300-s run, for the sentence both runs make up.
+ranges: dict[str, list[float]] = {}
+
+
 @pytest.mark.slow
 @pytest.mark.long  # two 300-s runs: make test-long (conftest: SPACECOOP_LONG_TESTS=1)
 @pytest.mark.parametrize("name", ["LA-tsismc-none", "LB-tsismc-linear"])
@@ -210,7 +215,8 @@ def test_three_hundred_seconds(name: str, tmp_path) -> None:
     no divergence; loop closure <= 2.21e-11 m (held: 7e-11 m, 3x); the internal-force error
     RMS flat at 0.428 / 0.429 N (LA) and 0.399 / 0.399 N (LB) in the 1-11 s and last windows
     (held: every 10-s window after the first second within 0.35-0.5 N); the pose RMS per axis
-    of the last window over the first 0.90-1.13 in both (held: 0.85-1.2 on every axis)."""
+    of the last window over the first 0.94-1.16 (LA) and 0.93-1.15 (LB) (held: 0.85-1.2 on
+    every axis, and the range as docs/claims.toml states it)."""
     import h5py
 
     from spacecoop.experiments.run.runner import run_case
@@ -230,3 +236,6 @@ def test_three_hundred_seconds(name: str, tmp_path) -> None:
     assert loops <= 7e-11
     assert np.all((early.force_rms >= 0.35) & (early.force_rms <= 0.5)), early.force_rms
     assert np.all((ratio >= 0.85) & (ratio <= 1.2)), ratio
+    ranges[name] = [float(ratio.min()), float(ratio.max())]
+    if len(ranges) == 2:  # both runs (one module, one worker): the docs' sentence
+        held_text("tsismc_300s_pose_ratio", [ranges["LA-tsismc-none"], ranges["LB-tsismc-linear"]])
