@@ -353,6 +353,41 @@ SELECTION = ["--cases", CASES, "--duration", "0.5", "--jobs", "1"]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_stops_the_workers_mid_run(tmp_path: Path, presses: int) -> None:
+    """README: Ctrl-C stops the workers, each at its next 2 % of progress (a second Ctrl-C
+    stops waiting). Two 60-s runs (several seconds each) are interrupted once both have
+    started: no run completes (workers that ran on would finish theirs), exit 130, no
+    traceback; after one press, no partial folder is left either."""
+    out = tmp_path / "cut"
+    args = ["reproduce", "--out", str(out), "--cases", "A-afismc-none,A-ismc_sign-none",
+            "--duration", "60", "--jobs", "2"]  # fmt: skip
+
+    def default_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        [*SPACECOOP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
+    deadline = time.monotonic() + 600
+    while len(list(out.glob(".*.partial-*"))) < 2 and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(0.5)  # both runs under way, far from their end
+    for _ in range(presses):
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.2)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout and "interrupted" in stderr
+    assert not list(out.glob(f"*/{RECORD_FILE}")), "a run went on to its end"
+    if presses == 1:
+        time.sleep(0.5)
+        assert not list(out.glob(".*")), sorted(p.name for p in out.iterdir())
+
+
+@pytest.mark.slow
 def test_resume_reruns_only_the_edited_complete_run(tmp_path: Path) -> None:
     """README: ``--resume`` keeps every complete run whose ``case.toml`` is the one it would
     write now and runs the others; a folder it replaces is moved aside, never deleted. Of
