@@ -39,10 +39,11 @@ settings.load_profile("spacecoop")
 #: xdist groups of modules that share a session fixture (others: their module's name).
 SHARED_GROUPS = {"test_registered_metrics": "paper_runs", "test_reproduction": "paper_runs"}
 #: The groups in decreasing run time (``--durations``, warm cache, 2-core machine: test_cli
-#: ~170 s, test_runs ~140 s, the paper runs, test_study, test_browser ~20-30 s each, ...);
+#: ~170 s, test_runs ~140 s (+~90 s since issue 22), the paper runs, test_study,
+#: test_malformed_inputs, test_browser ~20-40 s each, ...);
 #: the other modules follow in collection order. Only the schedule depends on it.
 HEAVY_FIRST = (
-    "test_cli", "test_runs", "paper_runs", "test_study", "test_browser",
+    "test_cli", "test_runs", "paper_runs", "test_study", "test_malformed_inputs", "test_browser",
     "test_report", "test_tsismc", "test_pismc", "test_report_long", "test_viz",
 )  # fmt: skip
 #: What the warm-up compiles, in stages of two processes each (a stage starts when the one
