@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test reproduce docs lint typecheck bench clean
+.PHONY: test test-long reproduce docs lint typecheck bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -32,6 +32,11 @@ test: lint typecheck
 # make test builds it too (tests/test_docs.py).
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# the 300-s runs behind docs/long_horizon.md's figures (@pytest.mark.long, skipped by
+# make test): four runs, 274 s in one process on the 2-core machine (docs/testing.md)
+test-long: $(STAMP)
+	SPACECOOP_LONG_TESTS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m long
 
 # group "beyond" also runs the example law of examples/laws/ (a law file of the user's own)
 reproduce: $(STAMP)

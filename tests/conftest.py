@@ -16,6 +16,7 @@ processes (pytest-xdist, ``-n 2 --dist loadgroup --no-loadscope-reorder``):
 from __future__ import annotations
 
 import multiprocessing
+import os
 import subprocess
 import sys
 import time
@@ -38,10 +39,12 @@ settings.load_profile("spacecoop")
 #: xdist groups of modules that share a session fixture (others: their module's name).
 SHARED_GROUPS = {"test_registered_metrics": "paper_runs", "test_reproduction": "paper_runs"}
 #: The groups in decreasing run time (``--durations``, warm cache, 2-core machine: test_cli
-#: ~170 s, test_runs ~140 s, the paper runs, test_study, test_browser ~20-30 s each, ...);
+#: ~170 s, test_runs ~230 s, the paper runs, test_docs 60-90 s (the site and its
+#: tutorials), test_study, test_tune, test_malformed_inputs, test_browser ~20-40 s each, ...);
 #: the other modules follow in collection order. Only the schedule depends on it.
 HEAVY_FIRST = (
-    "test_cli", "test_runs", "paper_runs", "test_study", "test_docs", "test_tune", "test_browser",
+    "test_runs", "test_cli", "paper_runs", "test_docs", "test_study", "test_tune",
+    "test_malformed_inputs", "test_browser",
     "test_report", "test_tsismc", "test_pismc", "test_report_long", "test_viz",
 )  # fmt: skip
 #: What the warm-up compiles, in stages of two processes each (a stage starts when the one
@@ -96,17 +99,30 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                             f"exit codes {codes}")  # fmt: skip
 
 
+#: ``@pytest.mark.long`` tests (the 300-s runs behind docs/long_horizon.md's figures) run only
+#: with this set: ``make test-long`` sets it and selects them (``-m long``); ``make test``
+#: skips them. One switch for every opt-in test (test_pose_loop's used to read it itself).
+LONG = os.environ.get("SPACECOOP_LONG_TESTS") == "1"
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {group: k for k, group in enumerate(HEAVY_FIRST)}
+    skip_long = pytest.mark.skip(reason="a 300-s run: make test-long (SPACECOOP_LONG_TESTS=1)")
     for item in items:
         item.add_marker(pytest.mark.xdist_group(_group(item)))
+        if not LONG and item.get_closest_marker("long") is not None:
+            item.add_marker(skip_long)
     items.sort(key=lambda item: rank.get(_group(item), len(rank)))  # stable
 
 
 @pytest.fixture(scope="module")
 def client() -> Any:
-    """A Dask client on a LocalCluster of 2 worker processes (one per module that uses it)."""
-    distributed = pytest.importorskip("distributed")
+    """A Dask client on a LocalCluster of 2 worker processes (one per module that uses it).
+
+    ``distributed`` is a test dependency (``.[test]``): without it the tests that use this
+    fixture fail (ImportError) instead of skipping, so a broken install cannot pass."""
+    import distributed
+
     cluster = distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     )

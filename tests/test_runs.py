@@ -180,6 +180,40 @@ def test_saved_config_reruns_bit_for_bit_with_the_system_embedded(tmp_path: Path
         np.testing.assert_array_equal(b.controller[key], value, err_msg=key)
 
 
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    import h5py
+
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(
+            lambda name, obj: out.__setitem__(name, obj[()]) if hasattr(obj, "shape") else None
+        )
+    return out
+
+
+@pytest.mark.slow
+def test_registered_tde_case_reruns_bit_for_bit_in_another_process(tmp_path: Path) -> None:
+    """README: ``spacecoop run runs/A-afismc-none/case.toml --out again`` repeats a run bit for
+    bit. A registered TDE case (AFISMC, 60 samples) in one process, its saved ``case.toml`` in
+    a second: every dataset of ``result.h5`` equal, ``reference/``, ``invariants/momentum`` and
+    ``invariants/loop_closure`` included."""
+    cmd = [sys.executable, "-m", "spacecoop.cli", "run"]
+    subprocess.run([*cmd, "A-afismc-none", "--out", str(tmp_path / "a"), "--duration", "0.06"],
+                   check=True, capture_output=True)  # fmt: skip
+    saved = tmp_path / "a" / "A-afismc-none" / "case.toml"
+    subprocess.run([*cmd, str(saved), "--out", str(tmp_path / "b")], check=True,
+                   capture_output=True)  # fmt: skip
+    (b_dir,) = (tmp_path / "b").iterdir()
+    a = _datasets(saved.parent / "result.h5")
+    b = _datasets(b_dir / "result.h5")
+    assert a.keys() == b.keys()
+    for key in ("reference/target_position", "invariants/momentum", "invariants/loop_closure"):
+        assert key in a, sorted(a)
+    assert a["t"].size == 60
+    for key, value in a.items():
+        np.testing.assert_array_equal(b[key], value, err_msg=key)
+
+
 def test_an_edited_copy_is_not_labelled_as_the_paper_case(tmp_path: Path) -> None:
     edits = {"delay_steps = 1": "delay_steps = 2", "duration_s = 10.0": "duration_s = 0.03"}
     named = load_case(edited_copy(tmp_path, "my-copy.toml", edits))
@@ -317,6 +351,70 @@ def test_an_empty_cache_is_detected(tmp_path: Path) -> None:
 
 CASES = "A-afismc-none,A-ismc_sign-none,B-afismc-*"
 SELECTION = ["--cases", CASES, "--duration", "0.5", "--jobs", "1"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_stops_the_workers_mid_run(tmp_path: Path, presses: int) -> None:
+    """README: Ctrl-C stops the workers, each at its next 2 % of progress (a second Ctrl-C
+    stops waiting). Two 60-s runs (several seconds each) are interrupted once both have
+    started: no run completes (workers that ran on would finish theirs), exit 130, no
+    traceback; after one press, no partial folder is left either."""
+    out = tmp_path / "cut"
+    args = ["reproduce", "--out", str(out), "--cases", "A-afismc-none,A-ismc_sign-none",
+            "--duration", "60", "--jobs", "2"]  # fmt: skip
+
+    def default_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        [*SPACECOOP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
+    deadline = time.monotonic() + 600
+    while len(list(out.glob(".*.partial-*"))) < 2 and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(0.5)  # both runs under way, far from their end
+    for _ in range(presses):
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.2)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout and "interrupted" in stderr
+    assert not list(out.glob(f"*/{RECORD_FILE}")), "a run went on to its end"
+    if presses == 1:
+        time.sleep(0.5)
+        assert not list(out.glob(".*")), sorted(p.name for p in out.iterdir())
+
+
+@pytest.mark.slow
+def test_resume_reruns_only_the_edited_complete_run(tmp_path: Path) -> None:
+    """README: ``--resume`` keeps every complete run whose ``case.toml`` is the one it would
+    write now and runs the others; a folder it replaces is moved aside, never deleted. Of
+    two complete runs, the case file of one is edited: only that one reruns, its old
+    folder kept as ``<name>.old-<time>``, the other untouched."""
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    src = case_path("A-afismc-none").read_text(encoding="utf-8")
+    mine = cases / "mine.toml"
+    mine.write_text(src.replace('name = "A-afismc-none"', 'name = "mine"'), encoding="utf-8")
+    out = tmp_path / "r"
+    args = ["reproduce", "--out", str(out), "--beyond", str(cases), "--cases",
+            "mine,A-ismc_sign-none", "--duration", "0.02", "--jobs", "1"]  # fmt: skip
+    assert main(args) == 0
+    edited, kept = out / "mine", out / "A-ismc_sign-none"
+    assert (edited / RECORD_FILE).is_file() and (kept / RECORD_FILE).is_file()
+    record, result = (kept / RECORD_FILE).read_bytes(), (kept / "result.h5").stat().st_mtime_ns
+    mine.write_text(mine.read_text().replace("delay_steps = 1", "delay_steps = 2"))
+    assert main([*args, "--resume"]) == 0
+    (old,) = out.glob("mine.old-*")
+    assert "delay_steps = 1" in (old / "case.toml").read_text(encoding="utf-8")
+    assert "delay_steps = 2" in (edited / "case.toml").read_text(encoding="utf-8")
+    assert (edited / RECORD_FILE).is_file()
+    assert (kept / RECORD_FILE).read_bytes() == record  # the other run was not touched
+    assert (kept / "result.h5").stat().st_mtime_ns == result
+    assert not list(out.glob("A-ismc_sign-none.old-*"))
 
 
 @pytest.fixture(scope="module")
