@@ -97,6 +97,7 @@ nav:
       - Case file: reference/case-file.md
       - System file: reference/system-file.md
       - Study file: reference/study-file.md
+      - Tuning file: reference/tuning-file.md
       - Result file and run folder: reference/result-file.md
       - Command line: reference/cli.md
       - API: reference/api/index.md

@@ -12,6 +12,8 @@ build time, from the code that defines it, so the site cannot drift from the pac
   build), and the presets;
 * ``reference/study-file.md``: ``experiments/studies/schema.py`` (``KEY_DOCS``,
   ``MC_PARAMETERS``) and ``spec.py``'s layout and row columns;
+* ``reference/tuning-file.md``: ``experiments/tuning/spec.py`` (``KEY_DOCS``, its
+  layout, ``TIES``, ``SAMPLERS``) and the tuning folder of ``run.py``'s docstring;
 * ``reference/result-file.md``: the datasets ``sim/result.py`` writes (``_FIXED``), the
   reference signals of ``run/runner.py`` (``REFERENCE_UNITS``) and each law's logs;
 * ``reference/cli.md``: the help of every subcommand of ``spacecoop.cli.build_parser()``;
@@ -73,6 +75,9 @@ API_MODULES: tuple[tuple[str, str], ...] = (
     ("spacecoop.experiments.analysis.windows", "long-horizon windows"),
     ("spacecoop.experiments.studies.spec", "studies as data"),
     ("spacecoop.experiments.studies.run", "a study on Dask"),
+    ("spacecoop.experiments.tuning.spec", "tuning files"),
+    ("spacecoop.experiments.tuning.run", "a tuning: Optuna ask/tell on Dask"),
+    ("spacecoop.experiments.tuning.report", "the tuning report"),
     ("spacecoop.experiments.paper.reproduce", "the paper's reproduction"),
 )
 #: The paper system's size, for defaults that depend on the system.
@@ -296,6 +301,69 @@ def study_file_page() -> str:
         f"Eq. 51 `mean_<axis>` and `rms_<axis>`, and {metrics} (position in m, attitude in "
         "rad, force in N, moment in N m, chattering in N m per step, torque in N m), "
         "`samples` and the run's times.\n"
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# tuning file
+
+
+def _rst(text: str) -> str:
+    """Inline reST of a docstring as Markdown: ``x`` and :role:`x` as `x`."""
+    text = re.sub(r":\w+:`~?\.*([^`]+)`", r"`\1`", text)
+    return re.sub(r"``([^`]+)``", r"`\1`", text)
+
+
+def tuning_file_page() -> str:
+    from spacecoop.experiments.studies import schema as study_schema
+    from spacecoop.experiments.tuning import run, spec
+
+    keys = set(spec._TOP) | {"samples.samples", "samples.seed", "samples.<quantity>"}
+    keys |= {f"search.<key>.{k}" for k in spec._SEARCH}
+    for table, allowed in (("objective", spec._OBJECTIVE), ("budget", spec._BUDGET),
+                           ("validation", spec._VALIDATION)):  # fmt: skip
+        keys |= {f"{table}.{k}" for k in allowed}
+    missing = sorted(keys - set(spec.KEY_DOCS))
+    extra = sorted(set(spec.KEY_DOCS) - keys)
+    if missing or extra:
+        raise PluginError(f"tuning/spec.py KEY_DOCS: missing {missing}, not in the schema {extra}")
+    doc = spec.__doc__ or ""
+    m = re.search(r"::\n\n(.*?)\n\n(?=\S)", doc, re.DOTALL)
+    if m is None:
+        raise PluginError("tuning/spec.py: its docstring no longer holds the tuning-file layout")
+    block = "\n".join(line[4:] for line in m.group(1).splitlines())
+    after = _rst(doc[m.end() :].strip())
+    rows = [(f"`{k}`", u, d) for k, (u, d) in spec.KEY_DOCS.items()]
+    rdoc = run.__doc__ or ""
+    f = re.search(r"writes\n\n(.*?)\n\n(?=\*\*)", rdoc, re.DOTALL)
+    if f is None:
+        raise PluginError("tuning/run.py: its docstring no longer lists the tuning folder")
+    folder = []
+    for item in re.split(r"\n(?=\S)", f.group(1)):
+        head, _, body = item.partition("\n")
+        folder.append(f"* {_rst(head)}: {_rst(' '.join(body.split()))}")
+    quantities = ", ".join(f"`{q}`" for q in study_schema.MC_PARAMETERS)
+    columns = ", ".join(f"`{c}`" for c in spec.METRICS)
+    return (
+        "# Tuning file\n\n"
+        "A tuning file says which case keys `spacecoop tune` searches, on which Monte Carlo "
+        "plants each trial is scored and what it minimises ([Tuning](../tuning.md): the "
+        "command, the folder, the resume semantics and the choices; [tutorial "
+        "5](../tutorials/5_small_tuning.md) runs a small one). Shipped tunings are in "
+        "`src/spacecoop/experiments/tunings/` (`spacecoop tunings`).\n\n"
+        "*Generated from `experiments/tuning/spec.py` (`KEY_DOCS` and the layout of its "
+        "docstring) and `run.py`.*\n\n"
+        f"```toml\n{block}\n```\n\n{after}\n\n## Keys\n\n"
+        + _table(("key", "unit", "meaning"), rows)
+        + f"\n`tie` is one of {', '.join(f'`{t}`' for t in spec.TIES)}; `budget.sampler` one "
+        f"of {', '.join(f'`{s}`' for s in spec.SAMPLERS)}. The `[samples]` quantities are "
+        f"those of a study's `[monte_carlo]` ({quantities}; their modes and distributions: "
+        "[Study file](study-file.md#monte-carlo-quantities)). Objective and constraint "
+        f"columns: {columns}, `rms_<axis>` and `mean_<axis>` (axes "
+        f"{', '.join(spec.AXES)}), the columns of a study's rows.\n\n"
+        "## The tuning folder\n\n`spacecoop tune TUNING --out DIR` writes\n\n"
+        + "\n".join(folder)
+        + "\n"
     )
 
 
@@ -658,6 +726,7 @@ def on_files(files: Files, config: Any) -> Files:
         "reference/case-file.md": case_file_page(),
         "reference/system-file.md": system_file_page(),
         "reference/study-file.md": study_file_page(),
+        "reference/tuning-file.md": tuning_file_page(),
         "reference/result-file.md": result_file_page(),
         "reference/cli.md": cli_page(),
         "reproduction.md": reproduction_page(),

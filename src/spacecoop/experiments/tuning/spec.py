@@ -92,6 +92,53 @@ _SEARCH = {"low", "high", "log", "tie"}
 _OBJECTIVE = {"metric", "quantile", "constraints"}
 _BUDGET = {"trials", "duration_s", "batch", "sampler", "seed"}
 _VALIDATION = {"seed", "samples"}
+#: What each key of a tuning file means: dotted key -> (unit, meaning), for the
+#: documentation site's tuning-file reference (generated; a key of :data:`_TOP`,
+#: ``search.<key>.`` :data:`_SEARCH`, ``samples.samples``/``seed``, :data:`_OBJECTIVE`,
+#: :data:`_BUDGET` or :data:`_VALIDATION` without an entry fails the site's build).
+KEY_DOCS: dict[str, tuple[str, str]] = {
+    "name": ("", "required: the tuning's name (letters, digits, _ . + -); the Optuna study's "
+             "name and the prefix of `best.toml`'s case name"),
+    "description": ("", "one line shown by `spacecoop tunings`; default empty"),
+    "case": ("", "required: the case to tune, a registered name or a case .toml path "
+             "(relative to the tuning file); its values are the starting gains, trial 0"),
+    "set": ("", "dotted case key = value: fixed changes to the case before the search"),
+    "search": ("", "required: dotted case key = { low, high, log, tie }, at least one; the "
+               "key must be one the case has (`spacecoop show <law>` lists a law's keys)"),
+    "search.<key>.low": ("the key's", "required: lower end of the range (positive if `log`); "
+                         "must hold the case's own value"),
+    "search.<key>.high": ("the key's", "required: upper end, above `low`; must hold the case's "
+                          "own value"),
+    "search.<key>.log": ("", "true: search the range on a log scale; default false"),
+    "search.<key>.tie": ("", "how one searched number fills a list value: `all` (default, "
+                         "one number for every entry), `joint` (one per joint index, shared "
+                         "by the arms) or `each` (one per entry)"),
+    "samples": ("", "required: the Monte Carlo plants every trial is scored on, drawn as a "
+                "study's `[monte_carlo]` draws them"),
+    "samples.samples": ("", "required: plant samples per trial, >= 1"),
+    "samples.seed": ("", "seed of the samples' `(seed, index)` streams; default 0"),
+    "samples.<quantity>": ("", "a `[monte_carlo]` quantity of a study file (mass, com, "
+                           "inertia, friction, ...; see the Study file reference): a spread "
+                           "or { spread, mode, distribution }; at least one"),
+    "objective": ("", "what a trial minimises; optional"),
+    "objective.metric": ("", "a study row column (default `rms_position`), or { column = "
+                         "weight, ... } for a weighted sum"),
+    "objective.quantile": ("", "quantile of the samples' scores that is a trial's value, in "
+                           "[0, 1]; default 0.95 (no interpolation)"),
+    "objective.constraints": ("the column's", "column = largest allowed value; a sample above "
+                              "it scores +inf; default none"),
+    "budget": ("", "required: how many trials and how they are run"),
+    "budget.trials": ("", "required: trials, >= 1; trial 0 is the case's own gains"),
+    "budget.duration_s": ("s", "each run's duration; default the case's `run.duration_s`"),
+    "budget.batch": ("", "trials asked together before their samples run (the trial list "
+                     "depends on it); default 4"),
+    "budget.sampler": ("", "Optuna sampler: `tpe` (default) or `cmaes`"),
+    "budget.seed": ("", "the sampler's seed (each ask seeded from (seed, k)); default 0"),
+    "validation": ("", "held-out plants on which the best trial and the starting gains are "
+                   "compared after the trials; optional"),
+    "validation.seed": ("", "their seed; default `samples.seed` + 1, must differ from it"),
+    "validation.samples": ("", "their number; default and minimum 2 x `samples.samples`"),
+}  # fmt: skip
 
 
 def _tuning_dir() -> Path:
