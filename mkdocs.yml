@@ -17,6 +17,7 @@ exclude_docs: |
   tutorials/_*/
 not_in_nav: |
   studies/*/study.md
+  tunings/
 
 theme:
   name: material

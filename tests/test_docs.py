@@ -40,7 +40,8 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_site_builds_with_every_page(site: Path) -> None:
     for page in ("index", "reproduction", "changelog", "reference/case-file",
-                 "reference/system-file", "reference/study-file", "reference/result-file",
+                 "reference/system-file", "reference/study-file", "reference/tuning-file",
+                 "reference/result-file",
                  "reference/cli", "reference/api/index", "tutorials/index"):  # fmt: skip
         assert (site / f"{page}.html").is_file(), page
     tutorials = sorted((ROOT / "docs" / "tutorials").glob("[0-9]_*.py"))
