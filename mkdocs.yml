@@ -17,6 +17,7 @@ exclude_docs: |
   tutorials/_*/
 not_in_nav: |
   studies/*/study.md
+  tunings/
 
 theme:
   name: material
@@ -97,6 +98,7 @@ nav:
       - Case file: reference/case-file.md
       - System file: reference/system-file.md
       - Study file: reference/study-file.md
+      - Tuning file: reference/tuning-file.md
       - Result file and run folder: reference/result-file.md
       - Command line: reference/cli.md
       - API: reference/api/index.md
