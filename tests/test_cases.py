@@ -65,7 +65,8 @@ def test_case_file_encodes_the_paper(name: str) -> None:
     assert case.plant["disturbance"] == ("none" if paper == "A" else "paper")
     assert case.reference["plan_on"] == ("controller" if code.endswith("N") else "plant")
     assert dict(case.run) == {"duration_s": 10.0, "control_period_s": 0.001,
-                              "integrator": "rk4", "integrator_step_s": 0.001}  # fmt: skip
+                              "integrator": "rk4", "integrator_step_s": 0.001,
+                              "record_every": 1, "compression": "lz4"}  # fmt: skip
     # Section 4.3: delta = 3, 5 ms; Lambda1 = 60, Lambda2 = 0.5, Ki = 200, Kp = 5, K1 and K2 x3
     c = paper.startswith("C")
     assert case.controller["delay_steps"] == {"A": 1, "B": 1, "C3": 3, "C5": 5}[paper]

@@ -121,7 +121,7 @@ def test_tuning_file_loads(tmp_path: Path) -> None:
         (('name = "t-tune"', 'name = "a b"'), "name must be"),
         (("[samples]", "[validation]\nseed = 1\n[samples]"), "validation.seed must be another"),
         (("[samples]", "[validation]\nsamples = 3\n[samples]"), "validation.samples"),
-        (("[budget]", "[budget]\n[budget]"), "not valid TOML"),
+        (("[budget]", "[budget]\n[budget]"), "invalid TOML"),
     ],
 )
 def test_bad_tuning_files_name_the_key(

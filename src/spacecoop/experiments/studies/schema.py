@@ -15,12 +15,16 @@ Every error names the file, the key, the expected form and the value given.
 
 from __future__ import annotations
 
-import math
-import numbers
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
+
+from .._toml_checks import bad as _bad
+from .._toml_checks import real as _real
+from .._toml_checks import table as _table
+from .._toml_checks import unknown as _unknown
+from .._toml_checks import whole as _int
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 _TOP = {
@@ -106,33 +110,6 @@ class GridAxis:
     name: str
     values: tuple[Any, ...]
     keys: Mapping[str, tuple[tuple[str, float], ...]]
-
-
-def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
-    return ValueError(f"{src}: {key} must be {expected}; got {value!r}")
-
-
-def _real(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _int(src: str, key: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise _bad(src, key, f"a whole number >= {low}", value)
-    return int(value)
-
-
-def _unknown(src: str, data: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    extra = sorted(set(data) - allowed)
-    if extra:
-        key = f"{where}.{extra[0]}" if where else extra[0]
-        raise ValueError(f"{src}: unknown key {key!r}; allowed keys: {', '.join(sorted(allowed))}")
-
-
-def _table(src: str, key: str, value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _bad(src, key, "a table", value)
-    return value
 
 
 def _dotted(src: str, key: str, value: Any) -> str:

@@ -53,10 +53,10 @@ from typing import Any
 
 import numpy as np
 
-from ...model.io import parse_toml, read_text
 from ...planning import JointReference, perturbed_start
 from ...sim.plant import Plant
 from ...sim.result import SimulationResult
+from .._toml_checks import load_named
 from ..analysis import metrics
 from ..cases import Case, load_case, planned_reference
 from ..paper.values import AXES
@@ -272,18 +272,9 @@ def load_study(name_or_path: str | os.PathLike[str]) -> Study:
     FileNotFoundError
         A path that does not exist.
     """
-    p = Path(name_or_path)
-    if isinstance(name_or_path, Path) or p.suffix == ".toml" or p.is_file():
-        path = p
-    else:
-        if str(name_or_path) not in study_names():
-            raise ValueError(
-                f"unknown study {str(name_or_path)!r}; registered studies: "
-                f"{', '.join(study_names())} (or give a study .toml path)"
-            )
-        path = _study_dir() / f"{name_or_path}.toml"
-    text = read_text(path)
-    data = parse_toml(text, str(path))
+    path, text, data = load_named(
+        name_or_path, study_names, _study_dir(), ("study", "registered studies")
+    )
     src = str(path)
     f = parse_study(data, src)
     methods: dict[str, Case] = {}

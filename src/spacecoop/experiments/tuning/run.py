@@ -34,13 +34,15 @@ is asked to its end first. A sample lost to a killed worker is retried by the sc
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
+import signal
 import time
 import tomllib
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -338,7 +340,8 @@ class _Scorer:
 
     def _tell(self, number: int, rows: dict[int, dict[str, Any]]) -> None:
         value = self.tuning.score([rows[i] for i in sorted(rows)])
-        self.study.tell(number, value)
+        with _journal_write():
+            self.study.tell(number, value)
         self.told += 1
         self.bar.told(*self._complete())
         if self.on_trial is not None:
@@ -349,6 +352,21 @@ class _Scorer:
 
         n = len(self.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
         return n, _best(self.study, self.tuning.trials)[1]
+
+
+@contextlib.contextmanager
+def _journal_write() -> Iterator[None]:
+    """Ctrl-C and SIGTERM held back while Optuna writes its journal: an interrupt inside the
+    journal's file lock leaves the lock behind (the next write then fails on its rename);
+    a signal that arrives meanwhile is delivered when the write is done."""
+    if not hasattr(signal, "pthread_sigmask"):  # no signal masks on this platform
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _step(tuning: Tuning, study: Any, dists: dict[str, Any]) -> list[Any]:
@@ -367,7 +385,8 @@ def _step(tuning: Tuning, study: Any, dists: dict[str, Any]) -> list[Any]:
         target = min(tuning.trials, started + k)
     for ask in range(started, target):
         study.sampler = _sampler(tuning.sampler, tuning.sampler_seed, ask)
-        study.ask(dists)
+        with _journal_write():
+            study.ask(dists)
     return sorted(
         study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)), key=lambda t: t.number
     )
@@ -422,7 +441,8 @@ def run_tuning(
     _write_spec(out, tuning)
     study = open_study(out, tuning.name)
     if not study.get_trials(deepcopy=False):
-        study.enqueue_trial(tuning.start_params())  # trial 0: the case's own gains
+        with _journal_write():
+            study.enqueue_trial(tuning.start_params())  # trial 0: the case's own gains
     dists = _distributions(tuning)
     store = RunStore(out / TRIALS)
     own = client is None

@@ -49,9 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 import os
-import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -59,6 +57,12 @@ from typing import Any
 
 import numpy as np
 
+from .._toml_checks import bad as _bad
+from .._toml_checks import load_named
+from .._toml_checks import real as _real
+from .._toml_checks import table as _table
+from .._toml_checks import unknown as _unknown
+from .._toml_checks import whole as _int
 from ..cases import Case, load_case
 from ..paper.values import AXES
 from ..studies.samples import sample_plant
@@ -300,33 +304,6 @@ def score_rows(
     return float(np.quantile(s, quantile, method="inverted_cdf"))
 
 
-def _bad(src: str, key: str, expected: str, value: Any) -> ValueError:
-    return ValueError(f"{src}: {key} must be {expected}; got {value!r}")
-
-
-def _real(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _int(src: str, key: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise _bad(src, key, f"a whole number >= {low}", value)
-    return int(value)
-
-
-def _unknown(src: str, data: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    extra = sorted(set(data) - allowed)
-    if extra:
-        key = f"{where}.{extra[0]}" if where else extra[0]
-        raise ValueError(f"{src}: unknown key {key!r}; allowed keys: {', '.join(sorted(allowed))}")
-
-
-def _table(src: str, key: str, value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _bad(src, key, "a table", value)
-    return value
-
-
 def _column(src: str, key: str, col: Any) -> str:
     if not isinstance(col, str) or not (
         col in METRICS
@@ -425,22 +402,10 @@ def load_tuning(name_or_path: str | os.PathLike[str]) -> Tuning:
     FileNotFoundError
         A path that does not exist.
     """
-    p = Path(name_or_path)
-    if isinstance(name_or_path, Path) or p.suffix == ".toml" or p.is_file():
-        path = p
-    else:
-        if str(name_or_path) not in tuning_names():
-            raise ValueError(
-                f"unknown tuning {str(name_or_path)!r}; shipped tunings: "
-                f"{', '.join(tuning_names())} (or give a tuning .toml path)"
-            )
-        path = _tuning_dir() / f"{name_or_path}.toml"
-    text = path.read_text(encoding="utf-8")
+    path, text, data = load_named(
+        name_or_path, tuning_names, _tuning_dir(), ("tuning", "shipped tunings")
+    )
     src = str(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{src}: not valid TOML: {exc}") from None
     _unknown(src, data, _TOP, "")
     for k in ("name", "case", "search", "samples", "budget"):
         if k not in data:
