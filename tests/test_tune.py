@@ -293,7 +293,9 @@ def test_terminated_client_resumes(tmp_path: Path) -> None:
         time.sleep(0.05)  # the first sample is on disk
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=120) == 130, proc.stdout.read().decode()  # type: ignore[union-attr]
-    assert "RUNNING" in [t[1] for t in _list(out)]
+    # stopped before the end: mid-batch (a RUNNING trial) or between batches (the signal can
+    # land after a batch is told and before the next is asked)
+    assert [t[1] for t in _list(out)].count("COMPLETE") < 4
     assert main(["tune", str(path), "--out", str(out), "--workers", "1", "--resume",
                  "--no-validation"]) == 0  # fmt: skip
     assert [t[1] for t in _list(out)] == ["COMPLETE"] * 4
