@@ -6,13 +6,18 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from ..model.io import parse_toml, read_text
 
-__all__ = ["bad", "load_named", "real", "table", "unknown", "whole"]
+__all__ = ["NAME", "bad", "load_named", "name_and_description", "real", "table", "unknown",
+           "whole"]  # fmt: skip
+
+#: A file-name-safe name: of a study, a tuning, a case.
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
 def bad(src: str, key: str, expected: str, value: Any) -> ValueError:
@@ -72,3 +77,16 @@ def load_named(
         path = folder / f"{name_or_path}.toml"
     text = read_text(path)
     return path, text, parse_toml(text, str(path))
+
+
+def name_and_description(src: str, data: Mapping[str, Any]) -> tuple[str, str]:
+    """The file's ``name`` (file-name safe, required) and ``description`` (default "")."""
+    if "name" not in data:
+        raise ValueError(f"{src}: missing required key 'name'")
+    name = data["name"]
+    if not isinstance(name, str) or not NAME.fullmatch(name):
+        raise bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise bad(src, "description", "a string", description)
+    return name, description

@@ -15,18 +15,18 @@ Every error names the file, the key, the expected form and the value given.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
 
+from .._toml_checks import NAME, name_and_description
 from .._toml_checks import bad as _bad
 from .._toml_checks import real as _real
 from .._toml_checks import table as _table
 from .._toml_checks import unknown as _unknown
 from .._toml_checks import whole as _int
 
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+_NAME = NAME
 _TOP = {
     "name",
     "description",
@@ -228,14 +228,7 @@ def parse_study(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     """Validated fields of a study file (cases not loaded yet: ``methods`` maps labels to the
     names or paths as written)."""
     _unknown(src, data, _TOP, "")
-    if "name" not in data:
-        raise ValueError(f"{src}: missing required key 'name'")
-    name = data["name"]
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
-        raise _bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _bad(src, "description", "a string", description)
+    name, description = name_and_description(src, data)
     seed = _int(src, "seed", data.get("seed", 0), 0)
     duration = data.get("duration_s")
     if duration is not None and (not _real(duration) or float(duration) <= 0):

@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from .._toml_checks import bad as _bad
-from .._toml_checks import load_named
+from .._toml_checks import load_named, name_and_description
 from .._toml_checks import real as _real
 from .._toml_checks import table as _table
 from .._toml_checks import unknown as _unknown
@@ -66,7 +66,7 @@ from .._toml_checks import whole as _int
 from ..cases import Case, load_case
 from ..paper.values import AXES
 from ..studies.samples import sample_plant
-from ..studies.schema import _NAME, Perturbation, _monte_carlo
+from ..studies.schema import Perturbation, _monte_carlo
 from ..studies.spec import METRICS, _lookup
 
 __all__ = [
@@ -410,12 +410,7 @@ def load_tuning(name_or_path: str | os.PathLike[str]) -> Tuning:
     for k in ("name", "case", "search", "samples", "budget"):
         if k not in data:
             raise ValueError(f"{src}: missing required key {k!r}")
-    name = data["name"]
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
-        raise _bad(src, "name", "a file-name-safe name (letters, digits, _ . + -)", name)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _bad(src, "description", "a string", description)
+    name, description = name_and_description(src, data)
     ref = data["case"]
     if not isinstance(ref, str) or not ref:
         raise _bad(src, "case", "a registered case name or a case .toml path", ref)
