@@ -84,7 +84,7 @@ def test_no_bare_offsets_into_the_packed_model_outside_the_layout_module() -> No
 
 
 def test_the_offset_rule_sees_a_bare_offset() -> None:
-    # main before issue 9d read fk's rotations as mf[o + 3] and loop_error's as
+    # main before issue 9d read fk's rotations as mf[o + 3] and grasp_error's as
     # clf[o + C_R + 3 + c]; named accessors and named offsets pass
     src = "a = mf[o + 3]\nb = clf[o + C_R + 3 + c]\nc = mf[m3(o, 1, 0)] + mf[o + B_MASS]\nd = mi[0]"
     assert _bare_offsets(src) == ["1: mf[o + 3]", "2: clf[o + C_R + 3 + c]", "4: mi[0]"]

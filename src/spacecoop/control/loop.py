@@ -53,7 +53,7 @@ from numba.extending import overload
 from .._jit import exact, inlined, kernel
 from ..dynamics.closed_chain_kernels import grasp_wrenches, internal_force, target_rotation
 from ..dynamics.entry import gjm_into, prepare_views
-from ..dynamics.layout import Data, Model, nq_of
+from ..dynamics.layout import Data, PackedModel, nq_of
 from ..sim.kernels import (
     BAD_REFERENCE as BAD_REFERENCE,
 )
@@ -123,7 +123,7 @@ class ControlData(NamedTuple):
     state: Any  # the law's state bundle
     force: ForcePI
     fstate: ForcePIState
-    model: Model  # the controller's model (may differ from the plant's)
+    model: PackedModel  # the controller's model (may differ from the plant's)
     kin: Data  # kinematics and dynamics scratch on the controller's model
     Jg: np.ndarray  # (6m, n) GJM at the measured state
     H1: np.ndarray  # (6, 6) scratch of the GJM

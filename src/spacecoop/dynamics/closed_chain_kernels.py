@@ -49,7 +49,7 @@ from .rotations import rotation_error
 
 
 @borrowing
-def loop_error(mi, Rw, pw, clf, a, e):
+def grasp_error(mi, Rw, pw, clf, a, e):
     """6-D pose error of loop ``a`` (arm index >= 1) at the inertial origin, into ``e[:6]``
     (``e`` has 15 entries: 6:15 hold the desired attitude as scratch).
 
@@ -180,7 +180,7 @@ def _lower_solve(mi, L, rinv, x):
 def constrained_dynamics(model, q, v, tau, alpha, beta, kdata, out, lam):
     """Closed-chain accelerations ``out`` (nv) and loop forces ``lam`` (6 (m-1)), Eq. 14-16.
 
-    ``model`` is the :class:`.layout.Model` ``(mf, mi, clf)``.
+    ``model`` is the :class:`.layout.PackedModel` ``(mf, mi, clf)``.
 
     ``kdata`` are the views of :func:`.kernels.views`, already filled by ``prepare`` for this
     ``q``. Returns 0 on success, 1 if the mass matrix is not positive definite, 2 if the
@@ -232,7 +232,7 @@ def constrained_dynamics(model, q, v, tau, alpha, beta, kdata, out, lam):
         for k in range(first0, l0):
             for r in range(6):
                 Z[V_BASE + k, r0 + r] = -S[k + 1, r]
-        loop_error(mi, Rw, pw, clf, a, e)
+        grasp_error(mi, Rw, pw, clf, a, e)
         for r in range(6):
             vrel = V[la, r] - V[l0, r]
             lam_rhs[r0 + r] = -(Ab[la, r] - Ab[l0, r]) - 2.0 * alpha * vrel - beta * beta * e[r]

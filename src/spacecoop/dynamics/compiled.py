@@ -71,7 +71,7 @@ class CompiledModel:
     clf : ndarray, shape (12 m,)
         Loop closures: arm a's last kernel frame in arm 1's last kernel frame at the grasp
         (rotation row-major, translation), read by the closed-chain kernels.
-    arrays : layout.Model
+    arrays : layout.PackedModel
         ``(mf, mi, clf)`` as the kernels take them.
     """
 
@@ -89,7 +89,7 @@ class CompiledModel:
     nq: int = field(init=False)
     nv: int = field(init=False)
     ws_size: int = field(init=False)
-    arrays: L.Model = field(init=False, repr=False, compare=False)
+    arrays: L.PackedModel = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         nb, na = int(self.mi[L.MI_NB]), int(self.mi[L.MI_NA])
@@ -101,7 +101,7 @@ class CompiledModel:
         object.__setattr__(self, "nv", int(L.nv_of(nb)))
         # the kernels' views, then the articulated-body algorithm's scratch
         object.__setattr__(self, "ws_size", int(L.ws_size(nb, na)) + L.aba_size(nb))
-        object.__setattr__(self, "arrays", L.Model(self.mf, self.mi, self.clf))
+        object.__setattr__(self, "arrays", L.PackedModel(self.mf, self.mi, self.clf))
 
     def arm_joints(self, a: int) -> slice:
         """Joint indices (0-based, joints only) of arm ``a``."""

@@ -318,8 +318,10 @@ def percall_layout(nb, na):
     )  # fmt: skip
 
 
-class Model(NamedTuple):
-    """A compiled system's constant arrays as the kernels take them (never written)."""
+class PackedModel(NamedTuple):
+    """A compiled system's constant arrays packed as the kernels take them (never written):
+    the third of the three model types, beside :class:`~spacecoop.model.system.System` (the
+    description) and :class:`~spacecoop.dynamics.compiled.CompiledModel` (its typed owner)."""
 
     mf: np.ndarray  # (mf_size,) float64, see the module docstring
     mi: np.ndarray  # (mi_size,) int64

@@ -196,7 +196,7 @@ def _prepared(buf, q, v, tau):
     kdata = views_borrowed(nb, na, ws)
     if s == OK:
         prepare_views(mf, mi, q, kdata)
-    return s, L.Model(mf, mi, buf[lay.clf : lay.ws]), lay, kdata, ws[L.ws_size(nb, na) :]
+    return s, L.PackedModel(mf, mi, buf[lay.clf : lay.ws]), lay, kdata, ws[L.ws_size(nb, na) :]
 
 
 @borrowing

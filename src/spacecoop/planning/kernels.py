@@ -19,7 +19,7 @@ from .._jit import kernel
 from ..dynamics.entry import gjm_into, prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, ee_origin, ee_rotation, views
-from ..dynamics.layout import MI_NA, MI_NB, Data, Model, nq_of
+from ..dynamics.layout import MI_NA, MI_NB, Data, PackedModel, nq_of
 from ..dynamics.rotations import rotation_error
 from .trajectories import FRAME_BASE, TP_FRAME, base_held_jacobian, desired_pose
 
@@ -29,7 +29,7 @@ OK, SINGULAR, NOT_FINITE = 0, 1, 2
 class PlanModel(NamedTuple):
     """Constants of one planning run."""
 
-    model: Model  # the compiled system planned on
+    model: PackedModel  # the compiled system planned on
     hp: np.ndarray  # the packed trajectory (planning/trajectories.py; Eq. 50 for the paper)
     p0: np.ndarray  # (3,) target start position
     R0: np.ndarray  # (3, 3) target start attitude

@@ -26,15 +26,15 @@ import numpy as np
 from .._jit import borrowing
 from ..dynamics.closed_chain_kernels import (
     constrained_dynamics,
+    grasp_error,
     grasp_wrenches,
     internal_force,
-    loop_error,
     target_rotation,
 )
 from ..dynamics.entry import prepare_views
 from ..dynamics.integrate import register_rate, rk4
 from ..dynamics.kernels import configuration_rate, inertia_times, views
-from ..dynamics.layout import MI_NA, MI_NB, V_BASE, Data, Model, nq_of, nv_of
+from ..dynamics.layout import MI_NA, MI_NB, V_BASE, Data, PackedModel, nq_of, nv_of
 from ..dynamics.rotations import normalise_base_quaternion, rot_to_quat
 
 #: Status codes of a run segment, the plant's and the controller side's (the controller side
@@ -52,7 +52,7 @@ RK4, HEUN = INTEGRATORS["rk4"], INTEGRATORS["heun"]
 class PlantModel(NamedTuple):
     """Constants of a simulated plant for one run (never written by the kernels)."""
 
-    model: Model  # the plant's compiled system
+    model: PackedModel  # the plant's compiled system
     friction: int  # FRICTION_* of .forces
     fp: np.ndarray  # (n, 5) friction parameters
     amp: np.ndarray  # (n,) disturbance amplitudes (Eq. 53)
@@ -204,7 +204,7 @@ def record(pm, pd, x, out, k):
     err = 0.0
     e = sc[0:15]  # free again: grasp_wrenches is done with sc[6:39]
     for arm in range(1, na):
-        err = max(err, loop_error(mi, Rw, pw, clf, arm, e))
+        err = max(err, grasp_error(mi, Rw, pw, clf, arm, e))
     return err
 
 

@@ -188,7 +188,7 @@ class _Run:
         self.off = 0  # run sample index of the buffers' first row
         self.done, self.status = 0, K.OK
         self.writing = 0.0  # wall time spent in the sink [s], not part of the simulation time
-        self.loop_error = float("nan")  # grasp error of the sample where a loop opened [m]
+        self.grasp_error = float("nan")  # grasp error of the sample where a loop opened [m]
 
     def segment(self, k0: int, count: int) -> Samples:
         """Buffer rows of run samples ``k0 .. k0 + count``."""
@@ -198,7 +198,7 @@ class _Run:
         self.done += k
         self.status = status
         if status == K.GRASP_OPEN:  # read before the block is handed to the sink
-            self.loop_error = float(self.out.lc[self.done - 1 - self.off])
+            self.grasp_error = float(self.out.lc[self.done - 1 - self.off])
 
     def compiled_periods(self, law: Any, progress: Callable[[float], None] | None) -> None:
         """The run in compiled segments (about 2 % of it each when ``progress`` is given)."""
@@ -267,7 +267,7 @@ class _Run:
         k_fail = done - 1 if status == K.GRASP_OPEN else done
         msg = f"{REASONS.get(status, 'failed')} at t = {k_fail * dt:.6g} s"
         if status == K.GRASP_OPEN:
-            msg += (f"; grasp position error {self.loop_error:.3g} m > "
+            msg += (f"; grasp position error {self.grasp_error:.3g} m > "
                     f"{self.plant.loop_tolerance:g} m")  # fmt: skip
         if status == K.SINGULAR:
             joints = np.round(self.x[7 : self.plant.model.nq], 6).tolist()
