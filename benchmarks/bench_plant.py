@@ -80,6 +80,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import _pinocchio as P  # noqa: E402  (test helper: independent Pinocchio builder)
+import _timing  # noqa: E402  (this folder: the shared timing loop)
 
 from spacecoop.control import (  # noqa: E402
     JointPD,
@@ -428,24 +429,7 @@ def _loop_record(count, pm, pd, x, tau, dx, out):
     return s
 
 
-def per_call(loop: Callable[..., Any], *args: Any, target_s: float = 0.05, repeats: int = 5):
-    """Best-of-``repeats`` seconds per iteration of ``loop(count, *args)``."""
-    loop(10, *args)  # compile / warm
-    count = 10
-    while True:
-        t0 = time.perf_counter()
-        loop(count, *args)
-        dt = time.perf_counter() - t0
-        if dt > 0.2 * target_s:
-            break
-        count *= 10
-    count = max(10, int(count * target_s / dt))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        loop(count, *args)
-        best = min(best, (time.perf_counter() - t0) / count)
-    return best
+per_call = _timing.per_call
 
 
 def _py_loop(fn: Callable[..., Any]) -> Callable[..., Any]:

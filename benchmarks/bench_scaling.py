@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -43,6 +43,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import _pinocchio as P  # noqa: E402  (test helper: independent Pinocchio builder)
+import _timing  # noqa: E402  (this folder: the shared timing loop)
 
 from spacecoop.control import LawController, find_law  # noqa: E402
 from spacecoop.model.presets import load_preset  # noqa: E402
@@ -87,24 +88,9 @@ def _loop_derivative(count, pm, pd, x, tau, dx):
     return s
 
 
-def per_call(fn, *args, target_s: float = 0.03, repeats: int = 5) -> float:
-    """Best-of-``repeats`` seconds per iteration of ``fn(count, *args)``."""
-    fn(5, *args)
-    count = 5
-    while True:
-        t0 = time.perf_counter()
-        fn(count, *args)
-        dt = time.perf_counter() - t0
-        if dt > 0.2 * target_s:
-            break
-        count *= 10
-    count = max(5, int(count * target_s / dt))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn(count, *args)
-        best = min(best, (time.perf_counter() - t0) / count)
-    return best
+def per_call(fn: Any, *args: Any, target_s: float = 0.03, repeats: int = 5) -> float:
+    """Best-of-``repeats`` seconds per iteration of ``fn(count, *args)`` (``_timing``)."""
+    return _timing.per_call(fn, *args, target_s=target_s, repeats=repeats, start=5)
 
 
 def derivative_time(plant: Plant, x: np.ndarray) -> float:
