@@ -90,3 +90,27 @@ def registered_cases() -> list[Any]:
     from spacecoop.experiments.paper.reproduce import PHI_BASE, phi_variants
 
     return [load_case(name) for name in case_names()] + phi_variants(load_case(PHI_BASE))
+
+
+def long_run(name: str, tmp_path: Any) -> tuple[Any, Any, Any, float]:
+    """Run the registered long case ``name`` into a run folder under ``tmp_path`` (streamed:
+    memory flat in the duration) and read it back: its 10-s windows from t = 0 and from
+    t = 1 s (:func:`~spacecoop.experiments.analysis.windows.window_metrics`, every 1000th
+    sample for the base-relative part) and its largest loop closure error [m]."""
+    import h5py
+
+    from spacecoop.dynamics.compiled import compile_system
+    from spacecoop.experiments.analysis.windows import window_metrics
+    from spacecoop.experiments.cases import load_case
+    from spacecoop.experiments.run.runner import run_case
+
+    case = load_case(name)
+    outcome = run_case(case, tmp_path)
+    assert outcome.status == "ok", outcome.message
+    h5 = tmp_path / name / "result.h5"
+    model = compile_system(case.plant_system)
+    wm = window_metrics(h5, model, stride=1000)
+    early = window_metrics(h5, model, offset=1.0, stride=1000)
+    with h5py.File(h5, "r") as f:
+        loops = float(np.max(f["invariants/loop_closure"][()]))
+    return case, wm, early, loops

@@ -20,6 +20,7 @@ import hashlib
 
 import numpy as np
 import pytest
+from _helpers import long_run
 
 from spacecoop.control import LawController
 from spacecoop.control.laws.pismc import PISMC
@@ -227,17 +228,7 @@ def test_three_hundred_seconds_hold_the_pose(name: str, tmp_path) -> None:
     stays flat (0.060-0.066 N in every window; held: every window within 0.05-0.08 N), no run
     diverges and the grasps hold to 2.2e-11 m (docs/long_horizon.md, part 5; held: 7e-11 m,
     3x)."""
-    import h5py
-
-    from spacecoop.experiments.analysis.windows import window_metrics
-
-    case = load_case(name)
-    outcome = run_case(case, tmp_path)  # streamed to a run folder: memory flat in the duration
-    assert outcome.status == "ok", outcome.message
-    h5 = tmp_path / name / "result.h5"
-    model = compile_system(case.plant_system)
-    wm = window_metrics(h5, model, stride=1000)
-    early = window_metrics(h5, model, offset=1.0, stride=1000)
+    _, wm, early, loops = long_run(name, tmp_path)
     ratio = wm.pose_rms[-1] / early.pose_rms[0]
     (split,) = drift.drift_split(tmp_path / name, offsets=(1.0,))
     print(name, "last / 1-11 s", ratio, "force", wm.force_rms, "slopes", split.slope[0])
@@ -247,7 +238,5 @@ def test_three_hundred_seconds_hold_the_pose(name: str, tmp_path) -> None:
     assert wm.force_rms.max() <= 0.1
     assert wm.divergence_time is None
     assert np.all((wm.force_rms >= 0.05) & (wm.force_rms <= 0.08)), wm.force_rms  # flat
-    with h5py.File(h5, "r") as f:
-        loops = float(np.max(f["invariants/loop_closure"][()]))
     print(name, "loop closure", loops)
     assert loops <= 7e-11

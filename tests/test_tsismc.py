@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _claims import held_text
+from _helpers import long_run
 
 from spacecoop.dynamics.closure import grasp_map
 from spacecoop.dynamics.compiled import compile_system
@@ -217,20 +218,8 @@ def test_three_hundred_seconds(name: str, tmp_path) -> None:
     (held: every 10-s window after the first second within 0.35-0.5 N); the pose RMS per axis
     of the last window over the first 0.94-1.16 (LA) and 0.93-1.15 (LB) (held: 0.85-1.2 on
     every axis, and the range as docs/claims.toml states it)."""
-    import h5py
-
-    from spacecoop.experiments.run.runner import run_case
-
-    case = load_case(name)
-    outcome = run_case(case, tmp_path)  # streamed to a run folder: memory flat in the duration
-    assert outcome.status == "ok", outcome.message
-    h5 = tmp_path / name / "result.h5"
-    model = compile_system(case.plant_system)
-    wm = window_metrics(h5, model, stride=1000)
-    early = window_metrics(h5, model, offset=1.0, stride=1000)
+    _, wm, early, loops = long_run(name, tmp_path)
     ratio = wm.pose_rms[-1] / wm.pose_rms[0]
-    with h5py.File(h5, "r") as f:
-        loops = float(np.max(f["invariants/loop_closure"][()]))
     print(name, "last / first per axis", ratio, "force", early.force_rms, "loops", loops)
     assert wm.divergence_time is None
     assert loops <= 7e-11
